@@ -8,18 +8,26 @@
 * ``v = omega = 0``: ``s = 0``; opposite signs of ``v`` and ``R omega`` are clamped to +-1.
 
 The hub speed ``f_s(s, omega)`` inverts it: ``R omega (1 - s)`` for ``s >= 0`` and
-``R omega / (1 + s)`` for ``s < 0``. That is singular at ``s = -1`` (a locked wheel that
-slides), so, following the paper, a braking wheel moves at most ``|R omega| + a`` with ``a``
-the configured sliding speed (``slide_speed``, default :data:`SLIDE_SPEED`), and
-``f_s(-1, 0) = a`` in the direction ``direction`` (default +1, forward). The hub speed is
-therefore finite for every (s, omega).
+``R omega / (1 + s)`` for ``s < 0``. That is singular at ``s = -1`` (a wheel that slides
+over the soil), so:
+
+* ``1 + s`` is floored at :data:`BRAKE_FLOOR` (a braking wheel moves at most 1/BRAKE_FLOOR
+  = 10 times its rim speed; braking slips below -0.9 saturate there);
+* a wheel at ``s = -1`` slides ``a`` faster still, ``a`` the configured sliding speed
+  (``slide_speed``, default :data:`SLIDE_SPEED`); in particular the paper's
+  ``f_s(-1, 0) = a``, a locked wheel that slides, in the sense ``direction`` (default +1).
+
+The hub speed is therefore finite for every (s, omega), exact for ``s > -0.9``.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["SLIDE_SPEED", "slip_ratio", "hub_speed"]
+__all__ = ["BRAKE_FLOOR", "SLIDE_SPEED", "slip_ratio", "hub_speed"]
+
+#: Floor of ``1 + s`` in the braking hub speed ``R omega / (1 + s)`` [-].
+BRAKE_FLOOR = 0.1
 
 #: The paper's sliding speed ``a`` = f_s(-1, 0) [m/s] of a locked wheel that slides (assumed:
 #: a tenth of IARES's nominal 0.10 m/s; the paper gives no value).
@@ -49,7 +57,5 @@ def hub_speed(slip, omega, radius, slide_speed=SLIDE_SPEED, direction=1.0) -> np
     a = np.asarray(slide_speed, dtype=float)
     arw = np.abs(rw)
     sgn = np.where(rw != 0, np.sign(rw), np.sign(np.asarray(direction, dtype=float)))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        braking = np.where(1.0 + s > 0, arw / np.where(1.0 + s > 0, 1.0 + s, 1.0), np.inf)
-    braking = np.where(s <= -1.0, arw + a, np.minimum(braking, arw + a))
+    braking = arw / np.maximum(1.0 + s, BRAKE_FLOOR) + np.where(s <= -1.0, a, 0.0)
     return np.where(s >= 0, rw * (1.0 - s), sgn * braking)

@@ -86,21 +86,23 @@ def wheel_response(Fn, Ft, Fl, omega, soil, radius, width, g=9.81, slide_speed=S
     with np.errstate(invalid="ignore"):
         s_mag = np.where(sat | ~np.isfinite(sigma), 1.0, np.minimum(sigma * cx, 1.0))
     # driving when the shear pushes along the rolling direction; a locked wheel only brakes
-    along = Fts * np.where(roll != 0, roll, -1.0)
+    along = Fts * roll
     s = np.where(along > 0, s_mag, np.where(Fts != 0, -s_mag, 0.0))
     s = np.where(loaded, s, 0.0)
     sig_fin = np.where(np.isfinite(sigma), sigma, np.where(cx > 0, 1.0 / np.where(cx > 0, cx, 1.0), 1.0))
     sig_fin = np.where(sat, np.where(cx > 0, 1.0 / np.where(cx > 0, cx, 1.0), np.inf), sig_fin)
+    sin_xi = np.where(Fs > 0, Fls / np.where(Fs > 0, Fs, 1.0), 0.0)
+    cos_xi = np.where(Fs > 0, Fts / np.where(Fs > 0, Fs, 1.0), 1.0)
     with np.errstate(invalid="ignore"):
-        s_lat = np.clip(np.nan_to_num(sig_fin * np.sin(xi)), -1.0, 1.0)
+        s_lat = np.clip(np.nan_to_num(sig_fin * sin_xi), -1.0, 1.0)
     s_lat = np.where(loaded, s_lat, 0.0)
     direction = np.where(Fts > 0, -1.0, 1.0)
     v_t = hub_speed(s, om, R, slide_speed, direction)
     ref = np.maximum(np.abs(R * om), np.abs(v_t))
     v_l = -s_lat * ref
     locked_sliding = sat & (om == 0)
-    v_t = np.where(locked_sliding, -slide_speed * np.cos(xi), v_t)
-    v_l = np.where(locked_sliding, -slide_speed * np.sin(xi), v_l)
+    v_t = np.where(locked_sliding, -slide_speed * cos_xi, v_t)
+    v_l = np.where(locked_sliding, -slide_speed * sin_xi, v_l)
     return WheelResponse(
         sinkage=z,
         R_r=Rr,
@@ -144,10 +146,13 @@ def single_wheel(soil, radius, width, load, slip, slip_angle_deg=0.0, g=9.81) ->
     the resultant slip sigma. The soil gives ``F_m h(sigma l_c / K)`` along xi; R_r opposes
     the rolling and R_b the lateral motion.
     """
-    s = np.clip(np.asarray(slip, dtype=float), -1.0, 1.0)
-    beta = np.radians(np.asarray(slip_angle_deg, dtype=float))
-    W = np.maximum(np.asarray(load, dtype=float), 0.0)
-    R = np.asarray(radius, dtype=float)
+    s, beta, W, R, b = np.broadcast_arrays(
+        np.clip(np.asarray(slip, dtype=float), -1.0, 1.0),
+        np.radians(np.asarray(slip_angle_deg, dtype=float)),
+        np.maximum(np.asarray(load, dtype=float), 0.0),
+        np.asarray(radius, dtype=float),
+        np.asarray(width, dtype=float),
+    )
     rw = np.where(s >= 0, 1.0, 1.0 + s)
     v_t = np.where(s >= 0, 1.0 - s, 1.0)
     v_l = v_t * np.tan(beta)
@@ -155,14 +160,18 @@ def single_wheel(soil, radius, width, load, slip, slip_angle_deg=0.0, g=9.81) ->
     ref = np.maximum(rw, v_t)
     sigma = np.hypot(dx, dy) / ref
     xi = np.arctan2(dy, dx)
-    z = sinkage(W, soil, R, width)
+    z = sinkage(W, soil, R, b)
     lc = contact_length(z, R)
-    Fm = lc * np.asarray(width, dtype=float) * soil.c + W * soil.tan_phi
+    Fm = lc * b * soil.c + W * soil.tan_phi
     F = Fm * shear_ratio(sigma * lc / soil.K)
-    Rr = compaction_resistance(z, soil, R, width)
-    Rb = bulldozing_resistance(z, soil, R, width, g)
-    Ft = F * np.cos(xi)
-    Fl = F * np.sin(xi)
+    Rr = compaction_resistance(z, soil, R, b)
+    Rb = bulldozing_resistance(z, soil, R, b, g)
+    # direction cosines from the components (not cos/sin of xi): exact zeros stay zeros
+    d = np.hypot(dx, dy)
+    cos_xi = np.where(d > 0, dx / np.where(d > 0, d, 1.0), 1.0)
+    sin_xi = np.where(d > 0, dy / np.where(d > 0, d, 1.0), 0.0)
+    Ft = F * cos_xi
+    Fl = F * sin_xi
     return SingleWheelResult(
         drawbar_pull=Ft - Rr,
         lateral_force=Fl - np.sign(v_l) * Rb,

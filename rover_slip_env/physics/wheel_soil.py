@@ -147,7 +147,9 @@ def sinkage(Fn, soil, radius, width) -> np.ndarray:
         step = f / df
         y_new = yi - step
         y[todo] = y_new
-        done = np.abs(step) <= 4e-16 * np.maximum(1.0, np.abs(y_new))
+        # quadratic convergence: once a step is below 1e-12 the remaining error is ~1e-24,
+        # far under the rounding noise of f (~1e-15 / f'), which a tighter test would chase
+        done = np.abs(step) <= 1e-12 * np.maximum(1.0, np.abs(y_new))
         idx = np.flatnonzero(todo)
         todo[idx[done]] = False
     else:  # pragma: no cover - convergence is quadratic and monotone
