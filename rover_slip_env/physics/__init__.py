@@ -8,7 +8,7 @@ Public names (``shared/DESIGN.md`` section 7): :class:`Soil`, :func:`load_soil`,
 """
 
 from .kinematics import SLIDE_SPEED, hub_speed, slip_ratio
-from .soil import DEFAULT_SOIL, Soil, SoilBatch, SoilError, available_soils, load_soil
+from .soil import DEFAULT_SOIL, GRAVITY, Soil, SoilBatch, SoilError, available_soils, load_soil
 from .statics import ContactForces, contact_forces, equilibrium_matrix, solve_contact_forces
 from .wheel import SingleWheelResult, WheelResponse, single_wheel, wheel_response
 from .wheel_soil import (
@@ -29,6 +29,7 @@ from .wheel_soil import (
 
 __all__ = [
     "DEFAULT_SOIL",
+    "GRAVITY",
     "SLIDE_SPEED",
     "ContactForces",
     "SingleWheelResult",
@@ -58,4 +59,21 @@ __all__ = [
     "slip_ratio",
     "solve_contact_forces",
     "wheel_response",
+]
+
+from .rover import DEFAULT_ROVER, WHEEL_NAMES, Rover, RoverBatch, RoverError, available_rovers, load_rover  # noqa: E402
+from .stepper import Placement, RoverSim, RoverState, StepInfo  # noqa: E402
+
+__all__ += [
+    "DEFAULT_ROVER",
+    "WHEEL_NAMES",
+    "Placement",
+    "Rover",
+    "RoverBatch",
+    "RoverError",
+    "RoverSim",
+    "RoverState",
+    "StepInfo",
+    "available_rovers",
+    "load_rover",
 ]

@@ -29,9 +29,13 @@ __all__ = [
     "available_soils",
     "soil_dir",
     "DEFAULT_SOIL",
+    "GRAVITY",
 ]
 
 DEFAULT_SOIL = "dry_sand"
+
+#: Surface gravity of the bodies a soil can belong to [m/s^2] (DESIGN.md section 5).
+GRAVITY = {"earth": 9.81, "mars": 3.711, "moon": 1.62}
 
 #: Physical parameter names, in the order of :class:`SoilBatch` arrays.
 PARAMS = ("c", "phi_deg", "rho", "n", "k_c", "k_phi", "K")
@@ -58,7 +62,8 @@ class Soil:
     ============  ==========================  =====================================
 
     ``name``, ``source``, ``assumed`` (names of the fields that are assumptions rather than
-    measurements) and ``notes`` are metadata and do not take part in equality.
+    measurements), ``notes`` and ``body`` ("earth", "mars" or "moon": the default gravity
+    :attr:`g` of a scenario on it) are metadata and do not take part in equality.
     """
 
     c: float  # Pa
@@ -72,8 +77,11 @@ class Soil:
     source: str = field(default="", compare=False)
     assumed: tuple[str, ...] = field(default=(), compare=False)
     notes: str = field(default="", compare=False)
+    body: str = field(default="earth", compare=False)  # where the soil lies: sets the default g
 
     def __post_init__(self) -> None:
+        if self.body not in GRAVITY:
+            raise SoilError(f"soil {self.name!r}: field 'body' = {self.body!r} is not one of {sorted(GRAVITY)}")
         for p in PARAMS:
             v = getattr(self, p)
             if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
@@ -114,6 +122,11 @@ class Soil:
         return math.radians(self.phi_deg)
 
     @property
+    def g(self) -> float:
+        """Gravity of the soil's body [m/s^2]: the default g of a scenario on this soil."""
+        return GRAVITY[self.body]
+
+    @property
     def tan_phi(self) -> float:
         return math.tan(self.phi)
 
@@ -139,7 +152,7 @@ class Soil:
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], name: str = "custom") -> "Soil":
         """Build a soil from a mapping with the keys of a soil file (see ``configs/soils``)."""
-        allowed = set(PARAMS) | {"name", "source", "assumed", "notes"}
+        allowed = set(PARAMS) | {"name", "source", "assumed", "notes", "body"}
         unknown = set(data) - allowed
         if unknown:
             raise SoilError(

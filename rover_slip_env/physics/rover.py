@@ -1,0 +1,132 @@
+"""Rover parameters (``configs/rovers/*.toml``) and their batched form.
+
+Body frame: x forward, y left, z up, origin at the centroid of the six hubs at ride height
+(the "hub plane"). Wheel order everywhere: FL, FR, ML, MR, RL, RR (front/middle/rear,
+left/right).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+
+from .._resources import config_dir
+
+__all__ = ["Rover", "RoverBatch", "RoverError", "load_rover", "available_rovers", "WHEEL_NAMES", "DEFAULT_ROVER"]
+
+WHEEL_NAMES = ("FL", "FR", "ML", "MR", "RL", "RR")
+DEFAULT_ROVER = "iares"
+
+
+class RoverError(ValueError):
+    """A rover definition outside its physical bounds, or a file with an unknown key."""
+
+
+@dataclass(frozen=True)
+class Rover:
+    """A six-wheeled rover with an ideal passive suspension (SI units)."""
+
+    mass: float  # kg
+    com: tuple[float, float, float]  # m, centre of mass in the body frame
+    wheel_radius: float  # m
+    wheel_width: float  # m
+    hub_xy: tuple[tuple[float, float], ...]  # m, 6 hub positions (x, y) in the body frame
+    max_wheel_rate: float  # rad/s, the action scale
+    suspension_travel: float  # m, +- hub travel along body z
+    nominal_speed: float = 0.1  # m/s
+    name: str = field(default="custom", compare=False)
+    description: str = field(default="", compare=False)
+    source: str = field(default="", compare=False)
+    assumed: tuple[str, ...] = field(default=(), compare=False)
+    notes: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        def bad(f: str, v: Any, allowed: str) -> RoverError:
+            return RoverError(f"rover {self.name!r}: field {f!r} = {v!r} is outside the allowed range ({allowed})")
+
+        for f in ("mass", "wheel_radius", "wheel_width", "max_wheel_rate", "suspension_travel", "nominal_speed"):
+            v = getattr(self, f)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise bad(f, v, "a finite number > 0")
+            object.__setattr__(self, f, float(v))
+        com = np.asarray(self.com, dtype=float)
+        if com.shape != (3,) or not np.all(np.isfinite(com)):
+            raise bad("com", self.com, "3 finite numbers (x, y, z) in m")
+        hubs = np.asarray(self.hub_xy, dtype=float)
+        if hubs.shape != (6, 2) or not np.all(np.isfinite(hubs)):
+            raise bad("hub_xy", self.hub_xy, "6 pairs (x, y) in m, order FL FR ML MR RL RR")
+        object.__setattr__(self, "com", tuple(com.tolist()))
+        object.__setattr__(self, "hub_xy", tuple(map(tuple, hubs.tolist())))
+
+    @property
+    def weight_per_wheel(self) -> float:
+        """Mean wheel load on flat ground on Earth [N] (for scales and bounds)."""
+        return self.mass * 9.81 / 6
+
+    @property
+    def footprint(self) -> tuple[float, float]:
+        """Length and width [m] of the hub rectangle plus a wheel all round."""
+        h = np.asarray(self.hub_xy)
+        return (float(np.ptp(h[:, 0]) + 2 * self.wheel_radius), float(np.ptp(h[:, 1]) + self.wheel_width))
+
+    @property
+    def max_rim_speed(self) -> float:
+        return self.max_wheel_rate * self.wheel_radius
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], name: str = "custom") -> "Rover":
+        allowed = {f for f in cls.__dataclass_fields__}
+        unknown = set(data) - allowed
+        if unknown:
+            raise RoverError(f"rover {data.get('name', name)!r}: unknown key(s) {sorted(unknown)}; allowed: {sorted(allowed)}")
+        kw = dict(data)
+        kw.setdefault("name", name)
+        kw["assumed"] = tuple(kw.get("assumed", ()))
+        try:
+            return cls(**kw)
+        except TypeError as e:
+            raise RoverError(f"rover {kw['name']!r}: {e}") from None
+
+
+class RoverBatch:
+    """Rover parameters as arrays over N rovers (leading axis)."""
+
+    def __init__(self, rovers: Iterable[Rover]):
+        rovers = list(rovers)
+        if not rovers:
+            raise RoverError("a RoverBatch needs at least one rover")
+        self.rovers = tuple(rovers)
+        self.mass = np.array([r.mass for r in rovers])  # (N,) kg
+        self.com = np.array([r.com for r in rovers])  # (N, 3) m
+        self.radius = np.array([r.wheel_radius for r in rovers])  # (N,) m
+        self.width = np.array([r.wheel_width for r in rovers])  # (N,) m
+        self.hub_xy = np.array([r.hub_xy for r in rovers])  # (N, 6, 2) m
+        self.max_wheel_rate = np.array([r.max_wheel_rate for r in rovers])  # (N,) rad/s
+        self.travel = np.array([r.suspension_travel for r in rovers])  # (N,) m
+
+    def __len__(self) -> int:
+        return len(self.rovers)
+
+
+def available_rovers() -> list[str]:
+    return sorted(p.stem for p in (config_dir() / "rovers").glob("*.toml"))
+
+
+def load_rover(name_or_path: str | Path | Rover = DEFAULT_ROVER) -> Rover:
+    """Load a rover by shipped name (see :func:`available_rovers`) or TOML path."""
+    if isinstance(name_or_path, Rover):
+        return name_or_path
+    p = Path(name_or_path)
+    if p.suffix != ".toml" and not p.exists():
+        p = config_dir() / "rovers" / f"{name_or_path}.toml"
+        if not p.exists():
+            raise RoverError(f"unknown rover {str(name_or_path)!r}; available rovers: {', '.join(available_rovers())}")
+    if not p.exists():
+        raise RoverError(f"rover file {str(p)!r} does not exist")
+    with open(p, "rb") as fh:
+        return Rover.from_mapping(tomllib.load(fh), name=p.stem)

@@ -1,0 +1,429 @@
+"""The EDRES locomotion loop for N rovers at once (DESIGN.md sections 1 and 4).
+
+One :meth:`RoverSim.step` runs, for every rover of the batch::
+
+    placement on the DEM -> contact_forces (statics, lift-off) -> wheel_response per wheel
+    (sinkage, R_r, R_b, shear direction, slip, hub velocity) -> least-squares twist at G
+    -> pose integration over dt (sub-stepped so no hub moves more than ``max_substep``)
+
+State is plain arrays (:class:`RoverState`): the planar pose ``(x, y, yaw)`` of the body
+reference point B (centroid of the hubs at ride height) and the time. Height, roll and
+pitch are not state: the quasi-static rover is placed anew on the DEM at each step.
+
+Placement (ideal passive suspension). For each wheel, in its vertical plane (the body's
+heading), the hub sits at the lowest height at which the rim clears the terrain profile:
+``z_hub = max_s h(p + s e) + sqrt(R^2 - s^2)`` over ``s`` in [-R, R] (sampled, then refined
+by golden-section search). The contact point is the maximiser; in the wheel plane the normal
+points from it to the hub (so a step edge ahead tilts it backwards), and across the wheel it
+follows the terrain's lateral slope. The body attitude is the least-squares plane through the
+hubs; hubs move within ``+- suspension_travel`` of that plane along body z; a wheel whose
+ground lies deeper than the travel hangs (unloaded); a bump higher than the travel lifts the
+body. Two passes refine the hub positions for the fitted attitude.
+
+Frames. World z up; wheel frame rows (n, t, l): n the contact normal, t forward along the
+profile, l = n x t to the left. Wheel order FL, FR, ML, MR, RL, RR. Positive wheel rates
+drive forward.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+from typing import Sequence
+
+import numpy as np
+
+from .kinematics import SLIDE_SPEED
+from .rover import Rover, RoverBatch
+from .soil import Soil, SoilBatch
+from .statics import solve_contact_forces
+from .wheel import wheel_response
+from .world import TerrainStack
+
+__all__ = ["RoverState", "Placement", "StepInfo", "RoverSim"]
+
+_GOLD = 0.5 * (np.sqrt(5.0) - 1.0)
+
+
+@dataclass(frozen=True)
+class RoverState:
+    """Batched rover state: plain arrays, cheap to copy, index and stack."""
+
+    pose: np.ndarray  # (N, 3): x [m], y [m], yaw [rad] of the body reference B
+    time: np.ndarray  # (N,) s
+
+    def copy(self) -> "RoverState":
+        return RoverState(self.pose.copy(), self.time.copy())
+
+    def __getitem__(self, idx) -> "RoverState":
+        idx = np.atleast_1d(np.arange(len(self.time))[idx])
+        return RoverState(self.pose[idx].copy(), self.time[idx].copy())
+
+    @staticmethod
+    def concatenate(states: Sequence["RoverState"]) -> "RoverState":
+        return RoverState(np.concatenate([s.pose for s in states]), np.concatenate([s.time for s in states]))
+
+
+@dataclass(frozen=True)
+class Placement:
+    """The rover placed on the DEM (leading axis N)."""
+
+    origin: np.ndarray  # (N, 3) m, body reference B in the world
+    rotation: np.ndarray  # (N, 3, 3) body axes as columns (x fwd, y left, z up) in the world
+    com: np.ndarray  # (N, 3) m, centre of mass G in the world
+    hubs: np.ndarray  # (N, 6, 3) m
+    contacts: np.ndarray  # (N, 6, 3) m
+    frames: np.ndarray  # (N, 6, 3, 3) rows n, t, l
+    in_reach: np.ndarray  # (N, 6) bool, wheel touches the ground within the suspension travel
+    suspension: np.ndarray  # (N, 6) m, hub offset along body z from the hub plane
+    soil_index: np.ndarray  # (N, 6) int, index into RoverSim.soils of the soil under each wheel
+    inside: np.ndarray  # (N,) bool, every wheel's contact lies on the terrain
+
+    @property
+    def roll(self) -> np.ndarray:
+        """(N,) rad, positive with the left side up."""
+        return np.arctan2(self.rotation[:, 2, 1], self.rotation[:, 2, 2])
+
+    @property
+    def pitch(self) -> np.ndarray:
+        """(N,) rad, positive nose up (a rover climbing a slope theta has pitch theta)."""
+        return np.arcsin(np.clip(self.rotation[:, 2, 0], -1.0, 1.0))
+
+
+@dataclass(frozen=True)
+class StepInfo:
+    """Diagnostics of one step, evaluated at the start of its last sub-step."""
+
+    Fn: np.ndarray  # (N, 6) N, normal contact force
+    Ft: np.ndarray  # (N, 6) N, longitudinal net contact force
+    Fl: np.ndarray  # (N, 6) N, lateral net contact force
+    slip: np.ndarray  # (N, 6) -, longitudinal slip in [-1, 1]
+    lateral_slip: np.ndarray  # (N, 6) -
+    sinkage: np.ndarray  # (N, 6) m
+    R_r: np.ndarray  # (N, 6) N, compaction resistance
+    R_b: np.ndarray  # (N, 6) N, bulldozing resistance
+    saturated: np.ndarray  # (N, 6) bool
+    loaded: np.ndarray  # (N, 6) bool
+    hub_velocity: np.ndarray  # (N, 6, 3) m/s, world frame
+    twist: np.ndarray  # (N, 6) (V at G [m/s], Omega [rad/s]), world frame
+    n_loaded: np.ndarray  # (N,) int
+    stable: np.ndarray  # (N,) bool, >= 3 loaded wheels and static equilibrium reached
+    immobilised: np.ndarray  # (N,) bool, wheels turn but the rover makes (almost) no progress
+    substeps: np.ndarray  # (N,) int
+    placement: Placement  # at the new pose
+
+
+def _rot_yaw(yaw):
+    c, s = np.cos(yaw), np.sin(yaw)
+    z, o = np.zeros_like(yaw), np.ones_like(yaw)
+    return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
+
+
+def _unit(v):
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+class RoverSim:
+    """Batched quasi-static simulator of N rovers, each with its own rover, terrain and soil.
+
+    Parameters
+    ----------
+    rovers : Rover or sequence of N Rover
+    terrains : a terrain (anything with ``heights``, ``cell_size``, ``origin``,
+        ``soil_labels``, ``soils``) or a sequence of them
+    terrain_index : (N,) int, which terrain each rover drives on (default all 0)
+    soils : None (use the terrains' soil maps), a Soil for every rover, or a sequence of N
+        ``Soil | None`` overriding the soil map rover by rover
+    g : gravity [m/s^2], scalar or (N,)
+    slide_speed : the sliding speed a of a locked wheel [m/s] (kinematics.SLIDE_SPEED)
+    max_substep : largest hub displacement per sub-step [m] (default a quarter wheel radius)
+    contact_samples : samples of the rim-profile search per wheel
+    """
+
+    def __init__(
+        self,
+        rovers: Rover | Sequence[Rover],
+        terrains,
+        terrain_index=None,
+        soils: Soil | Sequence[Soil | None] | None = None,
+        g=9.81,
+        slide_speed: float = SLIDE_SPEED,
+        max_substep: float | None = None,
+        max_substeps: int = 32,
+        contact_samples: int = 25,
+        golden_iters: int = 14,
+    ):
+        if isinstance(rovers, Rover):
+            rovers = [rovers]
+        self.rover = RoverBatch(rovers)
+        N = self.n = len(self.rover)
+        if not isinstance(terrains, (list, tuple)):
+            terrains = [terrains]
+        self.world = TerrainStack(terrains)
+        ti = np.zeros(N, dtype=np.int64) if terrain_index is None else np.asarray(terrain_index, dtype=np.int64)
+        if ti.shape != (N,) or ti.min() < 0 or ti.max() >= len(self.world):
+            raise ValueError(f"terrain_index must be (N={N},) ints in [0, {len(self.world) - 1}], got {ti!r}")
+        self.terrain_index = ti.copy()
+        for k in np.unique(ti):
+            t = self.world.terrains[k]
+            L, W = self._span(k)
+            for i in np.flatnonzero(ti == k):
+                fl, fw = self.rover.rovers[i].footprint
+                if max(fl, fw) > min(L, W):
+                    raise ValueError(
+                        f"terrain {getattr(t, 'name', k)!r} ({L:.3g} m x {W:.3g} m) is smaller than rover "
+                        f"{self.rover.rovers[i].name!r} ({fl:.3g} m x {fw:.3g} m)"
+                    )
+        self.g = np.broadcast_to(np.asarray(g, dtype=float), (N,)).copy()
+        if np.any(~np.isfinite(self.g)) or np.any(self.g <= 0):
+            raise ValueError(f"g must be finite and > 0 m/s^2, got {g!r}")
+        self.slide_speed = float(slide_speed)
+        self.max_substep = None if max_substep is None else float(max_substep)
+        self.max_substeps = int(max_substeps)
+        self.contact_samples = int(contact_samples)
+        self.golden_iters = int(golden_iters)
+        # soils: the terrains' soils first, then one slot per rover for overrides
+        self._override = np.zeros(N, dtype=bool)
+        self._override_soils: list[Soil] = list(self.world.soils[:1]) * N
+        self.set_soils(soils)
+
+    # --- parameters -----------------------------------------------------------------------
+    def _span(self, k):
+        ny, nx = self.world.shape[k]
+        c = self.world.cell[k]
+        return (nx - 1) * c, (ny - 1) * c
+
+    @property
+    def soils(self) -> tuple[Soil, ...]:
+        """All soils that ``Placement.soil_index`` refers to: the terrains', then the overrides."""
+        return self.world.soils + tuple(self._override_soils)
+
+    def set_soils(self, soils, rovers=None) -> None:
+        """Override the soil map with one soil per rover (None: back to the terrain's map)."""
+        idx = np.arange(self.n) if rovers is None else np.atleast_1d(np.asarray(rovers))
+        if soils is None or isinstance(soils, Soil):
+            soils = [soils] * len(idx)
+        soils = list(soils)
+        if len(soils) != len(idx):
+            raise ValueError(f"soils: expected {len(idx)} entries (one per rover), got {len(soils)}")
+        for i, s in zip(idx, soils):
+            if s is not None and not isinstance(s, Soil):
+                raise TypeError(f"soils[{i}] must be a Soil or None, got {type(s).__name__}")
+        new_override = self._override.copy()
+        new_soils = list(self._override_soils)
+        for i, s in zip(idx, soils):
+            new_override[i] = s is not None
+            if s is not None:
+                new_soils[i] = s
+        self._override, self._override_soils = new_override, new_soils
+        self._soil_batch = SoilBatch.stack(self.soils)
+
+    def set_terrain_index(self, rovers, k) -> None:
+        k = np.broadcast_to(np.asarray(k, dtype=np.int64), np.shape(np.atleast_1d(rovers)))
+        if k.min() < 0 or k.max() >= len(self.world):
+            raise ValueError(f"terrain index {k!r} outside [0, {len(self.world) - 1}]")
+        self.terrain_index[np.atleast_1d(rovers)] = k
+
+    def initial_state(self, x=0.0, y=0.0, yaw=0.0) -> RoverState:
+        pose = np.stack(np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (x, y, yaw))), -1)
+        pose = np.broadcast_to(pose, (self.n, 3)).copy()
+        return RoverState(pose=pose, time=np.zeros(self.n))
+
+    # --- placement ------------------------------------------------------------------------
+    def _contact_search(self, k, hub_xy, e, R):
+        """Rim against the profile in the wheel plane: hub height, contact offset s* [m]."""
+        K = self.contact_samples
+        w = self.world
+        s = R[..., None] * np.linspace(-1.0, 1.0, K)  # (N, 6, K)
+        px = hub_xy[..., 0, None] + s * e[:, None, None, 0]
+        py = hub_xy[..., 1, None] + s * e[:, None, None, 1]
+        H = w.height(k[:, None, None], px, py) + np.sqrt(np.maximum(R[..., None] ** 2 - s**2, 0.0))
+        j = np.argmax(H, axis=-1)
+        ds = 2.0 * R / (K - 1)
+        s0 = np.take_along_axis(s, j[..., None], -1)[..., 0]
+        lo = np.maximum(s0 - ds, -R)
+        hi = np.minimum(s0 + ds, R)
+
+        def Hs(sv):
+            hx = hub_xy[..., 0] + sv * e[:, None, 0]
+            hy = hub_xy[..., 1] + sv * e[:, None, 1]
+            return w.height(k[:, None], hx, hy) + np.sqrt(np.maximum(R**2 - sv**2, 0.0))
+
+        a = hi - _GOLD * (hi - lo)
+        b = lo + _GOLD * (hi - lo)
+        Ha, Hb = Hs(a), Hs(b)
+        for _ in range(self.golden_iters):
+            left = Ha > Hb  # the max lies in [lo, b]
+            hi = np.where(left, b, hi)
+            lo = np.where(left, lo, a)
+            na = np.where(left, hi - _GOLD * (hi - lo), b)
+            nb = np.where(left, a, lo + _GOLD * (hi - lo))
+            Hna = np.where(left, Hs(na), Hb)
+            Hnb = np.where(left, Ha, Hs(nb))
+            a, b, Ha, Hb = na, nb, Hna, Hnb
+        sc = np.where(Ha > Hb, a, b)
+        Hc = np.maximum(Ha, Hb)
+        H0 = np.max(H, axis=-1)
+        better = H0 > Hc  # never worse than the best sample
+        return np.where(better, H0, Hc), np.where(better, s0, sc)
+
+    def place(self, state: RoverState, rovers=None) -> Placement:
+        """Place the rovers of ``state`` on the DEM (``rovers``: indices of the sim's rovers
+        that the rows of ``state`` are, default all)."""
+        idx = slice(None) if rovers is None else np.asarray(rovers)
+        rb = self.rover
+        k = self.terrain_index[idx]
+        R = np.broadcast_to(rb.radius[idx][:, None], (len(k), 6))
+        hub_b = np.concatenate([rb.hub_xy[idx], np.zeros((len(k), 6, 1))], -1)  # (N, 6, 3)
+        travel = rb.travel[idx][:, None]
+        x, y, yaw = state.pose[:, 0], state.pose[:, 1], state.pose[:, 2]
+        heading = np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], -1)
+        e = heading[:, :2]
+        rot = _rot_yaw(yaw)
+        susp = np.zeros((len(k), 6))
+        reach = np.ones((len(k), 6), dtype=bool)
+        for _ in range(2):
+            hub_w = np.einsum("nij,nwj->nwi", rot, hub_b + susp[..., None] * np.array([0, 0, 1.0]))
+            hub_xy = np.stack([x[:, None] + hub_w[..., 0], y[:, None] + hub_w[..., 1]], -1)
+            z_hub, s_star = self._contact_search(k, hub_xy, e, R)
+            # least-squares plane z = c0 + c1 dx + c2 dy through the in-reach hubs
+            dx = hub_xy[..., 0] - x[:, None]
+            dy = hub_xy[..., 1] - y[:, None]
+            wgt = reach.astype(float)
+            Amat = np.stack([np.ones_like(dx), dx, dy], -1) * wgt[..., None]
+            ATA = np.einsum("nwi,nwj->nij", Amat, Amat) + 1e-12 * np.eye(3)
+            ATb = np.einsum("nwi,nw->ni", Amat, z_hub * wgt)
+            coef = np.linalg.solve(ATA, ATb[..., None])[..., 0]
+            nz = _unit(np.stack([-coef[:, 1], -coef[:, 2], np.ones_like(x)], -1))
+            bx = _unit(heading - np.sum(heading * nz, -1, keepdims=True) * nz)
+            by = np.cross(nz, bx)
+            rot = np.stack([bx, by, nz], -1)
+            origin = np.stack([x, y, coef[:, 0]], -1)
+            hub_true = np.concatenate([hub_xy, z_hub[..., None]], -1)
+            susp = np.einsum("nwi,ni->nw", hub_true - origin[:, None], nz)
+            # a bump beyond the travel lifts the body; ground beyond the travel lets a wheel hang
+            lift = np.maximum(np.max(np.where(reach, susp, -np.inf), axis=-1) - travel[:, 0], 0.0)
+            origin = origin + lift[:, None] * nz
+            susp = susp - lift[:, None]
+            reach = susp >= -travel
+            susp = np.maximum(susp, -travel)
+        hubs = origin[:, None] + np.einsum("nij,nwj->nwi", rot, hub_b + susp[..., None] * np.array([0, 0, 1.0]))
+        # contacts and frames
+        c_xy = hub_xy + s_star[..., None] * e[:, None, :]
+        h, gx, gy = self.world.height_and_gradient(k[:, None], c_xy[..., 0], c_xy[..., 1])
+        contacts = np.concatenate([c_xy, h[..., None]], -1)
+        root = np.sqrt(np.maximum(R**2 - s_star**2, 0.0))
+        t = np.concatenate([root[..., None] * e[:, None, :], s_star[..., None]], -1) / R[..., None]
+        lat0 = np.stack([-e[:, 1], e[:, 0]], -1)[:, None, :]
+        slope_l = gx * lat0[..., 0] + gy * lat0[..., 1]
+        lvec = np.concatenate([np.broadcast_to(lat0, c_xy.shape), slope_l[..., None]], -1)
+        n = _unit(np.cross(t, lvec))
+        l = np.cross(n, t)
+        frames = np.stack([n, t, l], -2)
+        com = origin + np.einsum("nij,nj->ni", rot, rb.com[idx])
+        label = self.world.soil_label(k[:, None], c_xy[..., 0], c_xy[..., 1])
+        over = self._override[idx]
+        soil_index = np.where(over[:, None], len(self.world.soils) + np.arange(self.n)[idx][:, None], label)
+        inside = np.all(self.world.inside(k[:, None], c_xy[..., 0], c_xy[..., 1]), axis=-1)
+        return Placement(origin, rot, com, hubs, contacts, frames, reach, susp, soil_index, inside)
+
+    # --- dynamics -------------------------------------------------------------------------
+    def _evaluate(self, state: RoverState, omega, idx):
+        rb = self.rover
+        pl = self.place(state, idx)
+        N = len(state.time)
+        mg = rb.mass[idx] * self.g[idx]
+        wrench = np.zeros((N, 6))
+        wrench[:, 2] = mg
+        cf = solve_contact_forces(pl.contacts - pl.com[:, None], pl.frames, wrench, pl.in_reach)
+        F = cf.forces
+        soil = self._soil_batch.take(pl.soil_index)
+        R = rb.radius[idx][:, None]
+        wr = wheel_response(
+            F[..., 0], F[..., 1], F[..., 2], omega, soil, R, rb.width[idx][:, None],
+            self.g[idx][:, None], self.slide_speed,
+        )
+        n, t, l = pl.frames[..., 0, :], pl.frames[..., 1, :], pl.frames[..., 2, :]
+        del n
+        v_hub = wr.v_t[..., None] * t + wr.v_l[..., None] * l
+        v_hub = np.where(cf.loaded[..., None], v_hub, 0.0)
+        twist = self._twist(v_hub, pl.hubs - pl.com[:, None], cf.loaded)
+        return pl, cf, wr, v_hub, twist
+
+    @staticmethod
+    def _twist(v, r, loaded):
+        """Least-squares rigid fit v_i = V + Omega x r_i over the loaded wheels (min-norm)."""
+        N = v.shape[0]
+        rx = np.zeros((N, 6, 3, 3))
+        rx[..., 0, 1], rx[..., 0, 2] = r[..., 2], -r[..., 1]
+        rx[..., 1, 0], rx[..., 1, 2] = -r[..., 2], r[..., 0]
+        rx[..., 2, 0], rx[..., 2, 1] = r[..., 1], -r[..., 0]
+        # Omega x r = -[r]x Omega: rows [I, -[r]x] per wheel; rx above is -[r]x
+        A = np.concatenate([np.broadcast_to(np.eye(3), (N, 6, 3, 3)), rx], -1)
+        A = A * loaded[..., None, None]
+        A = A.reshape(N, 18, 6)
+        b = (v * loaded[..., None]).reshape(N, 18)
+        return (np.linalg.pinv(A, rcond=1e-10) @ b[..., None])[..., 0]
+
+    def step(self, state: RoverState, wheel_rates, dt: float) -> tuple[RoverState, StepInfo]:
+        """Advance every rover by ``dt`` [s] at ``wheel_rates`` (N, 6) [rad/s]."""
+        N = self.n
+        om = np.asarray(wheel_rates, dtype=float)
+        if om.shape != (N, 6):
+            raise ValueError(f"wheel_rates must have shape ({N}, 6), got {om.shape}")
+        if not np.all(np.isfinite(om)):
+            bad = np.argwhere(~np.isfinite(om))[0]
+            raise ValueError(f"wheel_rates[{bad[0]}, {bad[1]}] = {om[tuple(bad)]!r}: must be finite (rad/s)")
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt = {dt!r} must be a finite number > 0 s")
+        idx = np.arange(N)
+        ev = self._evaluate(state, om, idx)
+        step_len = self.rover.radius / 4 if self.max_substep is None else np.full(N, self.max_substep)
+        speed = np.max(np.linalg.norm(ev[3], axis=-1), axis=-1)
+        nsub = np.clip(np.ceil(speed * dt / step_len), 1, self.max_substeps).astype(np.int64)
+        pose = state.pose.copy()
+        last = ev
+        for it in range(int(nsub.max())):
+            act = np.flatnonzero(nsub > it)
+            if it == 0:
+                cur = tuple(_take(v, act) for v in ev)
+            else:
+                cur = self._evaluate(RoverState(pose[act], state.time[act]), om[act], act)
+                last = tuple(_scatter(a, b, act) for a, b in zip(last, cur))
+            pl, twist = cur[0], cur[4]
+            h = dt / nsub[act]
+            V, Om = twist[:, :3], twist[:, 3:]
+            vb = V + np.cross(Om, pl.origin - pl.com)  # velocity of the reference point B
+            pose[act, 0] += vb[:, 0] * h
+            pose[act, 1] += vb[:, 1] * h
+            pose[act, 2] += Om[:, 2] * h
+        pose[:, 2] = (pose[:, 2] + np.pi) % (2 * np.pi) - np.pi
+        new = RoverState(pose=pose, time=state.time + dt)
+        pl, cf, wr, v_hub, twist = last
+        rim = np.abs(om * self.rover.radius[:, None])
+        commanded = np.max(rim, axis=-1) > 1e-3
+        progress = np.linalg.norm(twist[:, :2], axis=-1)
+        immob = commanded & (progress < 0.05 * np.mean(rim, axis=-1))
+        info = StepInfo(
+            Fn=cf.forces[..., 0], Ft=cf.forces[..., 1], Fl=cf.forces[..., 2],
+            slip=wr.slip, lateral_slip=wr.lateral_slip, sinkage=wr.sinkage,
+            R_r=wr.R_r, R_b=wr.R_b, saturated=wr.saturated, loaded=cf.loaded,
+            hub_velocity=v_hub, twist=twist, n_loaded=cf.n_loaded, stable=cf.stable,
+            immobilised=immob, substeps=nsub, placement=self.place(new),
+        )
+        return new, info
+
+
+def _take(full, rows):
+    """Rows ``rows`` of a (dataclass of) arrays."""
+    if isinstance(full, np.ndarray):
+        return full[rows]
+    return replace(full, **{f.name: _take(getattr(full, f.name), rows) for f in fields(full)})
+
+
+def _scatter(full, part, rows):
+    """Write the rows ``rows`` of a (dataclass of) arrays ``part`` into a copy of ``full``."""
+    if isinstance(full, np.ndarray):
+        out = full.copy()
+        out[rows] = part
+        return out
+    return replace(full, **{f.name: _scatter(getattr(full, f.name), getattr(part, f.name), rows) for f in fields(full)})

@@ -1,0 +1,95 @@
+"""Several terrains packed for batched queries: each rover reads its own terrain.
+
+:class:`TerrainStack` pads T height grids into one (T, NY, NX) array with per-terrain cell
+size, origin and shape, so a bilinear height, gradient or soil-label query for points of
+many rovers on different terrains is one vectorised gather. Heights and labels outside a
+terrain are clamped to its edge (use ``inside`` to know).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from .soil import SoilBatch
+
+__all__ = ["TerrainStack"]
+
+
+class TerrainStack:
+    def __init__(self, terrains: Sequence):
+        terrains = list(terrains)
+        if not terrains:
+            raise ValueError("TerrainStack needs at least one terrain")
+        self.terrains = tuple(terrains)
+        T = len(terrains)
+        ny = max(t.heights.shape[0] for t in terrains)
+        nx = max(t.heights.shape[1] for t in terrains)
+        self.heights = np.zeros((T, ny, nx))
+        self.labels = np.zeros((T, ny, nx), dtype=np.int64)
+        self.cell = np.empty(T)
+        self.origin = np.empty((T, 2))
+        self.shape = np.empty((T, 2), dtype=np.int64)  # (ny, nx)
+        soils = []
+        for k, t in enumerate(terrains):
+            h = np.asarray(t.heights, dtype=float)
+            self.heights[k, : h.shape[0], : h.shape[1]] = h
+            self.labels[k, : h.shape[0], : h.shape[1]] = np.asarray(t.soil_labels) + len(soils)
+            soils.extend(t.soils)
+            self.cell[k] = t.cell_size
+            self.origin[k] = t.origin
+            self.shape[k] = h.shape
+        self.soils = tuple(soils)
+        self.soil_batch = SoilBatch.stack(soils)
+        self.heights.setflags(write=False)
+        self.labels.setflags(write=False)
+
+    def __len__(self) -> int:
+        return len(self.terrains)
+
+    def _cells(self, k, x, y):
+        cell = self.cell[k]
+        fx = (x - self.origin[k, 0]) / cell
+        fy = (y - self.origin[k, 1]) / cell
+        nyk, nxk = self.shape[k, 0], self.shape[k, 1]
+        fx = np.clip(fx, 0.0, nxk - 1.0)
+        fy = np.clip(fy, 0.0, nyk - 1.0)
+        i0 = np.minimum(fx.astype(np.int64), nxk - 2)
+        j0 = np.minimum(fy.astype(np.int64), nyk - 2)
+        return fx - i0, fy - j0, i0, j0
+
+    def height_and_gradient(self, k, x, y):
+        """Bilinear height [m] and gradient (dh/dx, dh/dy) at (x, y) on terrain index k
+        (all broadcast together)."""
+        k, x, y = np.broadcast_arrays(np.asarray(k), np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+        u, v, i0, j0 = self._cells(k, x, y)
+        H = self.heights
+        h00 = H[k, j0, i0]
+        h10 = H[k, j0, i0 + 1]
+        h01 = H[k, j0 + 1, i0]
+        h11 = H[k, j0 + 1, i0 + 1]
+        a = h10 - h00
+        b = h01 - h00
+        c = h11 - h10 - h01 + h00
+        h = h00 + a * u + b * v + c * u * v
+        cell = self.cell[k]
+        return h, (a + c * v) / cell, (b + c * u) / cell
+
+    def height(self, k, x, y):
+        return self.height_and_gradient(k, x, y)[0]
+
+    def inside(self, k, x, y, margin=0.0):
+        k = np.asarray(k)
+        x0, y0 = self.origin[k, 0], self.origin[k, 1]
+        x1 = x0 + (self.shape[k, 1] - 1) * self.cell[k]
+        y1 = y0 + (self.shape[k, 0] - 1) * self.cell[k]
+        return (x >= x0 + margin) & (x <= x1 - margin) & (y >= y0 + margin) & (y <= y1 - margin)
+
+    def soil_label(self, k, x, y):
+        """Global soil index (into ``soils``) of the nearest cell."""
+        k, x, y = np.broadcast_arrays(np.asarray(k), np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+        cell = self.cell[k]
+        i = np.clip(np.rint((x - self.origin[k, 0]) / cell), 0, self.shape[k, 1] - 1).astype(np.int64)
+        j = np.clip(np.rint((y - self.origin[k, 1]) / cell), 0, self.shape[k, 0] - 1).astype(np.int64)
+        return self.labels[k, j, i]
