@@ -10,8 +10,25 @@ from collections.abc import Sequence
 def _validate(args: argparse.Namespace) -> int:
     from .validate import write_report
 
-    path = write_report(args.out, data=args.data, quick=args.quick)
+    try:
+        path = write_report(args.out, data=args.data, quick=args.quick)
+    except (FileNotFoundError, ValueError) as e:
+        print(f"rover-slip validate: error: {e}", file=sys.stderr)
+        return 2
     print(f"validation report written to {path}")
+    return 0
+
+
+def _limits(args: argparse.Namespace) -> int:
+    from .limits import main as limits_main
+
+    return limits_main(args.rest)
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from .demo import run_demo
+
+    run_demo(out=args.out, seed=args.seed, progress=not args.no_progress)
     return 0
 
 
@@ -27,6 +44,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     v.add_argument("--quick", action="store_true", help="coarser sweeps (for tests)")
     v.set_defaults(func=_validate)
+    lim = sub.add_parser(
+        "limits", help="critical slope and blocking step height per soil (rover-slip limits --help)"
+    )
+    lim.add_argument("rest", nargs=argparse.REMAINDER)
+    lim.set_defaults(func=_limits)
+    d = sub.add_parser("demo", help="run the default blocking scenario and save a picture of it")
+    d.add_argument("--out", default="demo.png", help="picture to write (default: demo.png)")
+    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--no-progress", action="store_true", help="no progress bar")
+    d.set_defaults(func=_demo)
     return p
 
 

@@ -116,7 +116,7 @@ def _pyplot():
     """matplotlib.pyplot on the non-interactive Agg backend (imported only when plotting)."""
     try:
         import matplotlib
-    except ImportError as exc:  # pragma: no cover - depends on the install
+    except ImportError as exc:
         raise ImportError(
             "the validation report draws its plots with matplotlib, which is not installed: "
             "pip install rover-slip-env[plots]"
@@ -177,7 +177,9 @@ def soil_sweeps(quick: bool = False) -> dict[str, Any]:
         )
     check = next((row for row in table if row["soil"] == DEFAULT_SOIL), None)
     check_diff = (
-        max(abs(a - b) for a, b in zip(check["dp_w"], DESIGN_CHECK_DP_W)) if check is not None else None
+        max(abs(a - b) for a, b in zip(check["dp_w"], DESIGN_CHECK_DP_W, strict=True))
+        if check is not None
+        else None
     )
 
     soil = soils.get(DEFAULT_SOIL) or load_soil(DEFAULT_SOIL)
@@ -201,9 +203,13 @@ def soil_sweeps(quick: bool = False) -> dict[str, Any]:
 # ------------------------------------------------------------- 2. closed forms against quad
 
 
-def _quad(f, a: float, b: float) -> float:
-    val, _err = integrate.quad(f, a, b, epsabs=0.0, epsrel=1e-13, limit=200)
-    return val
+def _quad(f, a: float, b: float, points: tuple[float, ...] = ()) -> float:
+    """``quad`` to near machine precision; an integrand with a kink is split at ``points``."""
+    cuts = [a, *sorted(p for p in points if a < p < b), b]
+    return sum(
+        integrate.quad(f, lo, hi, epsabs=0.0, epsrel=1e-13, limit=200)[0]
+        for lo, hi in zip(cuts[:-1], cuts[1:], strict=True)
+    )
 
 
 def _rel(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -235,6 +241,7 @@ def closed_form_checks(quick: bool = False) -> dict[str, Any]:
     s = np.linspace(-1.0, 1.0, 12 if quick else 42)
     s = s[s != 0]
     loads = (REF_LOAD,) if quick else (10.0, REF_LOAD, 1000.0)
+    z_b = b**2 / (2.0 * R)  # l_c = b: the kink of l_w = min(b, l_c)
 
     fn_cf = np.empty((len(soils), z.size))
     fn_q = np.empty_like(fn_cf)
@@ -254,9 +261,11 @@ def closed_form_checks(quick: bool = False) -> dict[str, Any]:
             return kc / min(b, math.sqrt(2.0 * R * zz)) + kphi if zz > 0 else 0.0
 
         for j, zj in enumerate(z):
-            fn_q[i, j] = b * k[j] * _quad(lambda x, zj=zj, n=n: max(zj - x * x / (2 * R), 0.0) ** n, 0.0, lc[j])
+            fn_q[i, j] = (
+                b * k[j] * _quad(lambda x, zj=zj, n=n: max(zj - x * x / (2 * R), 0.0) ** n, 0.0, lc[j])
+            )
             rr_q[i, j] = b * k[j] * _quad(lambda zz, n=n: zz**n, 0.0, zj)
-            rr_var[i, j] = b * _quad(lambda zz, n=n: k_of(zz) * zz**n, 0.0, zj)
+            rr_var[i, j] = b * _quad(lambda zz, n=n: k_of(zz) * zz**n, 0.0, zj, points=(z_b,))
         for m, W in enumerate(loads):
             zW = float(sinkage(W, soil, R, b))
             lcW = float(contact_length(zW, R))
@@ -264,7 +273,9 @@ def closed_form_checks(quick: bool = False) -> dict[str, Any]:
             sh_cf[i, m] = shear_force(s, 0.0, W, soil, R, b)
             for j, sj in enumerate(s):
                 a = abs(sj) / K
-                sh_q[i, m, j] = math.copysign(Fm / lcW * _quad(lambda x, a=a: -math.expm1(-a * x), 0.0, lcW), sj)
+                sh_q[i, m, j] = math.copysign(
+                    Fm / lcW * _quad(lambda x, a=a: -math.expm1(-a * x), 0.0, lcW), sj
+                )
 
     fn_err, rr_err, sh_err = _rel(fn_cf, fn_q), _rel(rr_cf, rr_q), _rel(sh_cf, sh_q)
     rr_diff = (rr_cf - rr_var) / rr_var
@@ -333,7 +344,9 @@ def load_wheel_data(path: str | Path | None = None) -> dict[str, np.ndarray]:
                 except (TypeError, ValueError):
                     v = math.nan
                 if not math.isfinite(v):
-                    raise ValueError(f"{str(p)!r} line {lineno}: column {c!r} = {row[c]!r} is not a finite number")
+                    raise ValueError(
+                        f"{str(p)!r} line {lineno}: column {c!r} = {row[c]!r} is not a finite number"
+                    )
                 out[c].append(v)
     data = {c: np.array(v, dtype=float) for c, v in out.items()}
     if data["slip"].size == 0:
@@ -344,7 +357,9 @@ def load_wheel_data(path: str | Path | None = None) -> dict[str, np.ndarray]:
         raise ValueError(f"{str(p)!r}: column 'slip' has values outside [-1, 1]: {data['slip'][bad][:5]}")
     bad = data["normal_load_N"] <= 0
     if bad.any():
-        raise ValueError(f"{str(p)!r}: column 'normal_load_N' must be > 0, got {data['normal_load_N'][bad][:5]}")
+        raise ValueError(
+            f"{str(p)!r}: column 'normal_load_N' must be > 0, got {data['normal_load_N'][bad][:5]}"
+        )
     return data
 
 
@@ -360,7 +375,7 @@ def _to_x(soil: Soil, names: list[str]) -> np.ndarray:
 
 def _from_x(x: np.ndarray, names: list[str], base: Soil, label: str) -> Soil:
     spec = {s[0]: s for s in FIT_SPEC}
-    kw = {name: float(10.0**v if spec[name][1] else v) for name, v in zip(names, x)}
+    kw = {name: float(10.0**v if spec[name][1] else v) for name, v in zip(names, x, strict=True)}
     return base.replace(name=label, source=f"fitted to {label}", assumed=(), notes="", **kw)
 
 
@@ -400,7 +415,22 @@ def fit_soil(
     res = optimize.least_squares(
         residuals, x0, bounds=(lo, hi), x_scale=np.array([spec[n][4] for n in names]), method="trf"
     )
-    return _from_x(res.x, names, base, label), res
+    # trf keeps strictly inside the box: snap values within 1e-9 of the range onto the bound
+    x = np.where(np.abs(res.x - lo) <= 1e-9 * (hi - lo), lo, res.x)
+    x = np.where(np.abs(x - hi) <= 1e-9 * (hi - lo), hi, x)
+    return _from_x(x, names, base, label), res
+
+
+def _at_bounds(soil: Soil, names: list[str]) -> list[tuple[str, str, float]]:
+    spec = {s[0]: s for s in FIT_SPEC}
+    out = []
+    for name in names:
+        v, lo, hi = getattr(soil, name), spec[name][2], spec[name][3]
+        if math.isclose(v, lo, rel_tol=1e-6, abs_tol=1e-9 * (hi - lo)):
+            out.append((name, "lower", lo))
+        elif math.isclose(v, hi, rel_tol=1e-6, abs_tol=1e-9 * (hi - lo)):
+            out.append((name, "upper", hi))
+    return out
 
 
 def _levels(slip: np.ndarray, gap: float = 0.02) -> np.ndarray:
@@ -453,15 +483,7 @@ def k10_comparison(data_path: str | Path | None = None) -> dict[str, Any]:
         ((abs(corr[i, j]), names[i], names[j], corr[i, j]) for i in range(len(names)) for j in range(i)),
         reverse=True,
     )
-    spec = {s[0]: s for s in FIT_SPEC}
-    at_bounds = []
-    for name in names:
-        v, lo, hi = getattr(fitted, name), spec[name][2], spec[name][3]
-        tol = 1e-6 * max(abs(lo), abs(hi), 1.0) if not spec[name][1] else 1e-6 * v
-        if abs(v - lo) <= tol:
-            at_bounds.append((name, "lower", lo))
-        elif abs(v - hi) <= tol:
-            at_bounds.append((name, "upper", hi))
+    at_bounds = _at_bounds(fitted, names)
 
     models = {"default": base, "fitted": fitted}
     if drive_fit is not None:
@@ -488,9 +510,15 @@ def k10_comparison(data_path: str | Path | None = None) -> dict[str, Any]:
             "force_std_N": float(data["longitudinal_force_std_N"][r].mean()),
             "depth_diff_mm": float(depth_diff[r].mean()),
         }
-        for k in models:
+        W = lv["load_N"]
+        for k, so in models.items():
             lv[f"model_{k}_N"] = float(force[k][r].mean())
             lv[f"sinkage_diff_{k}_mm"] = float(sink_diff[k][r].mean())
+            # the most braking force the model can give at this load: F_m + R_r
+            z = sinkage(W, so, K10_RADIUS, K10_WIDTH)
+            lv[f"braking_cap_{k}_N"] = float(
+                max_shear(W, so, K10_RADIUS, K10_WIDTH) + compaction_resistance(z, so, K10_RADIUS, K10_WIDTH)
+            )
         if "lateral_force_N" in data:
             lv["lateral_force_N"] = float(data["lateral_force_N"][r].mean())
         levels.append(lv)
@@ -504,6 +532,7 @@ def k10_comparison(data_path: str | Path | None = None) -> dict[str, Any]:
         "fit_result": res,
         "driving_only": drive_fit,
         "driving_only_result": drive_res,
+        "driving_only_at_bounds": _at_bounds(drive_fit, names) if drive_fit is not None else [],
         "fitted_names": names,
         "at_bounds": at_bounds,
         "correlations": [(a, b, float(c)) for _, a, b, c in pairs],
@@ -550,6 +579,7 @@ def _fit_json(k10: dict[str, Any]) -> dict[str, Any]:
         out["driving_only_fit"] = {
             "rows": "slip >= -0.01",
             "soil": k10["driving_only"].params(),
+            "at_bounds": [name for name, _, _ in k10["driving_only_at_bounds"]],
             **k10["stats"]["driving_only"],
         }
     return out
@@ -562,7 +592,10 @@ def _style_cycle(i: int) -> dict[str, Any]:
     import matplotlib
 
     colors = matplotlib.colormaps["tab20"].colors
-    return {"color": colors[(2 * i) % 20 if i < 10 else (2 * (i - 10) + 1) % 20], "ls": ["-", "--", "-."][i % 3]}
+    return {
+        "color": colors[(2 * i) % 20 if i < 10 else (2 * (i - 10) + 1) % 20],
+        "ls": ["-", "--", "-."][i % 3],
+    }
 
 
 def _plot_soils(sw: dict[str, Any], out: Path) -> str:
@@ -578,7 +611,7 @@ def _plot_soils(sw: dict[str, Any], out: Path) -> str:
     a1.axvline(0, color="0.5", lw=0.8)
     a1.set_xlabel("longitudinal slip s [-]")
     a1.set_ylabel("drawbar pull / load  DP/W [-]")
-    a1.set_title(f"DP/W, R = b = {REF_RADIUS} m, W = {REF_LOAD:.0f} N, g = {G_EARTH}")
+    a1.set_title(f"DP/W, R = b = {REF_RADIUS} m, W = {REF_LOAD:.0f} N, g = {G_EARTH} m/s²")
     a1.grid(alpha=0.3)
     a2.set_yscale("log")
     a2.set_xlabel("longitudinal slip s [-]")
@@ -722,7 +755,14 @@ def _plot_k10(k10: dict[str, Any], out: Path) -> tuple[str, str]:
     for k, soil in models.items():
         r = single_wheel(soil, K10_RADIUS, K10_WIDTH, load_grid, grid, 0.0, G_EARTH)
         a1.plot(grid, r.drawbar_pull, lw=2, **_MODEL_STYLE[k])
-        a2.plot(s, k10["force"][k] - d["longitudinal_force_N"], "o", ms=4, color=_MODEL_STYLE[k]["color"])
+        a2.plot(
+            s,
+            k10["force"][k] - d["longitudinal_force_N"],
+            "o",
+            ms=4,
+            color=_MODEL_STYLE[k]["color"],
+            label=_MODEL_STYLE[k]["label"].replace("model, ", ""),
+        )
     a1.axhline(0, color="0.5", lw=0.8)
     a1.axvline(0, color="0.5", lw=0.8)
     a1.set_ylabel("longitudinal force (drawbar pull) [N]")
@@ -737,6 +777,7 @@ def _plot_k10(k10: dict[str, Any], out: Path) -> tuple[str, str]:
     a2.set_xlabel("longitudinal slip s [-]")
     a2.set_ylabel("model - data [N]")
     a2.set_title("residuals (grey bars: data std)")
+    a2.legend(fontsize=7, loc="upper right")
     a2.grid(alpha=0.3)
     f_name = "k10_longitudinal_force.png"
     fig.savefig(out / f_name, dpi=110)
@@ -744,7 +785,9 @@ def _plot_k10(k10: dict[str, Any], out: Path) -> tuple[str, str]:
 
     fig, ax = plt.subplots(figsize=(8.5, 5), constrained_layout=True)
     yerr = d.get("wheel_depth_std_mm")
-    ax.errorbar(s, k10["depth_diff"], yerr=yerr, fmt="ko", ms=4, capsize=3, label="K10 wheel depth - depth at s ~ 0")
+    ax.errorbar(
+        s, k10["depth_diff"], yerr=yerr, fmt="ko", ms=4, capsize=3, label="K10 wheel depth - depth at s ~ 0"
+    )
     for k in models:
         st = dict(_MODEL_STYLE[k])
         st["label"] = st["label"].replace("model", "model sinkage")
@@ -769,7 +812,7 @@ def _what_is_wrong(k10: dict[str, Any]) -> list[str]:
     """Bullet points of the model's failures, written from the numbers obtained."""
     lv = k10["levels"]
     st = k10["stats"]
-    fitted, base = k10["fitted"], k10["base"]
+    fitted = k10["fitted"]
     drv = [v for v in lv if v["slip"] > 0.01]
     brk = [v for v in lv if v["slip"] < -0.01]
     zero = [v for v in lv if abs(v["slip"]) <= 0.01]
@@ -780,16 +823,24 @@ def _what_is_wrong(k10: dict[str, Any]) -> list[str]:
         fb = [v["model_default_N"] for v in drv]
         slope_d = np.polyfit([v["slip"] for v in drv], fd, 1)[0]
         slope_m = np.polyfit([v["slip"] for v in drv], fm, 1)[0]
+        dpw = [v["force_N"] / v["load_N"] for v in drv]
         flat = abs(slope_d) < 0.5 * abs(slope_m)
+        digs = drv[-1]["depth_diff_mm"] - drv[0]["depth_diff_mm"]
+        why = (
+            f" The measured depth grows by {digs:.1f} mm over the same slips: the extra shear at high slip "
+            "is spent digging the wheel in, which the model does not represent."
+            if digs > 1.0
+            else ""
+        )
         out.append(
             f"**Driving side.** Over s = {drv[0]['slip']:.2f}..{drv[-1]['slip']:.2f} the measured force "
-            f"is {min(fd):.2f}..{max(fd):.2f} N (DP/W {min(fd) / drv[0]['load_N']:.3f}..{max(fd) / drv[-1]['load_N']:.3f}, "
-            f"a slope of {slope_d:.1f} N per unit slip); the fitted model goes {fm[0]:.2f} -> {fm[-1]:.2f} N "
+            f"is {min(fd):.2f}..{max(fd):.2f} N (DP/W {min(dpw):.3f}..{max(dpw):.3f}, "
+            f"a fitted slope of {slope_d:.1f} N per unit slip); the fitted model goes "
+            f"{fm[0]:.2f} -> {fm[-1]:.2f} N "
             f"({slope_m:.1f} N per unit slip) and the unfitted dry_sand {fb[0]:.2f} -> {fb[-1]:.2f} N. "
             + (
                 "The data are nearly flat where the model keeps gaining thrust as the Janosi-Hanamoto shear "
-                "develops: on the real wheel the extra shear at high slip is spent digging in (see the depth), "
-                "which the model does not represent."
+                "develops, so the model over-predicts the drawbar pull at high slip." + why
                 if flat
                 else "The model's growth of thrust with slip is of the same order as the data's."
             )
@@ -797,13 +848,18 @@ def _what_is_wrong(k10: dict[str, Any]) -> list[str]:
     if brk:
         b0 = brk[0]
         ratio = abs(b0["force_N"]) / b0["load_N"]
+        cap = b0["braking_cap_fitted_N"]
+        beyond = abs(b0["force_N"]) > cap
         out.append(
             f"**Braking strength.** At s = {b0['slip']:.2f} the measured force is {b0['force_N']:.1f} N, "
-            f"{ratio:.2f} times the normal load ({b0['load_N']:.1f} N); a cohesionless Mohr-Coulomb patch would "
-            f"need phi = {math.degrees(math.atan(ratio)):.0f} deg to carry that. The fitted model gives "
-            f"{b0['model_fitted_N']:.1f} N and dry_sand {b0['model_default_N']:.1f} N: the model's braking force "
-            "is capped by F_m + R_r and has no longitudinal bulldozing of the soil heaped in front of a "
-            "skidding, deeply sunk wheel."
+            f"{ratio:.2f} times the normal load ({b0['load_N']:.1f} N); a cohesionless Mohr-Coulomb "
+            f"patch would need phi = {math.degrees(math.atan(ratio)):.0f} deg to carry that by friction. "
+            f"The fitted model gives {b0['model_fitted_N']:.1f} N and dry_sand "
+            f"{b0['model_default_N']:.1f} N. The model's braking force cannot exceed F_m + R_r "
+            f"({cap:.1f} N for the fitted soil at this load"
+            + (", less than measured" if beyond else "")
+            + "), and it has no longitudinal bulldozing of the soil heaped in front of a skidding, "
+            "sunken wheel."
         )
     pairs = []
     for nb in brk:
@@ -816,11 +872,20 @@ def _what_is_wrong(k10: dict[str, Any]) -> list[str]:
             f"fitted model {p['model_fitted_N'] + n['model_fitted_N']:.1f} N"
             for n, p in pairs
         )
+        ds = [p["force_N"] + n["force_N"] for n, p in pairs]
+        ms = [p["model_fitted_N"] + n["model_fitted_N"] for n, p in pairs]
+        verdict = (
+            f"The measured sum spans {min(ds):.1f}..{max(ds):.1f} N, the model's only "
+            f"{min(ms):.1f}..{max(ms):.1f} N: the data's braking/driving asymmetry grows with |s|, "
+            "the model's does not."
+            if (max(ds) - min(ds)) > 2.0 * (max(ms) - min(ms)) + 1.0
+            else f"The measured sum spans {min(ds):.1f}..{max(ds):.1f} N, the model's "
+            f"{min(ms):.1f}..{max(ms):.1f} N."
+        )
         out.append(
             "**Driving/braking asymmetry.** In the model DP(s) + DP(-s) = -2 R_r (plus the small effect of "
             "the different loads and slips of the paired levels), about constant in |s| because the sinkage "
-            f"does not depend on slip. Summing paired levels: {txt}. The measured asymmetry grows with |s|, "
-            "the model's does not."
+            f"does not depend on slip. Summing paired levels: {txt}. {verdict}"
         )
     dd = k10["depth_diff"]
     sd = k10["sinkage_diff"]["fitted"]
@@ -830,14 +895,14 @@ def _what_is_wrong(k10: dict[str, Any]) -> list[str]:
         f"**No slip-sinkage.** The measured depth changes by {dd.min():.1f}..{dd.max():.1f} mm relative to "
         f"s ~ 0 (deepest at s = {s[i_max]:.2f}); the model's sinkage depends only on the load, so its "
         f"differences (from the measured load changes) stay within {sd.min():.1f}..{sd.max():.1f} mm. "
-        "The first-order model has no slip-sinkage term at all, which is also why it misses the two "
-        "effects above."
+        "The first-order model has no slip-sinkage term at all; more sinkage at high |s| means more "
+        "compaction and bulldozing resistance, the likeliest reason for the two effects above."
     )
     if zero:
         z0 = zero[0]
         out.append(
             f"**Free rolling.** At s ~ {z0['slip']:.3f} the data give {z0['force_N']:.2f} N; the model gives "
-            f"-R_r: {z0['model_fitted_N']:.2f} N fitted, {z0['model_default_N']:.2f} N for dry_sand."
+            f"about -R_r: {z0['model_fitted_N']:.2f} N fitted, {z0['model_default_N']:.2f} N for dry_sand."
         )
     if "lateral_force_N" in k10["data"]:
         lf = k10["data"]["lateral_force_N"]
@@ -850,7 +915,8 @@ def _what_is_wrong(k10: dict[str, Any]) -> list[str]:
     out.append(
         f"**The fitted soil is an effective parameter set, not a soil characterisation.** Parameters on a "
         f"bound: {bounds}. Largest estimated correlations between the fitted variables: {corr}. "
-        f"With one load and one wheel the parameters are barely separable (fitted: {_soil_param_str(fitted)})."
+        "With one load and one wheel the parameters are barely separable "
+        f"(fitted: {_soil_param_str(fitted)})."
     )
     sf, sb = st["fitted"], st["default"]
     drv_change = "improves" if (sf["rmse_driving_N"] or 0) < (sb["rmse_driving_N"] or 0) else "worsens"
@@ -864,12 +930,15 @@ def _what_is_wrong(k10: dict[str, Any]) -> list[str]:
     if "driving_only" in st:
         sd_ = st["driving_only"]
         line += (
-            f" A soil fitted to the driving rows alone reproduces them to {_fmt(sd_['rmse_driving_N'])} N "
-            f"but then misses braking by {_fmt(sd_['rmse_braking_N'])} N: no single soil of this model "
-            "fits both sides."
+            f" A soil fitted to the driving rows alone (s >= -0.01) reproduces them to "
+            f"{_fmt(sd_['rmse_driving_N'])} N RMSE but then misses braking by {_fmt(sd_['rmse_braking_N'])} N"
+            + (
+                ": no single soil of this model fits both sides."
+                if (sd_["rmse_braking_N"] or 0) > 2 * (sf["rmse_braking_N"] or 0)
+                else "."
+            )
         )
     out.append(line)
-    _ = base
     return out
 
 
@@ -879,7 +948,9 @@ def _markdown(sw, cf, k10, figs, quick, runtime) -> str:
     a("# rover-slip-env: wheel-soil validation report")
     a("")
     a(
-        f"Generated by `rover-slip validate` (rover-slip-env {__version__}){' with --quick (coarse sweeps)' if quick else ''}; "
+        f"Generated by `rover-slip validate` (rover-slip-env {__version__})"
+        + (" with --quick (coarse sweeps)" if quick else "")
+        + "; "
         f"model: the first-order EDRES wheel-soil model of `shared/DESIGN.md` section 2. "
         f"Numbers behind every table: `validation.json`, `k10_fit.json`. Runtime {runtime:.1f} s."
     )
@@ -888,9 +959,11 @@ def _markdown(sw, cf, k10, figs, quick, runtime) -> str:
     a("## 1. Drawbar pull and sinkage of the shipped soils")
     a("")
     a(
-        f"Single-wheel rig (`single_wheel`), reference wheel R = b = {REF_RADIUS} m, load W = {REF_LOAD:.0f} N, "
+        f"Single-wheel rig (`single_wheel`), reference wheel R = b = {REF_RADIUS} m, "
+        f"load W = {REF_LOAD:.0f} N, "
         f"g = {G_EARTH} m/s^2, slip angle 0. In this model the sinkage depends on the load only, so the "
-        "sinkage curves are flat in slip."
+        "sinkage curves are flat in slip. Every soil, planetary ones included, is run at g = 9.81 so the "
+        "rows compare; g enters only the lateral bulldozing, which is zero at slip angle 0."
     )
     a("")
     a(f"![DP/W and sinkage against slip for every shipped soil]({figs['soils']})")
@@ -983,7 +1056,7 @@ def _markdown(sw, cf, k10, figs, quick, runtime) -> str:
     a("")
     a("| soil | n | Fn | R_r (k at final z) | shear | R_r with k(z') varying: (closed - it)/it |")
     a("|---|---|---|---|---|---|")
-    for name, n in zip(cf["soils"], cf["n"]):
+    for name, n in zip(cf["soils"], cf["n"], strict=True):
         e = cf["max_rel_err_by_soil"][name]
         a(
             f"| {name} | {n:g} | {_sci(e['normal_force'])} | {_sci(e['compaction_resistance'])} | "
@@ -1020,10 +1093,12 @@ def _markdown(sw, cf, k10, figs, quick, runtime) -> str:
     a("")
     a(
         "Fit: `scipy.optimize.least_squares` (trf, bounds) of "
-        + ", ".join(f"{n} ({'log10, ' if lg else ''}{lo:g}..{hi:g} {UNITS[n]})" for n, lg, lo, hi, _ in FIT_SPEC)
+        + ", ".join(
+            f"{n} ({'log10, ' if lg else ''}{lo:g}..{hi:g} {UNITS[n]})" for n, lg, lo, hi, _ in FIT_SPEC
+        )
         + f" to the longitudinal force, residuals divided by the data std (floored at {STD_FLOOR} N), "
         f"starting from {DEFAULT_SOIL}; k_c = {base.k_c:g} and rho = {base.rho:g} fixed. "
-        f"Optimizer: {k10['fit_result'].message} ({k10['fit_result'].nfev} evaluations)."
+        f'Optimizer: {k10["fit_result"].nfev} evaluations, "{k10["fit_result"].message}"'
     )
     a("")
     a("| soil | c [Pa] | phi [deg] | n | k_c | k_phi | K [mm] |")
@@ -1037,17 +1112,29 @@ def _markdown(sw, cf, k10, figs, quick, runtime) -> str:
             f"{so.K * 1e3:.4g} |"
         )
     a("")
-    if k10["at_bounds"]:
-        a(
-            "On a bound after the fit: "
-            + ", ".join(f"{n} ({side}, {v:g})" for n, side, v in k10["at_bounds"])
-            + ". (k_phi's unit N/m^(n+2) changes with n, so its values are not comparable across rows.)"
+    a(
+        "On a bound after the fit: "
+        + (", ".join(f"{n} ({side}, {v:g})" for n, side, v in k10["at_bounds"]) or "none")
+        + (
+            "; driving-only fit: "
+            + (", ".join(f"{n} ({side}, {v:g})" for n, side, v in k10["driving_only_at_bounds"]) or "none")
+            if k10["driving_only"] is not None
+            else ""
         )
-        a("")
+        + ". (k_phi's unit N/m^(n+2) changes with n, so its values are not comparable across rows.)"
+    )
+    a("")
     nd, nb = int((s > 0).sum()), int((s < 0).sum())
-    a(f"| longitudinal force RMSE [N] | driving (s > 0, {nd} rows) | braking (s < 0, {nb} rows) | all | std-weighted |")
+    a(
+        f"| longitudinal force RMSE [N] | driving (s > 0, {nd} rows) | braking (s < 0, {nb} rows) "
+        "| all | std-weighted |"
+    )
     a("|---|---|---|---|---|")
-    labels = {"default": f"{DEFAULT_SOIL} (unfitted)", "fitted": "**fitted**", "driving_only": "fitted to driving only"}
+    labels = {
+        "default": f"{DEFAULT_SOIL} (unfitted)",
+        "fitted": "**fitted**",
+        "driving_only": "fitted to driving only",
+    }
     for k, v in st.items():
         a(
             f"| {labels[k]} | {_fmt(v['rmse_driving_N'])} | {_fmt(v['rmse_braking_N'])} | "
@@ -1069,7 +1156,8 @@ def _markdown(sw, cf, k10, figs, quick, runtime) -> str:
     a("|---|---|---|---|---|---|---|" + ("---|" if has_do else "") + "---|---|")
     for v in k10["levels"]:
         a(
-            f"| {v['slip']:.3f} | {v['rows']} | {v['load_N']:.1f} | {v['force_N']:.2f} | {v['force_std_N']:.2f} | "
+            f"| {v['slip']:.3f} | {v['rows']} | {v['load_N']:.1f} | {v['force_N']:.2f} | "
+            f"{v['force_std_N']:.2f} | "
             f"{v['model_default_N']:.2f} | {v['model_fitted_N']:.2f} |"
             + (f" {v['model_driving_only_N']:.2f} |" if has_do else "")
             + f" {v['depth_diff_mm']:+.1f} | {v['sinkage_diff_fitted_mm']:+.2f} |"
@@ -1128,7 +1216,11 @@ def write_report(out: str | Path, data: str | Path | None = None, quick: bool = 
     cf = closed_form_checks(quick)
 
     out.mkdir(parents=True, exist_ok=True)
-    figs = {"soils": _plot_soils(sw, out), "lateral": _plot_lateral(sw, out), "closed": _plot_closed_forms(cf, out)}
+    figs = {
+        "soils": _plot_soils(sw, out),
+        "lateral": _plot_lateral(sw, out),
+        "closed": _plot_closed_forms(cf, out),
+    }
     figs["k10_force"], figs["k10_depth"] = _plot_k10(k10, out)
 
     fit = _fit_json(k10)
@@ -1137,7 +1229,12 @@ def write_report(out: str | Path, data: str | Path | None = None, quick: bool = 
         "version": __version__,
         "quick": quick,
         "soils": {
-            "reference_wheel": {"radius_m": REF_RADIUS, "width_m": REF_WIDTH, "load_N": REF_LOAD, "g": G_EARTH},
+            "reference_wheel": {
+                "radius_m": REF_RADIUS,
+                "width_m": REF_WIDTH,
+                "load_N": REF_LOAD,
+                "g": G_EARTH,
+            },
             "table_slips": list(TABLE_SLIPS),
             "design_check_dp_w": {DEFAULT_SOIL: list(DESIGN_CHECK_DP_W)},
             "check_max_abs_diff": sw["check_max_abs_diff"],

@@ -48,8 +48,14 @@ def _quad_normal_force(z, soil, radius, width):
     """Independent: integrate b k (z - x^2/2R)^n over the front contact x in [0, l_c]."""
     lc = np.sqrt(2 * radius * z)
     k = soil.k_c / min(width, lc) + soil.k_phi
-    val, _ = quad(lambda x: width * k * max(z - x * x / (2 * radius), 0.0) ** soil.n, 0.0, lc,
-                  epsabs=0, epsrel=1e-13, limit=200)
+    val, _ = quad(
+        lambda x: width * k * max(z - x * x / (2 * radius), 0.0) ** soil.n,
+        0.0,
+        lc,
+        epsabs=0,
+        epsrel=1e-13,
+        limit=200,
+    )
     return val
 
 
@@ -139,7 +145,9 @@ def test_slip_from_shear_agrees_with_brentq(dry_sand):
         Fsat = saturation_force(xi, Fn, dry_sand, R, B)
         for frac in [1e-6, 0.01, 0.3, 0.9, 0.999999]:
             F = frac * Fsat
-            ref = brentq(lambda s: shear_force(s, xi, Fn, dry_sand, R, B) - F, 0.0, 1.0, xtol=1e-15, rtol=1e-14)
+            ref = brentq(
+                lambda s: shear_force(s, xi, Fn, dry_sand, R, B) - F, 0.0, 1.0, xtol=1e-15, rtol=1e-14
+            )
             assert slip_from_shear(F, xi, Fn, dry_sand, R, B) == pytest.approx(ref, rel=1e-9)
 
 

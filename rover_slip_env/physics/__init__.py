@@ -77,3 +77,8 @@ __all__ += [
     "available_rovers",
     "load_rover",
 ]
+
+from . import terrain  # noqa: E402
+from .terrain import Terrain, TerrainError, available_terrains, load_terrain  # noqa: E402
+
+__all__ += ["Terrain", "TerrainError", "available_terrains", "load_terrain", "terrain"]

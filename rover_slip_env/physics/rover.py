@@ -8,16 +8,29 @@ left/right).
 from __future__ import annotations
 
 import math
-import tomllib
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib  # type: ignore[no-redef]
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 import numpy as np
 
 from .._resources import config_dir
 
-__all__ = ["Rover", "RoverBatch", "RoverError", "load_rover", "available_rovers", "WHEEL_NAMES", "DEFAULT_ROVER"]
+__all__ = [
+    "Rover",
+    "RoverBatch",
+    "RoverError",
+    "load_rover",
+    "available_rovers",
+    "WHEEL_NAMES",
+    "DEFAULT_ROVER",
+]
 
 WHEEL_NAMES = ("FL", "FR", "ML", "MR", "RL", "RR")
 DEFAULT_ROVER = "iares"
@@ -47,9 +60,18 @@ class Rover:
 
     def __post_init__(self) -> None:
         def bad(f: str, v: Any, allowed: str) -> RoverError:
-            return RoverError(f"rover {self.name!r}: field {f!r} = {v!r} is outside the allowed range ({allowed})")
+            return RoverError(
+                f"rover {self.name!r}: field {f!r} = {v!r} is outside the allowed range ({allowed})"
+            )
 
-        for f in ("mass", "wheel_radius", "wheel_width", "max_wheel_rate", "suspension_travel", "nominal_speed"):
+        for f in (
+            "mass",
+            "wheel_radius",
+            "wheel_width",
+            "max_wheel_rate",
+            "suspension_travel",
+            "nominal_speed",
+        ):
             v = getattr(self, f)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
                 raise bad(f, v, "a finite number > 0")
@@ -79,11 +101,14 @@ class Rover:
         return self.max_wheel_rate * self.wheel_radius
 
     @classmethod
-    def from_mapping(cls, data: Mapping[str, Any], name: str = "custom") -> "Rover":
+    def from_mapping(cls, data: Mapping[str, Any], name: str = "custom") -> Rover:
         allowed = {f for f in cls.__dataclass_fields__}
         unknown = set(data) - allowed
         if unknown:
-            raise RoverError(f"rover {data.get('name', name)!r}: unknown key(s) {sorted(unknown)}; allowed: {sorted(allowed)}")
+            raise RoverError(
+                f"rover {data.get('name', name)!r}: unknown key(s) {sorted(unknown)}; "
+                f"allowed: {sorted(allowed)}"
+            )
         kw = dict(data)
         kw.setdefault("name", name)
         kw["assumed"] = tuple(kw.get("assumed", ()))
@@ -125,7 +150,9 @@ def load_rover(name_or_path: str | Path | Rover = DEFAULT_ROVER) -> Rover:
     if p.suffix != ".toml" and not p.exists():
         p = config_dir() / "rovers" / f"{name_or_path}.toml"
         if not p.exists():
-            raise RoverError(f"unknown rover {str(name_or_path)!r}; available rovers: {', '.join(available_rovers())}")
+            raise RoverError(
+                f"unknown rover {str(name_or_path)!r}; available rovers: {', '.join(available_rovers())}"
+            )
     if not p.exists():
         raise RoverError(f"rover file {str(p)!r} does not exist")
     with open(p, "rb") as fh:

@@ -12,10 +12,15 @@ and the list of assumed values). :func:`load_soil` reads one by name or path,
 from __future__ import annotations
 
 import math
-import tomllib
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib  # type: ignore[no-redef]
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -81,7 +86,9 @@ class Soil:
 
     def __post_init__(self) -> None:
         if self.body not in GRAVITY:
-            raise SoilError(f"soil {self.name!r}: field 'body' = {self.body!r} is not one of {sorted(GRAVITY)}")
+            raise SoilError(
+                f"soil {self.name!r}: field 'body' = {self.body!r} is not one of {sorted(GRAVITY)}"
+            )
         for p in PARAMS:
             v = getattr(self, p)
             if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
@@ -140,7 +147,7 @@ class Soil:
         """The physical parameters as a plain dict (the keys of a soil file)."""
         return {p: getattr(self, p) for p in PARAMS}
 
-    def replace(self, **changes: Any) -> "Soil":
+    def replace(self, **changes: Any) -> Soil:
         """A validated copy with some fields changed (e.g. for domain randomisation)."""
         kw = {f.name: getattr(self, f.name) for f in fields(self)}
         unknown = set(changes) - set(kw)
@@ -150,7 +157,7 @@ class Soil:
         return Soil(**kw)
 
     @classmethod
-    def from_mapping(cls, data: Mapping[str, Any], name: str = "custom") -> "Soil":
+    def from_mapping(cls, data: Mapping[str, Any], name: str = "custom") -> Soil:
         """Build a soil from a mapping with the keys of a soil file (see ``configs/soils``)."""
         allowed = set(PARAMS) | {"name", "source", "assumed", "notes", "body"}
         unknown = set(data) - allowed
@@ -190,11 +197,11 @@ class SoilBatch:
         raise AttributeError("SoilBatch is immutable")
 
     @classmethod
-    def stack(cls, soils: Iterable[Soil]) -> "SoilBatch":
+    def stack(cls, soils: Iterable[Soil]) -> SoilBatch:
         soils = list(soils)
         return cls(**{p: np.array([getattr(s, p) for s in soils]) for p in PARAMS})
 
-    def take(self, labels: np.ndarray) -> "SoilBatch":
+    def take(self, labels: np.ndarray) -> SoilBatch:
         labels = np.asarray(labels)
         return SoilBatch(**{p: getattr(self, p)[labels] for p in PARAMS})
 

@@ -46,19 +46,21 @@ def equilibrium_matrix(points, frames) -> np.ndarray:
     return np.swapaxes(cols.reshape(*lead, 18, 6), -1, -2)
 
 
-def _min_norm(A, w, active) -> np.ndarray:
-    """Minimum-norm least-squares solution with inactive wheels' columns removed (zeroed)."""
-    mask = np.repeat(active, 3, axis=-1)[..., None, :]  # (..., 1, 18)
-    Am = A * mask
+def _min_norm(A, w, free) -> np.ndarray:
+    """Minimum-norm least-squares solution over the free components (other columns zeroed)."""
+    Am = A * free[..., None, :]  # free: (..., 18)
     return (np.linalg.pinv(Am, rcond=1e-12) @ w[..., None])[..., 0]
 
 
-def solve_contact_forces(points, frames, wrench, loaded=None) -> ContactForces:
+def solve_contact_forces(points, frames, wrench, loaded=None, fixed=None, fixed_values=None) -> ContactForces:
     """Contact forces with the lift-off active set; see the module docstring.
 
     ``points`` (..., 6, 3) contact points relative to G [m]; ``frames`` (..., 6, 3, 3) rows
     n, t, l per wheel; ``wrench`` (..., 6) the force and moment about G [N, N m] that the
     contacts must produce; ``loaded`` (..., 6) optional initial mask (wheels touching).
+    ``fixed`` (..., 6, 3) bool and ``fixed_values`` (..., 6, 3) N optionally impose some
+    components (the stepper fixes the shear of a saturated wheel at what the soil can give);
+    the others are solved for by minimum norm on the remaining wrench.
     """
     A = equilibrium_matrix(points, frames)
     w = np.asarray(wrench, dtype=float)
@@ -70,8 +72,17 @@ def solve_contact_forces(points, frames, wrench, loaded=None) -> ContactForces:
     else:
         active = np.broadcast_to(np.asarray(loaded, dtype=bool), (*lead, 6)).copy()
     wn = np.linalg.norm(w, axis=-1)
+    if fixed is None:
+        fix = np.zeros((*lead, 6, 3), dtype=bool)
+        fval = np.zeros((*lead, 6, 3))
+    else:
+        fix = np.broadcast_to(np.asarray(fixed, dtype=bool), (*lead, 6, 3))
+        fval = np.where(fix, np.broadcast_to(np.asarray(fixed_values, dtype=float), (*lead, 6, 3)), 0.0)
     for _ in range(7):
-        f = _min_norm(A, w, active).reshape(*lead, 6, 3)
+        imposed = np.where(active[..., None], fval, 0.0).reshape(*lead, 18)
+        rhs = w - (A @ imposed[..., None])[..., 0]
+        free = (active[..., None] & ~fix).reshape(*lead, 18)
+        f = (_min_norm(A, rhs, free) + imposed).reshape(*lead, 6, 3)
         fn = np.where(active, f[..., 0], np.inf)
         worst = np.argmin(fn, axis=-1)
         pulls = np.take_along_axis(fn, worst[..., None], axis=-1)[..., 0] < -FN_TOL * np.maximum(wn, 1.0)

@@ -27,8 +27,8 @@ drive forward.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
-from typing import Sequence
 
 import numpy as np
 
@@ -37,6 +37,7 @@ from .rover import Rover, RoverBatch
 from .soil import Soil, SoilBatch
 from .statics import solve_contact_forces
 from .wheel import wheel_response
+from .wheel_soil import saturation_force, sinkage
 from .world import TerrainStack
 
 __all__ = ["RoverState", "Placement", "StepInfo", "RoverSim"]
@@ -51,15 +52,15 @@ class RoverState:
     pose: np.ndarray  # (N, 3): x [m], y [m], yaw [rad] of the body reference B
     time: np.ndarray  # (N,) s
 
-    def copy(self) -> "RoverState":
+    def copy(self) -> RoverState:
         return RoverState(self.pose.copy(), self.time.copy())
 
-    def __getitem__(self, idx) -> "RoverState":
+    def __getitem__(self, idx) -> RoverState:
         idx = np.atleast_1d(np.arange(len(self.time))[idx])
         return RoverState(self.pose[idx].copy(), self.time[idx].copy())
 
     @staticmethod
-    def concatenate(states: Sequence["RoverState"]) -> "RoverState":
+    def concatenate(states: Sequence[RoverState]) -> RoverState:
         return RoverState(np.concatenate([s.pose for s in states]), np.concatenate([s.time for s in states]))
 
 
@@ -151,6 +152,7 @@ class RoverSim:
         max_substeps: int = 32,
         contact_samples: int = 25,
         golden_iters: int = 14,
+        traction_iters: int = 6,
     ):
         if isinstance(rovers, Rover):
             rovers = [rovers]
@@ -159,7 +161,11 @@ class RoverSim:
         if not isinstance(terrains, (list, tuple)):
             terrains = [terrains]
         self.world = TerrainStack(terrains)
-        ti = np.zeros(N, dtype=np.int64) if terrain_index is None else np.asarray(terrain_index, dtype=np.int64)
+        ti = (
+            np.zeros(N, dtype=np.int64)
+            if terrain_index is None
+            else np.asarray(terrain_index, dtype=np.int64)
+        )
         if ti.shape != (N,) or ti.min() < 0 or ti.max() >= len(self.world):
             raise ValueError(f"terrain_index must be (N={N},) ints in [0, {len(self.world) - 1}], got {ti!r}")
         self.terrain_index = ti.copy()
@@ -181,6 +187,7 @@ class RoverSim:
         self.max_substeps = int(max_substeps)
         self.contact_samples = int(contact_samples)
         self.golden_iters = int(golden_iters)
+        self.traction_iters = int(traction_iters)
         # soils: the terrains' soils first, then one slot per rover for overrides
         self._override = np.zeros(N, dtype=bool)
         self._override_soils: list[Soil] = list(self.world.soils[:1]) * N
@@ -205,12 +212,12 @@ class RoverSim:
         soils = list(soils)
         if len(soils) != len(idx):
             raise ValueError(f"soils: expected {len(idx)} entries (one per rover), got {len(soils)}")
-        for i, s in zip(idx, soils):
+        for i, s in zip(idx, soils, strict=True):
             if s is not None and not isinstance(s, Soil):
                 raise TypeError(f"soils[{i}] must be a Soil or None, got {type(s).__name__}")
         new_override = self._override.copy()
         new_soils = list(self._override_soils)
-        for i, s in zip(idx, soils):
+        for i, s in zip(idx, soils, strict=True):
             new_override[i] = s is not None
             if s is not None:
                 new_soils[i] = s
@@ -264,7 +271,7 @@ class RoverSim:
         Hc = np.maximum(Ha, Hb)
         H0 = np.max(H, axis=-1)
         better = H0 > Hc  # never worse than the best sample
-        return np.where(better, H0, Hc), np.where(better, s0, sc)
+        return np.where(better, H0, Hc), np.where(better, s0, sc), s, H
 
     def place(self, state: RoverState, rovers=None) -> Placement:
         """Place the rovers of ``state`` on the DEM (``rovers``: indices of the sim's rovers
@@ -284,7 +291,7 @@ class RoverSim:
         for _ in range(2):
             hub_w = np.einsum("nij,nwj->nwi", rot, hub_b + susp[..., None] * np.array([0, 0, 1.0]))
             hub_xy = np.stack([x[:, None] + hub_w[..., 0], y[:, None] + hub_w[..., 1]], -1)
-            z_hub, s_star = self._contact_search(k, hub_xy, e, R)
+            z_hub, s_star, s_samp, H_samp = self._contact_search(k, hub_xy, e, R)
             # least-squares plane z = c0 + c1 dx + c2 dy through the in-reach hubs
             dx = hub_xy[..., 0] - x[:, None]
             dy = hub_xy[..., 1] - y[:, None]
@@ -306,13 +313,41 @@ class RoverSim:
             susp = susp - lift[:, None]
             reach = susp >= -travel
             susp = np.maximum(susp, -travel)
-        hubs = origin[:, None] + np.einsum("nij,nwj->nwi", rot, hub_b + susp[..., None] * np.array([0, 0, 1.0]))
-        # contacts and frames
-        c_xy = hub_xy + s_star[..., None] * e[:, None, :]
+        hubs = origin[:, None] + np.einsum(
+            "nij,nwj->nwi", rot, hub_b + susp[..., None] * np.array([0, 0, 1.0])
+        )
+        # contacts and frames. The wheel sinks z0 (its sinkage at the nominal load M g / 6 on
+        # the soil under it), so the rim meets the ground over every profile point within z0
+        # of touching. The in-plane contact normal is that of the depth-weighted least-squares
+        # line through those profile points: on a plane it is the plane's normal exactly; a step
+        # lower than the rut only tilts it a little; on a high step edge the band holds the edge
+        # face and the normal tilts backwards (DESIGN.md section 4).
+        label0 = self.world.soil_label(k[:, None], hub_xy[..., 0], hub_xy[..., 1])
+        over = self._override[idx]
+        soil_index0 = np.where(over[:, None], len(self.world.soils) + np.arange(self.n)[idx][:, None], label0)
+        soil0 = self._soil_batch.take(soil_index0)
+        W0 = (rb.mass[idx] * self.g[idx])[:, None] / 6.0
+        z0 = sinkage(W0, soil0, R, rb.width[idx][:, None])
+        # (relative to the best sample, so the patch is never empty, however firm the soil)
+        top = np.max(H_samp, axis=-1, keepdims=True)
+        depth = np.maximum(H_samp - (top - z0[..., None] - 1e-12), 0.0)  # (N, 6, K) m
+        prof = H_samp - np.sqrt(np.maximum(R[..., None] ** 2 - s_samp**2, 0.0))  # terrain heights
+        wsum = depth.sum(-1)
+        s_c = (depth * s_samp).sum(-1) / wsum
+        p_c = (depth * prof).sum(-1) / wsum
+        ds_ = s_samp - s_c[..., None]
+        var = (depth * ds_**2).sum(-1)
+        cov = (depth * ds_ * (prof - p_c[..., None])).sum(-1)
+        # normal of the line h = p_c + slope (s - s_c): (-cov, var) normalised; a single-point
+        # patch (var = 0, the firmest soils) falls back to the direction to the hub
+        n_e = np.where(var > 0, -cov, -s_star)
+        n_z = np.where(var > 0, var, np.sqrt(np.maximum(R**2 - s_star**2, 0.0)))
+        nrm = np.hypot(n_e, n_z)
+        n_e, n_z = n_e / nrm, n_z / nrm
+        c_xy = hub_xy + s_c[..., None] * e[:, None, :]
         h, gx, gy = self.world.height_and_gradient(k[:, None], c_xy[..., 0], c_xy[..., 1])
         contacts = np.concatenate([c_xy, h[..., None]], -1)
-        root = np.sqrt(np.maximum(R**2 - s_star**2, 0.0))
-        t = np.concatenate([root[..., None] * e[:, None, :], s_star[..., None]], -1) / R[..., None]
+        t = np.concatenate([n_z[..., None] * e[:, None, :], -n_e[..., None]], -1)
         lat0 = np.stack([-e[:, 1], e[:, 0]], -1)[:, None, :]
         slope_l = gx * lat0[..., 0] + gy * lat0[..., 1]
         lvec = np.concatenate([np.broadcast_to(lat0, c_xy.shape), slope_l[..., None]], -1)
@@ -321,7 +356,6 @@ class RoverSim:
         frames = np.stack([n, t, l], -2)
         com = origin + np.einsum("nij,nj->ni", rot, rb.com[idx])
         label = self.world.soil_label(k[:, None], c_xy[..., 0], c_xy[..., 1])
-        over = self._override[idx]
         soil_index = np.where(over[:, None], len(self.world.soils) + np.arange(self.n)[idx][:, None], label)
         inside = np.all(self.world.inside(k[:, None], c_xy[..., 0], c_xy[..., 1]), axis=-1)
         return Placement(origin, rot, com, hubs, contacts, frames, reach, susp, soil_index, inside)
@@ -334,14 +368,51 @@ class RoverSim:
         mg = rb.mass[idx] * self.g[idx]
         wrench = np.zeros((N, 6))
         wrench[:, 2] = mg
-        cf = solve_contact_forces(pl.contacts - pl.com[:, None], pl.frames, wrench, pl.in_reach)
-        F = cf.forces
+        pts = pl.contacts - pl.com[:, None]
+        cf = solve_contact_forces(pts, pl.frames, wrench, pl.in_reach)
         soil = self._soil_batch.take(pl.soil_index)
         R = rb.radius[idx][:, None]
+        b = rb.width[idx][:, None]
+        g = self.g[idx][:, None]
         wr = wheel_response(
-            F[..., 0], F[..., 1], F[..., 2], omega, soil, R, rb.width[idx][:, None],
-            self.g[idx][:, None], self.slide_speed,
+            cf.forces[..., 0], cf.forces[..., 1], cf.forces[..., 2], omega, soil, R, b, g, self.slide_speed
         )
+        # Traction-limited statics: a saturated wheel gives only what the soil can, F(1, xi)
+        # along its demand; the rest of the wrench goes to the other wheels (min-norm again),
+        # which may saturate in turn. When every wheel is saturated the rover is stuck.
+        fixed = np.zeros((N, 6), dtype=bool)
+        for _ in range(self.traction_iters):
+            sat = wr.saturated & cf.loaded
+            if not (sat & ~fixed).any() and not fixed.any():
+                break
+            grow = (sat & ~fixed).any()
+            fixed = fixed | sat
+            Fn = cf.forces[..., 0]
+            Fs = np.hypot(wr.F_t_shear, wr.F_l_shear)
+            cap = saturation_force(wr.xi, Fn, soil, R, b)
+            unit_t = np.where(Fs > 0, wr.F_t_shear / np.where(Fs > 0, Fs, 1.0), 0.0)
+            unit_l = np.where(Fs > 0, wr.F_l_shear / np.where(Fs > 0, Fs, 1.0), 0.0)
+            Ft_cap = cap * unit_t - wr.R_r * np.sign(omega)
+            Fl_cap = np.where(
+                wr.F_l_shear != 0, cap * unit_l + np.sign(wr.F_l_shear) * wr.R_b, cf.forces[..., 2]
+            )
+            fval = np.stack([np.zeros_like(Ft_cap), Ft_cap, Fl_cap], -1)
+            fmask = fixed[..., None] & np.array([False, True, True])
+            cf = solve_contact_forces(pts, pl.frames, wrench, pl.in_reach, fmask, fval)
+            wr = wheel_response(
+                cf.forces[..., 0],
+                cf.forces[..., 1],
+                cf.forces[..., 2],
+                omega,
+                soil,
+                R,
+                b,
+                g,
+                self.slide_speed,
+                saturated=fixed & cf.loaded,
+            )
+            if not grow and _ >= 1:
+                break
         n, t, l = pl.frames[..., 0, :], pl.frames[..., 1, :], pl.frames[..., 2, :]
         del n
         v_hub = wr.v_t[..., None] * t + wr.v_l[..., None] * l
@@ -372,7 +443,9 @@ class RoverSim:
             raise ValueError(f"wheel_rates must have shape ({N}, 6), got {om.shape}")
         if not np.all(np.isfinite(om)):
             bad = np.argwhere(~np.isfinite(om))[0]
-            raise ValueError(f"wheel_rates[{bad[0]}, {bad[1]}] = {om[tuple(bad)]!r}: must be finite (rad/s)")
+            raise ValueError(
+                f"wheel_rates[{bad[0]}, {bad[1]}] = {float(om[tuple(bad)])!r}: must be finite (rad/s)"
+            )
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt = {dt!r} must be a finite number > 0 s")
         idx = np.arange(N)
@@ -388,7 +461,7 @@ class RoverSim:
                 cur = tuple(_take(v, act) for v in ev)
             else:
                 cur = self._evaluate(RoverState(pose[act], state.time[act]), om[act], act)
-                last = tuple(_scatter(a, b, act) for a, b in zip(last, cur))
+                last = tuple(_scatter(a, b, act) for a, b in zip(last, cur, strict=True))
             pl, twist = cur[0], cur[4]
             h = dt / nsub[act]
             V, Om = twist[:, :3], twist[:, 3:]
@@ -404,11 +477,23 @@ class RoverSim:
         progress = np.linalg.norm(twist[:, :2], axis=-1)
         immob = commanded & (progress < 0.05 * np.mean(rim, axis=-1))
         info = StepInfo(
-            Fn=cf.forces[..., 0], Ft=cf.forces[..., 1], Fl=cf.forces[..., 2],
-            slip=wr.slip, lateral_slip=wr.lateral_slip, sinkage=wr.sinkage,
-            R_r=wr.R_r, R_b=wr.R_b, saturated=wr.saturated, loaded=cf.loaded,
-            hub_velocity=v_hub, twist=twist, n_loaded=cf.n_loaded, stable=cf.stable,
-            immobilised=immob, substeps=nsub, placement=self.place(new),
+            Fn=cf.forces[..., 0],
+            Ft=cf.forces[..., 1],
+            Fl=cf.forces[..., 2],
+            slip=wr.slip,
+            lateral_slip=wr.lateral_slip,
+            sinkage=wr.sinkage,
+            R_r=wr.R_r,
+            R_b=wr.R_b,
+            saturated=wr.saturated,
+            loaded=cf.loaded,
+            hub_velocity=v_hub,
+            twist=twist,
+            n_loaded=cf.n_loaded,
+            stable=cf.stable,
+            immobilised=immob,
+            substeps=nsub,
+            placement=self.place(new),
         )
         return new, info
 
@@ -426,4 +511,6 @@ def _scatter(full, part, rows):
         out = full.copy()
         out[rows] = part
         return out
-    return replace(full, **{f.name: _scatter(getattr(full, f.name), getattr(part, f.name), rows) for f in fields(full)})
+    return replace(
+        full, **{f.name: _scatter(getattr(full, f.name), getattr(part, f.name), rows) for f in fields(full)}
+    )

@@ -280,7 +280,7 @@ class Terrain:
 
     __hash__ = None  # type: ignore[assignment]  # holds arrays
 
-    def __getstate__(self) -> dict[str, Any]:
+    def __getstate__(self) -> dict[str, Any]:  # the fields only, not the cached properties
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
@@ -354,12 +354,18 @@ class Terrain:
 
     # ---- bilinear queries ------------------------------------------------------------------
 
-    def _locate(self, x: Any, y: Any):
-        """Cell corner flat index, fractions in the cell, and the in-grid masks along x, y."""
-        x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+    @cached_property
+    def _geom(self) -> tuple[float, float, float, int, int, float, float, np.ndarray]:
+        """(x0, y0, cell, nx, ny, xmax, ymax, flat heights), cached for the hot queries."""
         ny, nx = self.shape
-        x0, y0 = self.origin
-        c = self.cell_size
+        xmin, xmax, ymin, ymax = self.extent
+        return xmin, ymin, self.cell_size, nx, ny, xmax, ymax, self.heights.ravel()
+
+    def _bilinear(self, x: Any, y: Any, grad: bool):
+        """Height (and gradient) of the bilinear interpolant at (x, y), broadcast."""
+        x0, y0, c, nx, ny, xmax, ymax, h = self._geom
+        x = np.asarray(x, dtype=float)
+        y = np.asarray(y, dtype=float)
         fx = np.clip((x - x0) / c, 0.0, nx - 1.0)
         fy = np.clip((y - y0) / c, 0.0, ny - 1.0)
         with np.errstate(invalid="ignore"):  # NaN -> any index; the NaN fraction propagates
@@ -367,13 +373,17 @@ class Terrain:
             j = np.clip(fy.astype(np.intp), 0, ny - 2)
         tx = fx - i
         ty = fy - j
-        xmin, xmax, ymin, ymax = self.extent
-        return j * nx + i, tx, ty, (x >= xmin) & (x <= xmax), (y >= ymin) & (y <= ymax)
-
-    def _corners(self, k: np.ndarray):
-        h = self.heights.ravel()
-        nx = self.shape[1]
-        return h[k], h[k + 1], h[k + nx], h[k + nx + 1]
+        k = j * nx + i
+        h00, h10, h01, h11 = h[k], h[k + 1], h[k + nx], h[k + nx + 1]
+        a = h00 + tx * (h10 - h00)
+        b = h01 + tx * (h11 - h01)
+        z = a + ty * (b - a)
+        if not grad:
+            return z
+        # across a clamped edge the height is constant: zero derivative there
+        gx = ((1.0 - ty) * (h10 - h00) + ty * (h11 - h01)) / c * ((x >= x0) & (x <= xmax))
+        gy = (b - a) / c * ((y >= y0) & (y <= ymax))
+        return z, gx, gy
 
     def height(self, x: Any, y: Any) -> np.ndarray:
         """Bilinear height at points (x, y) [m].
@@ -382,22 +392,12 @@ class Terrain:
         the grid are clamped to its edge (the terrain continues as the edge heights; use
         :meth:`contains` to check). NaN coordinates give NaN.
         """
-        k, tx, ty, _, _ = self._locate(x, y)
-        h00, h10, h01, h11 = self._corners(k)
-        a = h00 + tx * (h10 - h00)
-        b = h01 + tx * (h11 - h01)
-        return (a + ty * (b - a))[()]
+        return self._bilinear(x, y, False)[()]
 
     def height_and_gradient(self, x: Any, y: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(h, dh/dx, dh/dy) in one look-up; see :meth:`height` and :meth:`gradient`."""
-        k, tx, ty, inx, iny = self._locate(x, y)
-        h00, h10, h01, h11 = self._corners(k)
-        c = self.cell_size
-        a = h00 + tx * (h10 - h00)
-        b = h01 + tx * (h11 - h01)
-        gx = ((1.0 - ty) * (h10 - h00) + ty * (h11 - h01)) / c * inx
-        gy = (b - a) / c * iny
-        return (a + ty * (b - a))[()], gx[()], gy[()]
+        z, gx, gy = self._bilinear(x, y, True)
+        return z[()], gx[()], gy[()]
 
     def gradient(self, x: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
         """(dh/dx, dh/dy) of the bilinear interpolant at (x, y) [-, m/m].
@@ -412,9 +412,13 @@ class Terrain:
 
     def normal(self, x: Any, y: Any) -> np.ndarray:
         """Unit upward surface normals (-dh/dx, -dh/dy, 1) / norm at (x, y), shape (..., 3)."""
-        _, gx, gy = self.height_and_gradient(x, y)
-        n = np.stack(np.broadcast_arrays(-gx, -gy, np.ones_like(gx)), axis=-1)
-        return n / np.sqrt(1.0 + gx * gx + gy * gy)[..., None]
+        _, gx, gy = self._bilinear(x, y, True)
+        inv = 1.0 / np.sqrt(1.0 + gx * gx + gy * gy)
+        n = np.empty(gx.shape + (3,))
+        n[..., 0] = -gx * inv
+        n[..., 1] = -gy * inv
+        n[..., 2] = inv
+        return n
 
     def soil_label(self, x: Any, y: Any) -> np.ndarray:
         """Soil label of the nearest node to (x, y) (clamped to the grid), int array.
@@ -969,8 +973,7 @@ def crater(
     else:
         cx, cy = _pair(center, "center")
     q = np.hypot(X - cx, Y - cy) / R
-    with np.errstate(divide="ignore"):
-        relief = np.where(q <= 1.0, rim - d + d * q * q, rim / np.maximum(q, 1.0) ** 3)
+    relief = np.where(q <= 1.0, rim - d + d * q * q, rim / np.maximum(q, 1.0) ** 3)
     return Terrain(h + relief, name=name, **kw)
 
 

@@ -62,10 +62,11 @@ class WheelResponse:
     v_l: np.ndarray  # m/s, hub speed along l
 
 
-def wheel_response(Fn, Ft, Fl, omega, soil, radius, width, g=9.81, slide_speed=SLIDE_SPEED):
+def wheel_response(Fn, Ft, Fl, omega, soil, radius, width, g=9.81, slide_speed=SLIDE_SPEED, saturated=None):
     """Slip and hub velocity of wheels carrying net contact forces ``(Fn, Ft, Fl)`` [N] at
     wheel rate ``omega`` [rad/s]; see the module docstring. Unloaded wheels (``Fn <= 0``)
-    roll without slip."""
+    roll without slip. ``saturated`` optionally marks wheels known to be at the soil's
+    limit (the stepper's traction-limited statics), whatever rounding says."""
     Fn = np.maximum(np.asarray(Fn, dtype=float), 0.0)
     Ft = np.asarray(Ft, dtype=float)
     Fl = np.asarray(Fl, dtype=float)
@@ -82,6 +83,8 @@ def wheel_response(Fn, Ft, Fl, omega, soil, radius, width, g=9.81, slide_speed=S
     Fs = np.hypot(Fts, Fls)
     sigma = resultant_slip_from_shear(Fs, Fn, soil, R, width)
     sat = loaded & (Fs > 0) & (Fs >= saturation_force(xi, Fn, soil, R, width))
+    if saturated is not None:
+        sat = sat | (loaded & (Fs > 0) & np.asarray(saturated, dtype=bool))
     cx = _abs_cos(xi)
     with np.errstate(invalid="ignore"):
         s_mag = np.where(sat | ~np.isfinite(sigma), 1.0, np.minimum(sigma * cx, 1.0))

@@ -8,7 +8,7 @@ terrain are clamped to its edge (use ``inside`` to know).
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
