@@ -58,6 +58,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["limits"]:  # its own parser: pass every option through
+        from .limits import main as limits_main
+
+        return limits_main(argv[1:])
     args = build_parser().parse_args(argv)
     return int(args.func(args) or 0)
 
