@@ -4,3 +4,8 @@
 """
 
 __version__ = "0.1.0"
+
+# Gymnasium environments: registered on import (idempotent); rover_slip_env.ENV_IDS lists them.
+from .envs import ENV_IDS  # noqa: E402
+
+__all__ = ["ENV_IDS", "__version__"]

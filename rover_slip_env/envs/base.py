@@ -1,0 +1,224 @@
+"""The single environment: the batched core with N = 1 (no second copy of anything)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from .core import DEFAULT, RoverSlipCore
+from .observations import observation_table
+
+__all__ = ["RoverSlipEnv"]
+
+
+class RoverSlipEnv(gym.Env):
+    """Slip-aware locomotion of a six-wheeled planetary rover on loose soil.
+
+    ## Description
+
+    A task-agnostic core composes a rover (``configs/rovers``), a terrain (``terrains/`` or a
+    generator), soils (``configs/soils``) and a task, over the EDRES quasi-static
+    terramechanics stepper (:class:`rover_slip_env.physics.RoverSim`, here with one rover).
+    Each step holds the commanded wheel rates for ``dt`` seconds; the stepper places the
+    rover on the DEM, solves the contact forces, the per-wheel sinkage and slip, and moves
+    the rover by the resulting rigid-body velocity.
+
+    ======================== ====================================================== =====
+    id (RoverSlip/...-v0)    task (default rover iares)                             steps
+    ======================== ====================================================== =====
+    FlatTraction             goal 6-10 m ahead, flat 14 x 6 m, dry_sand              300
+    SlopeClimb               climb 6 m up a 1-7 deg slope (drawn), dry_sand          500
+    CrossSlope               straight 12 m across a 5-17.5 deg lateral slope         400
+    ObstacleCrossing         cross a 0.06 m step: blocks on dry_sand (Fig. 8)        200
+    SoilRandomized           flat drive, soil drawn from 7 and perturbed             300
+    Traverse                 3 waypoints on the mixed_soil DEM (its soil map)        800
+    ======================== ====================================================== =====
+
+    ## Action Space
+
+    ``action_mode="wheels"`` (default): ``Box(-1, 1, (6,), float32)``, the wheel rates in
+    wheel order FL, FR, ML, MR, RL, RR as fractions of ``rover.max_wheel_rate`` (positive
+    drives forward). ``action_mode="skid"``: ``Box(-1, 1, (2,), float32)``, ``(v, yaw_rate)``
+    as fractions of the rover's maximum rim speed ``v_max = R w_max`` and of
+    ``yaw_max = 2 v_max / track``, mapped by skid steering (the paper's remote-control mode):
+    ``w_left = (v v_max - yaw_rate yaw_max track / 2) / R``, ``w_right = (v v_max + yaw_rate
+    yaw_max track / 2) / R``, scaled down together if one exceeds ``w_max``. Finite actions
+    outside [-1, 1] are clipped; NaN or inf raise ``ValueError``.
+
+    ## Observation Space
+
+    ``obs_mode="state"`` (default): a flat float32 ``Box`` of 39 values (true simulator
+    quantities); ``obs_mode="sensors"``: 15 values a real rover measures (no slip or
+    sinkage: they must be inferred); ``obs_mode="dict"``: a ``Dict`` of the state groups.
+    Bounds are listed below (symbols are resolved per rover and terrain, see
+    :func:`rover_slip_env.envs.observation_table`, which prints these tables as markdown).
+
+    State mode:
+
+    {state_table}
+
+    Sensors mode:
+
+    {sensors_table}
+
+    ## Rewards
+
+    A dict of named terms, each weighted by the config key of the same name (``[reward]``
+    in ``configs/envs/*.toml``, or ``reward_weights=``); the reward is their sum, and
+    ``info["reward_terms"]`` holds the weighted terms:
+
+    * ``progress``: metres of progress towards the current waypoint this step (CrossSlope:
+      advance along the path minus growth of the cross-track error);
+    * ``energy``: minus the wheel work ``sum |R F_t^s w| dt`` [J] divided by the weight
+      ``M g`` [N] (an equivalent lift height, m);
+    * ``slip``: minus the mean |slip| of the loaded wheels times ``dt`` (s);
+    * ``sinkage``: minus the mean sinkage / wheel radius of the loaded wheels times ``dt`` (s);
+    * ``terminal``: +1 on success, -1 on blocked, tip-over or leaving the map, else 0.
+
+    ## Starting State
+
+    The task draws (from ``np_random``) the terrain (e.g. the slope angle), the start heading,
+    the goal or waypoints and, for SoilRandomized, the soil; the rover stands still at the
+    start, placed on the DEM.
+
+    ## Episode End
+
+    Termination (``terminated=True``): the last waypoint reached (``info["is_success"]``);
+    immobilisation, i.e. commanding motion (mean |w| >= ``immobilised_min_command`` w_max)
+    while the mean hub speed stays below ``immobilised_speed_fraction`` of the mean rim speed
+    for ``immobilised_time`` s (``info["blocked"]``; a stepper without static equilibrium,
+    ``StepInfo.stable`` False, stalls and ends this way); tip-over, |roll| or |pitch| beyond
+    ``tip_roll_deg`` / ``tip_pitch_deg`` or fewer than 3 wheels within reach of the ground
+    (``info["tipped"]``);
+    leaving the map (``info["out_of_map"]``). Truncation (``truncated=True``) only at
+    ``max_episode_steps`` (time limits are never termination).
+
+    ## Arguments
+
+    ``gymnasium.make("RoverSlip/FlatTraction-v0", **kwargs)`` with:
+
+    * ``rover``: name in ``configs/rovers`` or a :class:`~rover_slip_env.physics.Rover` (iares);
+    * ``soil``: name, path or Soil; ``None``: the terrain's soil map (default per task;
+      SoilRandomized: the base soil(s) to randomise);
+    * ``terrain``: name, path, Terrain or list of them (default: the task's terrains);
+    * ``dt``: s per step (0.5); ``g``: m/s^2 (None: the soil's body gravity);
+    * ``action_mode``: ``"wheels"`` | ``"skid"``; ``obs_mode``: ``"state"`` | ``"sensors"`` | ``"dict"``;
+    * ``reward_weights``: dict with keys progress, energy, slip, sinkage, terminal;
+    * ``max_episode_steps``, ``immobilised_time`` (s), ``render_mode`` (``"rgb_array"``, ``"human"``);
+    * ``task_options``: the task's ``[task]`` table overrides (e.g. ``{{"angles_deg": [5.0]}}``,
+      ``{{"step_heights": [0.03]}}``); ``config``: other ``[env]`` keys (``goal_radius``,
+      ``tip_roll_deg``, ``vo_noise_std``, ...); ``sim_options``: RoverSim keywords.
+
+    ``reset(options={{"soil": name}})`` pins the soil of that episode (SoilRandomized:
+    unperturbed); an unknown name raises ``SoilError`` listing the available soils.
+
+    ## Version History
+
+    * v0: initial release (EDRES quasi-static stepper, six tasks, state/sensors/dict
+      observations, wheels/skid actions).
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 2}
+
+    def __init__(
+        self,
+        task: str = "flat_traction",
+        *,
+        rover: Any = None,
+        soil: Any = DEFAULT,
+        terrain: Any = None,
+        dt: float | None = None,
+        g: float | None = None,
+        action_mode: str | None = None,
+        obs_mode: str | None = None,
+        reward_weights: Mapping[str, float] | None = None,
+        max_episode_steps: int | None = None,
+        immobilised_time: float | None = None,
+        render_mode: str | None = None,
+        task_options: Mapping[str, Any] | None = None,
+        config: Mapping[str, Any] | None = None,
+        sim_options: Mapping[str, Any] | None = None,
+    ):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode = {render_mode!r}; allowed: {self.metadata['render_modes']} or None"
+            )
+        self.core = RoverSlipCore(
+            1,
+            task,
+            rover=rover,
+            soil=soil,
+            terrain=terrain,
+            dt=dt,
+            g=g,
+            action_mode=action_mode,
+            obs_mode=obs_mode,
+            reward_weights=reward_weights,
+            max_episode_steps=max_episode_steps,
+            immobilised_time=immobilised_time,
+            task_options=task_options,
+            config=config,
+            sim_options=sim_options,
+        )
+        self.metadata = {**type(self).metadata, "render_fps": max(1, round(1.0 / self.core.dt))}
+        self.action_space = self.core.single_action_space
+        self.observation_space = self.core.single_observation_space
+        self.render_mode = render_mode
+        self._renderer = None
+
+    # --- gymnasium API -------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        obs, infos = self.core.reset_rows([0], [self.np_random], options)
+        if self.render_mode == "human":
+            self.render()
+        return _row(obs), infos[0]
+
+    def step(self, action):
+        a = np.asarray(action, dtype=float)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
+        _, obs, rew, term, trunc, infos = self.core.step_rows(a[None], [self.np_random])
+        if self.render_mode == "human":
+            self.render()
+        return _row(obs), float(rew[0]), bool(term[0]), bool(trunc[0]), infos[0]
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        if self._renderer is None:
+            from ..render import RoverRenderer
+
+            self._renderer = RoverRenderer(mode=self.render_mode)
+        return self._renderer.render(self.core.render_data(0))
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # --- pickling (the renderer holds a matplotlib figure: rebuilt lazily) --------------
+    def __getstate__(self):
+        d = self.__dict__.copy()
+        d["_renderer"] = None
+        return d
+
+    @staticmethod
+    def observation_table(obs_mode: str = "state") -> str:
+        return observation_table(obs_mode)
+
+
+def _row(obs):
+    if isinstance(obs, dict):
+        return {k: v[0].copy() for k, v in obs.items()}
+    return obs[0].copy()
+
+
+RoverSlipEnv.__doc__ = RoverSlipEnv.__doc__.format(
+    state_table=observation_table("state").replace("\n", "\n    "),
+    sensors_table=observation_table("sensors").replace("\n", "\n    "),
+)

@@ -1,0 +1,157 @@
+"""Observation layouts: one table drives the spaces, the docstrings and the README table.
+
+Every entry is ``(group, quantity, unit, low, high, note)``; ``low``/``high`` are symbols
+resolved against the env's :class:`Bounds` (numbers for the rover and terrains in use).
+Vector quantities (per wheel) expand to 6 entries in wheel order FL, FR, ML, MR, RL, RR.
+
+Bounds hold by construction (angles, sines, normalised rates, slips), except four groups
+whose physical worst case has no tight closed form: body velocity, yaw rate, sinkage and
+normal load. Their bounds are generous multiples of the physics limits (see :class:`Bounds`)
+and the value is clipped into them as a last resort; ``info["obs_clipped"]`` reports when
+that happens (never in the tests' random runs).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..physics import WHEEL_NAMES
+
+__all__ = ["Bounds", "LAYOUTS", "OBS_MODES", "layout", "observation_table", "bounds_arrays", "groups"]
+
+OBS_MODES = ("state", "sensors", "dict")
+
+# symbol -> (description for the docs)
+SYMBOLS = {
+    "pi": "pi",
+    "pi/2": "pi/2",
+    "1": "1",
+    "0": "0",
+    "v_max": "3 x v_hub (v_hub = 10 R w_max + a: the fastest hub the slip kinematics allows)",
+    "r_max": "3 x v_hub / (track / 2)",
+    "d_max": "terrain diagonal + rover length + v_max dt",
+    "d_odo": "d_max + R w_max dt x max_episode_steps (odometry moves at most R w_max per s)",
+    "z_max": "2 R (a wheel sunk by its diameter)",
+    "n_max": "12 (twice the whole weight on one wheel)",
+}
+
+_STATE = [
+    ("attitude", "roll (left side up)", "rad", "-pi/2", "pi/2", ""),
+    ("attitude", "pitch (nose up)", "rad", "-pi/2", "pi/2", ""),
+    ("heading", "sin(yaw)", "-", "-1", "1", "yaw: heading from +x, counter-clockwise"),
+    ("heading", "cos(yaw)", "-", "-1", "1", ""),
+    ("velocity", "body velocity v_x (forward)", "m/s", "-v_max", "v_max", "reference point B, body frame"),
+    ("velocity", "body velocity v_y (left)", "m/s", "-v_max", "v_max", ""),
+    ("velocity", "yaw rate (body z)", "rad/s", "-r_max", "r_max", ""),
+    ("goal", "distance to the current waypoint", "m", "0", "d_max", "horizontal"),
+    ("goal", "bearing of the current waypoint", "rad", "-pi", "pi", "relative to the heading, left positive"),
+    ("wheel_rates", "wheel rate {w} / max wheel rate", "-", "-1", "1", "commanded (encoders)"),
+    ("slip", "longitudinal slip {w}", "-", "-1", "1", "true (simulator)"),
+    ("lateral_slip", "lateral slip {w}", "-", "-1", "1", "true (simulator)"),
+    ("sinkage", "sinkage {w}", "m", "0", "z_max", "true (simulator)"),
+    ("normal_load", "normal load {w} / (M g / 6)", "-", "0", "n_max", "true (simulator)"),
+]
+
+_SENSORS = [
+    ("imu", "IMU roll", "rad", "-pi/2", "pi/2", ""),
+    ("imu", "IMU pitch", "rad", "-pi/2", "pi/2", ""),
+    ("imu", "IMU sin(yaw)", "-", "-1", "1", ""),
+    ("imu", "IMU cos(yaw)", "-", "-1", "1", ""),
+    ("wheel_rates", "wheel rate {w} / max wheel rate", "-", "-1", "1", "encoders"),
+    ("visual_odometry", "VO body velocity v_x", "m/s", "-v_max", "v_max", "true + N(0, std + rel |v|)"),
+    ("visual_odometry", "VO body velocity v_y", "m/s", "-v_max", "v_max", "true + N(0, std + rel |v|)"),
+    ("visual_odometry", "VO yaw rate", "rad/s", "-r_max", "r_max", "true + N(0, yaw-rate std)"),
+    (
+        "wheel_odometry",
+        "distance to the waypoint (odometry estimate)",
+        "m",
+        "0",
+        "d_odo",
+        "dead reckoning from wheel rates and IMU attitude: drifts with slip",
+    ),
+    ("wheel_odometry", "bearing of the waypoint (odometry estimate)", "rad", "-pi", "pi", ""),
+]
+
+LAYOUTS = {"state": _STATE, "sensors": _SENSORS}
+
+_PER_WHEEL = {"wheel_rates", "slip", "lateral_slip", "sinkage", "normal_load"}
+
+
+def layout(obs_mode: str) -> list[tuple[str, str, str, str, str, str]]:
+    """Expanded entries (one per index) of a flat layout ('dict' uses the 'state' one)."""
+    if obs_mode not in OBS_MODES:
+        raise ValueError(f"obs_mode = {obs_mode!r} is not allowed; allowed: {list(OBS_MODES)}")
+    out = []
+    for g, q, u, lo, hi, note in LAYOUTS["state" if obs_mode == "dict" else obs_mode]:
+        if "{w}" in q:
+            out += [(g, q.format(w=w), u, lo, hi, note) for w in WHEEL_NAMES]
+        else:
+            out.append((g, q, u, lo, hi, note))
+    return out
+
+
+def groups(obs_mode: str) -> dict[str, slice]:
+    """Group name -> slice of the flat vector."""
+    out: dict[str, list[int]] = {}
+    for i, e in enumerate(layout(obs_mode)):
+        out.setdefault(e[0], []).append(i)
+    return {g: slice(v[0], v[-1] + 1) for g, v in out.items()}
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """Numbers behind the bound symbols, for one env (rover, terrains, dt)."""
+
+    v_max: float  # m/s
+    r_max: float  # rad/s
+    d_max: float  # m
+    d_odo: float  # m
+    z_max: float  # m
+    n_max: float = 12.0  # -
+
+    def value(self, sym: str) -> float:
+        neg = sym.startswith("-")
+        s = sym[1:] if neg else sym
+        v = {"pi": np.pi, "pi/2": np.pi / 2, "1": 1.0, "0": 0.0}.get(s)
+        if v is None:
+            v = float(getattr(self, s))
+        return -v if neg else v
+
+
+def bounds_arrays(obs_mode: str, b: Bounds) -> tuple[np.ndarray, np.ndarray]:
+    """float32 (low, high) of the flat layout."""
+    ent = layout(obs_mode)
+    lo = np.array([b.value(e[3]) for e in ent], dtype=np.float32)
+    hi = np.array([b.value(e[4]) for e in ent], dtype=np.float32)
+    return lo, hi
+
+
+def observation_table(obs_mode: str = "state", bounds: Bounds | None = None) -> str:
+    """The observation layout as a markdown table (index, quantity, unit, bounds, note).
+
+    With ``bounds`` (an env's ``core.bounds``) the symbolic bounds get their numbers. In
+    ``"dict"`` mode the first column is the key of the Dict space and the index within it.
+    """
+    ent = layout(obs_mode)
+    first = "key[index]" if obs_mode == "dict" else "index"
+    lines = [f"| {first} | quantity | unit | low | high | note |", "|---|---|---|---|---|---|"]
+    sl = groups(obs_mode)
+
+    def fmt(sym):
+        if bounds is None or sym.lstrip("-") in ("pi", "pi/2", "0", "1"):
+            return sym
+        return f"{sym} = {bounds.value(sym):.4g}"
+
+    for i, (g, q, u, lo, hi, note) in enumerate(ent):
+        idx = f"{g}[{i - sl[g].start}]" if obs_mode == "dict" else str(i)
+        lines.append(f"| {idx} | {q} | {u} | {fmt(lo)} | {fmt(hi)} | {note} |")
+    used = sorted({e[3].lstrip("-") for e in ent} | {e[4].lstrip("-") for e in ent})
+    notes = [f"{s}: {SYMBOLS[s]}" for s in used if s in SYMBOLS and s not in ("pi", "pi/2", "0", "1")]
+    if notes:
+        lines.append("")
+        lines.append(
+            "Bounds: " + "; ".join(notes) + ". R wheel radius, w_max max wheel rate, a the sliding speed."
+        )
+    return "\n".join(lines)

@@ -1,0 +1,267 @@
+"""Tasks: what an episode is (terrain, soil, start and goal draws) and how progress counts.
+
+A task is small: it builds its candidate terrains once, at construction (so that the
+batched stepper holds them all and a reset only switches an index), and draws an
+:class:`Episode` at reset from the env's ``np_random``. Observations, rewards and
+termination are task-agnostic and live in :mod:`.core`.
+
+Progress (the ``progress`` reward term, m per step):
+
+* ``"distance"`` (default): decrease of the horizontal distance to the current waypoint;
+* ``"path"`` (CrossSlope): advance along the straight path from the segment start to the
+  waypoint, minus the growth of the cross-track error |e| (drifting sideways costs).
+
+Success: every waypoint reached in turn (within ``goal_radius``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..physics import Soil, available_soils, load_soil
+from ..physics.terrain import Terrain, flat, load_terrain, slope, step
+from .randomization import randomize_soil, validate_ranges
+
+__all__ = ["Episode", "Task", "TASKS", "make_task"]
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One episode's draw."""
+
+    terrain_index: int  # index into Task.terrains
+    soil: Soil | None  # soil override for the whole rover (None: the terrain's soil map)
+    start: tuple[float, float, float]  # x [m], y [m], yaw [rad] of the body reference point
+    waypoints: np.ndarray  # (K, 2) m, visited in order; the last one is the goal
+
+
+def _pair(opts, key, what="m"):
+    v = opts[key]
+    if not (isinstance(v, Sequence) and len(v) == 2):
+        raise ValueError(f"task option {key!r} = {v!r} must be a pair [low, high] ({what})")
+    lo, hi = float(v[0]), float(v[1])
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+        raise ValueError(f"task option {key!r} = {v!r} must be finite with low <= high ({what})")
+    return lo, hi
+
+
+def resolve_soil(soil: Any) -> Soil | None:
+    """A Soil from a name, path or Soil (None stays None: the terrain's soil map).
+
+    An unknown name raises :class:`~rover_slip_env.physics.SoilError` listing the available soils.
+    """
+    if soil is None or isinstance(soil, Soil):
+        return soil
+    return load_soil(soil)
+
+
+class Task:
+    """Base task: start pose and a goal straight ahead, drawn per episode."""
+
+    key = "task"
+    progress_mode = "distance"
+    allowed_options: tuple[str, ...] = ("size", "start", "start_yaw_deg", "goal_distance", "goal_lateral")
+
+    def __init__(self, options: Mapping[str, Any], terrain: Any = None):
+        unknown = set(options) - set(self.allowed_options) - {"progress"}
+        if unknown:
+            raise ValueError(
+                f"task {self.key!r}: unknown option(s) {sorted(unknown)}; "
+                f"allowed: {sorted(self.allowed_options)}"
+            )
+        self.options = dict(options)
+        self.progress_mode = str(self.options.get("progress", self.progress_mode))
+        if self.progress_mode not in ("distance", "path"):
+            raise ValueError(
+                f"task {self.key!r}: progress = {self.progress_mode!r}; allowed: 'distance', 'path'"
+            )
+        if terrain is None:
+            self.terrains = list(self.build_terrains())
+        else:
+            ts = terrain if isinstance(terrain, (list, tuple)) else [terrain]
+            self.terrains = [load_terrain(t) for t in ts]
+        if not self.terrains:
+            raise ValueError(f"task {self.key!r}: no terrain")
+
+    # --- to override ---------------------------------------------------------------------
+    def build_terrains(self) -> list[Terrain]:
+        return [flat(size=tuple(self.options.get("size", (14.0, 6.0))), name="flat")]
+
+    def draw_soil(
+        self, rng: np.random.Generator, soil: Soil | None, options: Mapping[str, Any]
+    ) -> Soil | None:
+        if "soil" in options:
+            return resolve_soil(options["soil"])
+        return soil
+
+    def draw_waypoints(self, rng: np.random.Generator, x0: float, y0: float) -> np.ndarray:
+        d = rng.uniform(*_pair(self.options, "goal_distance"))
+        lat = rng.uniform(*_pair(self.options, "goal_lateral"))
+        return np.array([[x0 + d, y0 + lat]])
+
+    # --- shared --------------------------------------------------------------------------
+    def sample(
+        self, rng: np.random.Generator, soil: Soil | None, options: Mapping[str, Any] | None
+    ) -> Episode:
+        """Draw an episode: terrain, start yaw, waypoints, then the soil (in that order)."""
+        options = {} if options is None else options
+        k = int(rng.integers(len(self.terrains))) if len(self.terrains) > 1 else 0
+        self._k = k
+        x0, y0 = (float(v) for v in self.options.get("start", (1.5, 0.0)))
+        yaw = math.radians(rng.uniform(*_pair(self.options, "start_yaw_deg", "deg")))
+        wps = self.draw_waypoints(rng, x0, y0)
+        s = self.draw_soil(rng, soil, options)
+        return Episode(k, s, (x0, y0, yaw), wps)
+
+    def goal_extent(self) -> np.ndarray:
+        """(M, 2) m: corners of every point a start or goal can take (for validation/bounds)."""
+        x0, y0 = (float(v) for v in self.options.get("start", (1.5, 0.0)))
+        dlo, dhi = _pair(self.options, "goal_distance")
+        llo, lhi = _pair(self.options, "goal_lateral")
+        return np.array([[x0, y0]] + [[x0 + d, y0 + lat] for d in (dlo, dhi) for lat in (llo, lhi)])
+
+
+class FlatTraction(Task):
+    """Drive a distance on flat loose soil with little slip and energy."""
+
+    key = "flat_traction"
+
+
+class SlopeClimb(Task):
+    """Climb a slope (rising along +x) whose angle is drawn per episode from ``angles_deg``."""
+
+    key = "slope_climb"
+    allowed_options = Task.allowed_options + ("angles_deg", "ramp_start")
+
+    def build_terrains(self):
+        size = tuple(self.options.get("size", (14.0, 6.0)))
+        x1 = float(self.options.get("ramp_start", 0.0))
+        return [
+            slope(float(a), start=x1, size=size, name=f"slope_{a:g}deg") for a in self.options["angles_deg"]
+        ]
+
+
+class CrossSlope(Task):
+    """Hold a straight path along +x across a lateral slope (rising along +y)."""
+
+    key = "cross_slope"
+    progress_mode = "path"
+    allowed_options = Task.allowed_options + ("angles_deg",)
+
+    def build_terrains(self):
+        size = tuple(self.options.get("size", (16.0, 8.0)))
+        return [
+            slope(float(a), direction_deg=90.0, size=size, name=f"cross_slope_{a:g}deg")
+            for a in self.options["angles_deg"]
+        ]
+
+
+class ObstacleCrossing(Task):
+    """Cross a straight step across the path (the paper's blocking scenario by default)."""
+
+    key = "obstacle_crossing"
+    allowed_options = Task.allowed_options + ("step_heights", "step_x")
+
+    def build_terrains(self):
+        size = tuple(self.options.get("size", (12.0, 6.0)))
+        xs = float(self.options.get("step_x", 4.0))
+        return [step(float(h), xs, size=size, name=f"step_{h:g}m") for h in self.options["step_heights"]]
+
+
+class SoilRandomized(Task):
+    """Flat drive on a soil drawn from ``soils`` and perturbed within ``ranges`` per episode.
+
+    ``reset(options={"soil": name_or_Soil})`` pins that soil, unperturbed.
+    """
+
+    key = "soil_randomized"
+    allowed_options = Task.allowed_options + ("soils", "ranges")
+
+    def __init__(self, options, terrain=None):
+        super().__init__(options, terrain)
+        names = self.options.get("soils") or available_soils()
+        self.base_soils = [resolve_soil(s) for s in names]
+        self.ranges = dict(self.options.get("ranges", {}))
+        validate_ranges(self.ranges)
+
+    def set_base_soils(self, soils: Sequence[Any]) -> None:
+        self.base_soils = [resolve_soil(s) for s in soils]
+
+    def draw_soil(self, rng, soil, options):
+        if "soil" in options:
+            return resolve_soil(options["soil"])
+        base = self.base_soils[int(rng.integers(len(self.base_soils)))]
+        return randomize_soil(rng, base, self.ranges)
+
+
+class Traverse(Task):
+    """Reach waypoints in order on a shipped DEM with a mixed-soil map."""
+
+    key = "traverse"
+    allowed_options = ("start", "start_yaw_deg", "waypoints", "avoid_soils", "avoid_radius")
+    max_tries = 200
+
+    def build_terrains(self):
+        return [load_terrain("mixed_soil")]
+
+    def _bad_labels(self, terrain: Terrain) -> set[int]:
+        avoid = set(self.options.get("avoid_soils", ()))
+        return {k for k, s in enumerate(terrain.soils) if s.name in avoid}
+
+    def _ok(self, terrain: Terrain, x: float, y: float) -> bool:
+        bad = self._bad_labels(terrain)
+        if not bad:
+            return True
+        r = float(self.options.get("avoid_radius", 0.0))
+        ang = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+        px = np.concatenate([[x], x + r * np.cos(ang), x + 0.5 * r * np.cos(ang)])
+        py = np.concatenate([[y], y + r * np.sin(ang), y + 0.5 * r * np.sin(ang)])
+        return not np.isin(terrain.soil_label(px, py), list(bad)).any()
+
+    def _boxes(self):
+        boxes = []
+        for k, w in enumerate(self.options["waypoints"]):
+            try:
+                (xa, xb), (ya, yb) = w
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"task option waypoints[{k}] = {w!r} must be [[x_lo, x_hi], [y_lo, y_hi]] (m)"
+                ) from None
+            boxes.append((float(xa), float(xb), float(ya), float(yb)))
+        if not boxes:
+            raise ValueError("task option waypoints is empty")
+        return boxes
+
+    def draw_waypoints(self, rng, x0, y0):
+        t = self.terrains[self._k]
+        out = []
+        for xa, xb, ya, yb in self._boxes():
+            for _ in range(self.max_tries):  # rejection sampling: deterministic given rng
+                x, y = rng.uniform(xa, xb), rng.uniform(ya, yb)
+                if self._ok(t, x, y):
+                    break
+            out.append([x, y])
+        return np.array(out)
+
+    def goal_extent(self):
+        x0, y0 = (float(v) for v in self.options.get("start", (1.5, 0.0)))
+        pts = [[x0, y0]]
+        for xa, xb, ya, yb in self._boxes():
+            pts += [[x, y] for x in (xa, xb) for y in (ya, yb)]
+        return np.array(pts)
+
+
+TASKS: dict[str, type[Task]] = {
+    t.key: t for t in (FlatTraction, SlopeClimb, CrossSlope, ObstacleCrossing, SoilRandomized, Traverse)
+}
+
+
+def make_task(key: str, options: Mapping[str, Any], terrain: Any = None) -> Task:
+    if key not in TASKS:
+        raise ValueError(f"unknown task {key!r}; available tasks: {', '.join(TASKS)}")
+    return TASKS[key](options, terrain)

@@ -1,0 +1,202 @@
+"""The native vector env: one RoverSim with N rovers, the same core as the single env.
+
+Sub-env i is exactly ``RoverSlipEnv`` seeded with ``seed + i`` (its own generator, soil and
+task draw); autoreset follows gymnasium 1.4's default NEXT_STEP mode, as
+``gymnasium.vector.SyncVectorEnv`` does: the step after a sub-env terminates or truncates
+resets it (its action is ignored) and returns the reset observation, reward 0,
+``terminated = truncated = False`` and the reset info. Infos are merged the way
+``SyncVectorEnv`` merges them (``VectorEnv._add_info``), so the two agree step by step.
+
+All N rovers are stepped in one batched call; rows being reset get zero wheel rates and
+their result is discarded.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+
+from .core import DEFAULT, RoverSlipCore
+
+__all__ = ["RoverSlipVectorEnv"]
+
+
+class RoverSlipVectorEnv(gym.vector.VectorEnv):
+    """N rovers of one task in one batched stepper; keywords as :class:`RoverSlipEnv`."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2, "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        task: str = "flat_traction",
+        *,
+        rover: Any = None,
+        soil: Any = DEFAULT,
+        terrain: Any = None,
+        dt: float | None = None,
+        g: float | None = None,
+        action_mode: str | None = None,
+        obs_mode: str | None = None,
+        reward_weights: Mapping[str, float] | None = None,
+        max_episode_steps: int | None = None,
+        immobilised_time: float | None = None,
+        render_mode: str | None = None,
+        task_options: Mapping[str, Any] | None = None,
+        config: Mapping[str, Any] | None = None,
+        sim_options: Mapping[str, Any] | None = None,
+    ):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode = {render_mode!r}; allowed: {self.metadata['render_modes']} or None"
+            )
+        self.core = RoverSlipCore(
+            num_envs,
+            task,
+            rover=rover,
+            soil=soil,
+            terrain=terrain,
+            dt=dt,
+            g=g,
+            action_mode=action_mode,
+            obs_mode=obs_mode,
+            reward_weights=reward_weights,
+            max_episode_steps=max_episode_steps,
+            immobilised_time=immobilised_time,
+            task_options=task_options,
+            config=config,
+            sim_options=sim_options,
+        )
+        self.num_envs = int(num_envs)
+        self.metadata = {**type(self).metadata, "render_fps": max(1, round(1.0 / self.core.dt))}
+        self.render_mode = render_mode
+        self.single_action_space = self.core.single_action_space
+        self.single_observation_space = self.core.single_observation_space
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
+        self._seeds: list[int | None] = [None] * self.num_envs
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._obs = None
+        self._renderers: dict[int, Any] = {}
+
+    # ------------------------------------------------------------------------------------
+    @property
+    def sub_np_random(self) -> tuple[np.random.Generator | None, ...]:
+        """The generators of the sub-envs (like SyncVectorEnv's ``np_random``)."""
+        return tuple(self._rngs)
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+        N = self.num_envs
+        if seed is None:
+            seeds = [None] * N
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(N)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != N:
+                raise ValueError(f"seed list must have length num_envs={N}, got {len(seeds)}")
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if mask is None:
+            mask = np.ones(N, dtype=bool)
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (N,) or mask.dtype != np.bool_ or not mask.any():
+                raise ValueError(
+                    f"options['reset_mask'] must be a bool array of shape ({N},) with a True value"
+                )
+        rows = np.flatnonzero(mask)
+        for i in rows:
+            if seeds[i] is not None or self._rngs[i] is None:
+                self._rngs[i], self._seeds[i] = seeding.np_random(seeds[i])
+        obs, infos = self.core.reset_rows(rows, [self._rngs[i] for i in rows], options)
+        self._autoreset[rows] = False
+        self._obs = self._scatter(self._obs, obs, rows)
+        vinfo: dict[str, Any] = {}
+        for j, i in enumerate(rows):
+            vinfo = self._add_info(vinfo, infos[j], int(i))
+        return self._copy(self._obs), vinfo
+
+    def step(self, actions):
+        N = self.num_envs
+        if self._obs is None:
+            raise RuntimeError("step() called before reset()")
+        actions = np.asarray(actions, dtype=float)
+        want = (N, *self.single_action_space.shape)
+        if actions.shape != want:
+            raise ValueError(f"actions must have shape {want}, got {actions.shape}")
+        resetting = self._autoreset.copy()
+        active = ~resetting
+        if not np.all(np.isfinite(actions[active])):
+            self.core.wheel_rates(np.where(active[:, None], actions, 0.0))  # raises the clear error
+        acts = np.where(active[:, None], actions, 0.0)
+        rewards = np.zeros(N)
+        term = np.zeros(N, dtype=bool)
+        trunc = np.zeros(N, dtype=bool)
+        per_env: list[dict[str, Any] | None] = [None] * N
+        if active.any():
+            rows, obs, rew, te, tr, infos = self.core.step_rows(acts, self._rngs, active)
+            self._obs = self._scatter(self._obs, obs, rows)
+            rewards[rows], term[rows], trunc[rows] = rew, te, tr
+            for j, i in enumerate(rows):
+                per_env[i] = infos[j]
+        if resetting.any():
+            rows = np.flatnonzero(resetting)
+            obs, infos = self.core.reset_rows(rows, [self._rngs[i] for i in rows], None)
+            self._obs = self._scatter(self._obs, obs, rows)
+            for j, i in enumerate(rows):
+                per_env[i] = infos[j]
+        vinfo: dict[str, Any] = {}
+        for i in range(N):
+            vinfo = self._add_info(vinfo, per_env[i], i)
+        self._autoreset = term | trunc
+        return self._copy(self._obs), rewards, term, trunc, vinfo
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        from ..render import RoverRenderer
+
+        frames = []
+        for i in range(self.num_envs):
+            if i not in self._renderers:
+                self._renderers[i] = RoverRenderer(mode="rgb_array")
+            frames.append(self._renderers[i].render(self.core.render_data(i)))
+        return tuple(frames)
+
+    def close_extras(self, **kwargs):
+        for r in self._renderers.values():
+            r.close()
+        self._renderers = {}
+
+    def __getstate__(self):
+        d = self.__dict__.copy()
+        d["_renderers"] = {}
+        return d
+
+    # ------------------------------------------------------------------------------------
+    def _scatter(self, full, part, rows):
+        if isinstance(part, dict):
+            if full is None:
+                full = {k: np.zeros((self.num_envs, *v.shape[1:]), dtype=np.float32) for k, v in part.items()}
+            for k, v in part.items():
+                full[k][rows] = v
+            return full
+        if full is None:
+            full = np.zeros((self.num_envs, part.shape[1]), dtype=np.float32)
+        full[rows] = part
+        return full
+
+    @staticmethod
+    def _copy(obs):
+        if isinstance(obs, dict):
+            return {k: v.copy() for k, v in obs.items()}
+        return obs.copy()

@@ -1,0 +1,131 @@
+"""Native vector env (one batched RoverSim with N rovers) against N seeded single envs."""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+from rover_slip_env.envs import ENV_IDS, RoverSlipVectorEnv
+
+
+def _equal(a, b) -> bool:
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(_equal(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)):
+        return type(a) is type(b) and len(a) == len(b) and all(map(_equal, a, b))
+    if isinstance(a, np.ndarray):
+        return (
+            a.dtype == b.dtype
+            and a.shape == b.shape
+            and (
+                np.array_equal(a, b)
+                if a.dtype != object
+                else all(_equal(x, y) for x, y in zip(a, b, strict=True))
+            )
+        )
+    return type(a) is type(b) and a == b
+
+
+def test_metadata_and_spaces():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        envs = gym.make_vec("RoverSlip/FlatTraction-v0", num_envs=4)
+    assert isinstance(envs.unwrapped, RoverSlipVectorEnv)
+    assert envs.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
+    assert envs.unwrapped.core.sim.n == 4  # one stepper, four rovers
+    assert envs.observation_space.shape == (4, 39) and envs.action_space.shape == (4, 6)
+    assert envs.unwrapped.core.max_episode_steps == gym.spec("RoverSlip/FlatTraction-v0").max_episode_steps
+
+
+@pytest.mark.parametrize(
+    "env_id, kw",
+    [
+        ("RoverSlip/ObstacleCrossing-v0", {}),
+        ("RoverSlip/SoilRandomized-v0", {"obs_mode": "sensors"}),
+        ("RoverSlip/SlopeClimb-v0", {"action_mode": "skid", "obs_mode": "dict"}),
+        ("RoverSlip/Traverse-v0", {}),
+    ],
+)
+def test_vector_equals_seeded_single_envs(env_id, kw):
+    """Step by step, through terminations (blocked), truncations and NEXT_STEP autoresets."""
+    n = 3
+    native = gym.make_vec(
+        env_id, num_envs=n, vectorization_mode="vector_entry_point", max_episode_steps=9, **kw
+    )
+    sync = gym.make_vec(env_id, num_envs=n, vectorization_mode="sync", max_episode_steps=9, **kw)
+    assert sync.metadata["autoreset_mode"] is native.metadata["autoreset_mode"]
+    o1, i1 = native.reset(seed=123)
+    o2, i2 = sync.reset(seed=123)
+    assert _equal(o1, o2) and _equal(i1, i2)
+    rng = np.random.default_rng(0)
+    adim = native.single_action_space.shape[0]
+    ends = 0
+    for k in range(24):
+        a = np.ones((n, adim)) if k < 12 else rng.uniform(-1, 1, (n, adim))
+        a = a.astype(np.float32)
+        r1 = native.step(a)
+        r2 = sync.step(a)
+        for x, y in zip(r1, r2, strict=True):
+            assert _equal(x, y), (k, x, y)
+        ends += int(np.sum(r1[2] | r1[3]))
+    assert ends >= n  # every sub-env ended at least once and was autoreset
+    native.close()
+    sync.close()
+
+
+def test_sub_envs_draw_their_own_soil_and_task():
+    envs = gym.make_vec("RoverSlip/SoilRandomized-v0", num_envs=6)
+    _, info = envs.reset(seed=0)
+    assert len(set(info["soil"])) > 1
+    envs = gym.make_vec("RoverSlip/SlopeClimb-v0", num_envs=6)
+    _, info = envs.reset(seed=0)
+    assert len(set(info["terrain"])) > 1
+    assert len(set(envs.unwrapped.core.sim.terrain_index.tolist())) > 1
+
+
+def test_reset_mask_resets_only_masked():
+    envs = gym.make_vec("RoverSlip/FlatTraction-v0", num_envs=3)
+    envs.reset(seed=0)
+    for _ in range(3):
+        obs, *_ = envs.step(np.ones((3, 6), dtype=np.float32))
+    mask = np.array([True, False, False])
+    obs2, info = envs.reset(options={"reset_mask": mask})
+    assert np.array_equal(obs2[1:], obs[1:]) and not np.array_equal(obs2[0], obs[0])
+    assert info["_pose"].tolist() == [True, False, False]
+
+
+def test_nan_action_vector():
+    envs = gym.make_vec("RoverSlip/FlatTraction-v0", num_envs=2)
+    envs.reset(seed=0)
+    a = np.ones((2, 6), dtype=np.float32)
+    a[1, 3] = np.nan
+    with pytest.raises(ValueError, match=r"action\[1, 3\] = nan"):
+        envs.step(a)
+
+
+def _random_steps(env_id, total, n=200):
+    envs = gym.make_vec(env_id, num_envs=n)
+    envs.action_space.seed(0)
+    obs, info = envs.reset(seed=0)
+    space = envs.observation_space
+    steps = 0
+    while steps < total:
+        assert space.contains(obs), env_id
+        assert np.all(np.isfinite(obs))
+        obs, rew, te, tr, info = envs.step(envs.action_space.sample())
+        assert np.all(np.isfinite(rew))
+        if "obs_clipped" in info:
+            assert not info["obs_clipped"].any(), "a bound was reached: widen it"
+        steps += n
+    assert space.contains(obs) and np.all(np.isfinite(obs))
+    envs.close()
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_10000_random_steps_obs_in_space_finite(env_id):
+    """The issue's 10,000 random steps per id, as 200 sub-envs x 50 steps of the batched stepper."""
+    _random_steps(env_id, 10_000)
