@@ -403,14 +403,15 @@ def test_record_video_with_render_extra(tmp_path):
 
     env = RecordVideo(
         gym.make("RoverSlip/ObstacleCrossing-v0", render_mode="rgb_array", max_episode_steps=4),
-        str(tmp_path),
+        str(tmp_path / "videos"),
         episode_trigger=lambda e: True,
     )
     env.reset(seed=0)
     for _ in range(4):
         env.step(FORWARD)
     env.close()
-    assert list(tmp_path.glob("*.mp4"))
+    videos = list((tmp_path / "videos").glob("*.mp4"))
+    assert videos and videos[0].stat().st_size > 1000
 
 
 # --- demo ---------------------------------------------------------------------------------

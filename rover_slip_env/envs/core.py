@@ -344,7 +344,7 @@ class RoverSlipCore:
             self.n_wp[r] = k
             terrain = self.terrains[e.terrain_index]
             soil_g = e.soil.g if e.soil is not None else terrain.soils[0].g
-            self.sim.g[r] = soil_g if self.g_fixed is None else self.g_fixed
+            self.sim.set_gravity(soil_g if self.g_fixed is None else self.g_fixed, r)
             names = (e.soil.name,) if e.soil is not None else tuple(s.name for s in terrain.soils)
             self.soil_names[r] = "+".join(names)
         self.state = RoverState(pose, time)
@@ -357,8 +357,8 @@ class RoverSlipCore:
         self.v_body[rows] = 0.0
         # the rover standing still: placement, statics and wheel-soil response at zero rates
         sub = RoverState(pose[rows], time[rows])
-        evaluate = getattr(self.sim, "evaluate", None) or self.sim._evaluate
-        pl, cf, wr, _, _ = evaluate(sub, np.zeros((len(rows), 6)), rows)
+        ev = self.sim.evaluate(sub, np.zeros((len(rows), 6)), rows)
+        pl, cf, wr = ev.placement, ev.contacts, ev.wheels
         self._store(rows, pl, cf.forces, cf.loaded, wr.slip, wr.lateral_slip, wr.sinkage)
         for j, r in enumerate(rows):
             self.traj[r] = [pl.origin[j].copy()]

@@ -62,11 +62,12 @@ __all__ = [
 ]
 
 from .rover import DEFAULT_ROVER, WHEEL_NAMES, Rover, RoverBatch, RoverError, available_rovers, load_rover  # noqa: E402
-from .stepper import Placement, RoverSim, RoverState, StepInfo  # noqa: E402
+from .stepper import Evaluation, Placement, RoverSim, RoverState, StepInfo  # noqa: E402
 
 __all__ += [
     "DEFAULT_ROVER",
     "WHEEL_NAMES",
+    "Evaluation",
     "Placement",
     "Rover",
     "RoverBatch",

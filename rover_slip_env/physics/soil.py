@@ -196,6 +196,9 @@ class SoilBatch:
     def __setattr__(self, key: str, value: Any) -> None:  # frozen
         raise AttributeError("SoilBatch is immutable")
 
+    def __reduce__(self):
+        return (_soil_batch_from_arrays, ({p: getattr(self, p) for p in PARAMS},))
+
     @classmethod
     def stack(cls, soils: Iterable[Soil]) -> SoilBatch:
         soils = list(soils)
@@ -211,6 +214,10 @@ class SoilBatch:
 
     def __repr__(self) -> str:
         return f"SoilBatch(shape={self.shape})"
+
+
+def _soil_batch_from_arrays(arrays: dict) -> SoilBatch:
+    return SoilBatch(**arrays)
 
 
 def soil_dir() -> Path:

@@ -29,18 +29,19 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
+from typing import NamedTuple
 
 import numpy as np
 
 from .kinematics import SLIDE_SPEED
 from .rover import Rover, RoverBatch
 from .soil import Soil, SoilBatch
-from .statics import solve_contact_forces
-from .wheel import wheel_response
+from .statics import ContactForces, solve_contact_forces
+from .wheel import WheelResponse, wheel_response
 from .wheel_soil import saturation_force, sinkage
 from .world import TerrainStack
 
-__all__ = ["RoverState", "Placement", "StepInfo", "RoverSim"]
+__all__ = ["RoverState", "Placement", "Evaluation", "StepInfo", "RoverSim"]
 
 _GOLD = 0.5 * (np.sqrt(5.0) - 1.0)
 
@@ -90,6 +91,17 @@ class Placement:
         return np.arcsin(np.clip(self.rotation[:, 2, 0], -1.0, 1.0))
 
 
+class Evaluation(NamedTuple):
+    """One quasi-static evaluation at a pose (:meth:`RoverSim.evaluate`)."""
+
+    placement: Placement
+    contacts: ContactForces
+    wheels: WheelResponse
+    hub_velocity: np.ndarray  # (N, 6, 3) m/s
+    twist: np.ndarray  # (N, 6): V at G [m/s], Omega [rad/s]
+    traction_limited: np.ndarray  # (N,) bool: the soil cannot hold the wrench (stuck, spinning)
+
+
 @dataclass(frozen=True)
 class StepInfo:
     """Diagnostics of one step, evaluated at the start of its last sub-step."""
@@ -109,6 +121,7 @@ class StepInfo:
     n_loaded: np.ndarray  # (N,) int
     stable: np.ndarray  # (N,) bool, >= 3 loaded wheels and static equilibrium reached
     immobilised: np.ndarray  # (N,) bool, wheels turn but the rover makes (almost) no progress
+    traction_limited: np.ndarray  # (N,) bool, the soil cannot hold the rover's wrench
     substeps: np.ndarray  # (N,) int
     placement: Placement  # at the new pose
 
@@ -229,6 +242,14 @@ class RoverSim:
         if k.min() < 0 or k.max() >= len(self.world):
             raise ValueError(f"terrain index {k!r} outside [0, {len(self.world) - 1}]")
         self.terrain_index[np.atleast_1d(rovers)] = k
+
+    def set_gravity(self, g, rovers=None) -> None:
+        """Gravity [m/s^2] of some rovers (default all), e.g. the body of a newly drawn soil."""
+        idx = np.arange(self.n) if rovers is None else np.atleast_1d(np.asarray(rovers))
+        g = np.broadcast_to(np.asarray(g, dtype=float), idx.shape)
+        if np.any(~np.isfinite(g)) or np.any(g <= 0):
+            raise ValueError(f"g = {g!r} must be finite and > 0 m/s^2")
+        self.g[idx] = g
 
     def initial_state(self, x=0.0, y=0.0, yaw=0.0) -> RoverState:
         pose = np.stack(np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (x, y, yaw))), -1)
@@ -361,6 +382,13 @@ class RoverSim:
         return Placement(origin, rot, com, hubs, contacts, frames, reach, susp, soil_index, inside)
 
     # --- dynamics -------------------------------------------------------------------------
+    def evaluate(self, state: RoverState, wheel_rates, rovers=None):
+        """One quasi-static evaluation without moving: ``(placement, contact_forces,
+        wheel_response, hub_velocity (N, 6, 3), twist (N, 6))`` for the rovers ``rovers``
+        (default all) whose rows ``state`` holds."""
+        idx = np.arange(self.n) if rovers is None else np.atleast_1d(np.asarray(rovers))
+        return self._evaluate(state, np.asarray(wheel_rates, dtype=float), idx)
+
     def _evaluate(self, state: RoverState, omega, idx):
         rb = self.rover
         pl = self.place(state, idx)
@@ -379,13 +407,17 @@ class RoverSim:
         )
         # Traction-limited statics: a saturated wheel gives only what the soil can, F(1, xi)
         # along its demand; the rest of the wrench goes to the other wheels (min-norm again),
-        # which may saturate in turn. When every wheel is saturated the rover is stuck.
+        # which may saturate in turn. When the soil cannot hold the wrench at all (every
+        # loaded wheel saturated and no equilibrium left), the rover keeps the normal loads
+        # of its last balanced solution with the shear at capacity: it is stuck, wheels
+        # spinning (``traction_limited``).
         fixed = np.zeros((N, 6), dtype=bool)
-        for _ in range(self.traction_iters):
+        balanced = cf
+        limited = np.zeros(N, dtype=bool)
+        for it in range(self.traction_iters):
             sat = wr.saturated & cf.loaded
-            if not (sat & ~fixed).any() and not fixed.any():
-                break
-            grow = (sat & ~fixed).any()
+            if not (sat & ~fixed).any() and (it > 1 or not fixed.any()):
+                break  # no new saturation, and the capacities were refreshed at least once
             fixed = fixed | sat
             Fn = cf.forces[..., 0]
             Fs = np.hypot(wr.F_t_shear, wr.F_l_shear)
@@ -398,7 +430,30 @@ class RoverSim:
             )
             fval = np.stack([np.zeros_like(Ft_cap), Ft_cap, Fl_cap], -1)
             fmask = fixed[..., None] & np.array([False, True, True])
-            cf = solve_contact_forces(pts, pl.frames, wrench, pl.in_reach, fmask, fval)
+            trial = solve_contact_forces(pts, pl.frames, wrench, pl.in_reach, fmask, fval)
+            ok = trial.stable | ~balanced.stable  # infeasible: fall back to the balanced loads
+            limited = limited | ~ok
+            forces = np.where(
+                ok[:, None, None],
+                trial.forces,
+                np.concatenate(
+                    [balanced.forces[..., :1], np.where(fixed[..., None], fval[..., 1:], 0.0)], -1
+                ),
+            )
+            loaded = np.where(ok[:, None], trial.loaded, balanced.loaded)
+            forces = np.where(loaded[..., None], forces, 0.0)
+            cf = ContactForces(
+                forces=forces,
+                loaded=loaded,
+                stable=np.where(ok, trial.stable, False),
+                residual=np.where(ok, trial.residual, np.nan_to_num(trial.residual)),
+            )
+            balanced = ContactForces(
+                forces=np.where(ok[:, None, None], trial.forces, balanced.forces),
+                loaded=np.where(ok[:, None], trial.loaded, balanced.loaded),
+                stable=np.where(ok, trial.stable, balanced.stable),
+                residual=np.where(ok, trial.residual, balanced.residual),
+            )
             wr = wheel_response(
                 cf.forces[..., 0],
                 cf.forces[..., 1],
@@ -411,14 +466,13 @@ class RoverSim:
                 self.slide_speed,
                 saturated=fixed & cf.loaded,
             )
-            if not grow and _ >= 1:
-                break
+        cf = replace(cf, stable=cf.stable & ~limited)
         n, t, l = pl.frames[..., 0, :], pl.frames[..., 1, :], pl.frames[..., 2, :]
         del n
         v_hub = wr.v_t[..., None] * t + wr.v_l[..., None] * l
         v_hub = np.where(cf.loaded[..., None], v_hub, 0.0)
         twist = self._twist(v_hub, pl.hubs - pl.com[:, None], cf.loaded)
-        return pl, cf, wr, v_hub, twist
+        return Evaluation(pl, cf, wr, v_hub, twist, limited)
 
     @staticmethod
     def _twist(v, r, loaded):
@@ -451,18 +505,18 @@ class RoverSim:
         idx = np.arange(N)
         ev = self._evaluate(state, om, idx)
         step_len = self.rover.radius / 4 if self.max_substep is None else np.full(N, self.max_substep)
-        speed = np.max(np.linalg.norm(ev[3], axis=-1), axis=-1)
+        speed = np.max(np.linalg.norm(ev.hub_velocity, axis=-1), axis=-1)
         nsub = np.clip(np.ceil(speed * dt / step_len), 1, self.max_substeps).astype(np.int64)
         pose = state.pose.copy()
         last = ev
         for it in range(int(nsub.max())):
             act = np.flatnonzero(nsub > it)
             if it == 0:
-                cur = tuple(_take(v, act) for v in ev)
+                cur = Evaluation(*(_take(v, act) for v in ev))
             else:
                 cur = self._evaluate(RoverState(pose[act], state.time[act]), om[act], act)
-                last = tuple(_scatter(a, b, act) for a, b in zip(last, cur, strict=True))
-            pl, twist = cur[0], cur[4]
+                last = Evaluation(*(_scatter(a, b, act) for a, b in zip(last, cur, strict=True)))
+            pl, twist = cur.placement, cur.twist
             h = dt / nsub[act]
             V, Om = twist[:, :3], twist[:, 3:]
             vb = V + np.cross(Om, pl.origin - pl.com)  # velocity of the reference point B
@@ -471,7 +525,7 @@ class RoverSim:
             pose[act, 2] += Om[:, 2] * h
         pose[:, 2] = (pose[:, 2] + np.pi) % (2 * np.pi) - np.pi
         new = RoverState(pose=pose, time=state.time + dt)
-        pl, cf, wr, v_hub, twist = last
+        pl, cf, wr, v_hub, twist, limited = last
         rim = np.abs(om * self.rover.radius[:, None])
         commanded = np.max(rim, axis=-1) > 1e-3
         progress = np.linalg.norm(twist[:, :2], axis=-1)
@@ -492,6 +546,7 @@ class RoverSim:
             n_loaded=cf.n_loaded,
             stable=cf.stable,
             immobilised=immob,
+            traction_limited=limited,
             substeps=nsub,
             placement=self.place(new),
         )
