@@ -49,6 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     lim.add_argument("rest", nargs=argparse.REMAINDER)
     lim.set_defaults(func=_limits)
+    sub.add_parser("bench", help="throughput benchmark (rover-slip bench --help)")
+    sub.add_parser("eval", help="evaluate controllers on scenario sets (rover-slip eval --help)")
     d = sub.add_parser("demo", help="run the default blocking scenario and save a picture of it")
     d.add_argument("--out", default="demo.png", help="picture to write (default: demo.png)")
     d.add_argument("--seed", type=int, default=0)
@@ -63,6 +65,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         from .limits import main as limits_main
 
         return limits_main(argv[1:])
+    if argv[:1] == ["bench"]:
+        from .bench import main as bench_main
+
+        return bench_main(argv[1:])
+    if argv[:1] == ["eval"]:
+        from .evaluate import main as eval_main
+
+        return eval_main(argv[1:])
     args = build_parser().parse_args(argv)
     return int(args.func(args) or 0)
 

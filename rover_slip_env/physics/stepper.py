@@ -33,6 +33,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ._kernels import contact_search
 from .kinematics import SLIDE_SPEED
 from .rover import Rover, RoverBatch
 from .soil import Soil, SoilBatch
@@ -42,8 +43,6 @@ from .wheel_soil import saturation_force, sinkage
 from .world import TerrainStack
 
 __all__ = ["RoverState", "Placement", "Evaluation", "StepInfo", "RoverSim"]
-
-_GOLD = 0.5 * (np.sqrt(5.0) - 1.0)
 
 
 @dataclass(frozen=True)
@@ -258,41 +257,21 @@ class RoverSim:
 
     # --- placement ------------------------------------------------------------------------
     def _contact_search(self, k, hub_xy, e, R):
-        """Rim against the profile in the wheel plane: hub height, contact offset s* [m]."""
-        K = self.contact_samples
+        """Rim against the profile in the wheel plane: hub height, contact offset s* [m],
+        and the profile samples (s, H) (compiled: :func:`._kernels.contact_search`)."""
         w = self.world
-        s = R[..., None] * np.linspace(-1.0, 1.0, K)  # (N, 6, K)
-        px = hub_xy[..., 0, None] + s * e[:, None, None, 0]
-        py = hub_xy[..., 1, None] + s * e[:, None, None, 1]
-        H = w.height(k[:, None, None], px, py) + np.sqrt(np.maximum(R[..., None] ** 2 - s**2, 0.0))
-        j = np.argmax(H, axis=-1)
-        ds = 2.0 * R / (K - 1)
-        s0 = np.take_along_axis(s, j[..., None], -1)[..., 0]
-        lo = np.maximum(s0 - ds, -R)
-        hi = np.minimum(s0 + ds, R)
-
-        def Hs(sv):
-            hx = hub_xy[..., 0] + sv * e[:, None, 0]
-            hy = hub_xy[..., 1] + sv * e[:, None, 1]
-            return w.height(k[:, None], hx, hy) + np.sqrt(np.maximum(R**2 - sv**2, 0.0))
-
-        a = hi - _GOLD * (hi - lo)
-        b = lo + _GOLD * (hi - lo)
-        Ha, Hb = Hs(a), Hs(b)
-        for _ in range(self.golden_iters):
-            left = Ha > Hb  # the max lies in [lo, b]
-            hi = np.where(left, b, hi)
-            lo = np.where(left, lo, a)
-            na = np.where(left, hi - _GOLD * (hi - lo), b)
-            nb = np.where(left, a, lo + _GOLD * (hi - lo))
-            Hna = np.where(left, Hs(na), Hb)
-            Hnb = np.where(left, Ha, Hs(nb))
-            a, b, Ha, Hb = na, nb, Hna, Hnb
-        sc = np.where(Ha > Hb, a, b)
-        Hc = np.maximum(Ha, Hb)
-        H0 = np.max(H, axis=-1)
-        better = H0 > Hc  # never worse than the best sample
-        return np.where(better, H0, Hc), np.where(better, s0, sc), s, H
+        return contact_search(
+            w.heights,
+            w.cell,
+            w.origin,
+            w.shape,
+            np.ascontiguousarray(k, dtype=np.int64),
+            np.ascontiguousarray(hub_xy, dtype=float),
+            np.ascontiguousarray(e, dtype=float),
+            np.ascontiguousarray(np.broadcast_to(R, hub_xy.shape[:2]), dtype=float),
+            self.contact_samples,
+            self.golden_iters,
+        )
 
     def place(self, state: RoverState, rovers=None) -> Placement:
         """Place the rovers of ``state`` on the DEM (``rovers``: indices of the sim's rovers

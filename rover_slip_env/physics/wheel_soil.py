@@ -38,6 +38,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.special import gammaln, lambertw
 
+from ._kernels import sinkage_newton as _sinkage_newton
+
 __all__ = [
     "contact_length",
     "bekker_k",
@@ -134,26 +136,7 @@ def sinkage(Fn, soil, radius, width) -> np.ndarray:
     todo = ~wide & pos & (A > 0) & (B > 0)
     lnA = np.log(np.where(A > 0, A, 1.0))
     lnB = np.log(np.where(B > 0, B, 1.0))
-    for _ in range(200):
-        if not todo.any():
-            break
-        yi, ni = y[todo], n[todo]
-        ta = lnA[todo] + ni * yi
-        tb = lnB[todo] + (ni + 0.5) * yi
-        m = np.maximum(ta, tb)
-        ea, eb = np.exp(ta - m), np.exp(tb - m)
-        f = m + np.log(ea + eb) - lnF[todo]
-        df = (ni * ea + (ni + 0.5) * eb) / (ea + eb)
-        step = f / df
-        y_new = yi - step
-        y[todo] = y_new
-        # quadratic convergence: once a step is below 1e-12 the remaining error is ~1e-24,
-        # far under the rounding noise of f (~1e-15 / f'), which a tighter test would chase
-        done = np.abs(step) <= 1e-12 * np.maximum(1.0, np.abs(y_new))
-        idx = np.flatnonzero(todo)
-        todo[idx[done]] = False
-    else:  # pragma: no cover - convergence is quadratic and monotone
-        raise RuntimeError("sinkage: Newton iteration did not converge")
+    y = _sinkage_newton(y, todo, lnA, lnB, n, lnF)
     z = np.where(wide, z_wide, np.exp(y))
     return np.where(pos, z, 0.0).reshape(shape)
 

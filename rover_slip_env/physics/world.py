@@ -12,6 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from ._kernels import bilinear
 from .soil import SoilBatch
 
 __all__ = ["TerrainStack"]
@@ -48,33 +49,21 @@ class TerrainStack:
     def __len__(self) -> int:
         return len(self.terrains)
 
-    def _cells(self, k, x, y):
-        cell = self.cell[k]
-        fx = (x - self.origin[k, 0]) / cell
-        fy = (y - self.origin[k, 1]) / cell
-        nyk, nxk = self.shape[k, 0], self.shape[k, 1]
-        fx = np.clip(fx, 0.0, nxk - 1.0)
-        fy = np.clip(fy, 0.0, nyk - 1.0)
-        i0 = np.minimum(fx.astype(np.int64), nxk - 2)
-        j0 = np.minimum(fy.astype(np.int64), nyk - 2)
-        return fx - i0, fy - j0, i0, j0
-
     def height_and_gradient(self, k, x, y):
         """Bilinear height [m] and gradient (dh/dx, dh/dy) at (x, y) on terrain index k
-        (all broadcast together)."""
+        (all broadcast together; compiled: :func:`._kernels.bilinear`)."""
         k, x, y = np.broadcast_arrays(np.asarray(k), np.asarray(x, dtype=float), np.asarray(y, dtype=float))
-        u, v, i0, j0 = self._cells(k, x, y)
-        H = self.heights
-        h00 = H[k, j0, i0]
-        h10 = H[k, j0, i0 + 1]
-        h01 = H[k, j0 + 1, i0]
-        h11 = H[k, j0 + 1, i0 + 1]
-        a = h10 - h00
-        b = h01 - h00
-        c = h11 - h10 - h01 + h00
-        h = h00 + a * u + b * v + c * u * v
-        cell = self.cell[k]
-        return h, (a + c * v) / cell, (b + c * u) / cell
+        shape = x.shape
+        h, gx, gy = bilinear(
+            self.heights,
+            self.cell,
+            self.origin,
+            self.shape,
+            np.ascontiguousarray(k.ravel(), dtype=np.int64),
+            np.ascontiguousarray(x.ravel()),
+            np.ascontiguousarray(y.ravel()),
+        )
+        return h.reshape(shape), gx.reshape(shape), gy.reshape(shape)
 
     def height(self, k, x, y):
         return self.height_and_gradient(k, x, y)[0]
