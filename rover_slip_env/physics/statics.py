@@ -47,9 +47,18 @@ def equilibrium_matrix(points, frames) -> np.ndarray:
 
 
 def _min_norm(A, w, free) -> np.ndarray:
-    """Minimum-norm least-squares solution over the free components (other columns zeroed)."""
+    """Minimum-norm solution over the free components (other columns zeroed).
+
+    ``f = A^T (A A^T + eps I)^-1 w``: for a full-rank A (three or more wheels in general
+    position) this is the Moore-Penrose solution, to rounding (eps = 1e-13 of the trace);
+    for a rank-deficient A it is its Tikhonov limit, finite and never a division by zero.
+    A 6 x 6 solve per rover instead of an SVD of 6 x 18.
+    """
     Am = A * free[..., None, :]  # free: (..., 18)
-    return (np.linalg.pinv(Am, rcond=1e-12) @ w[..., None])[..., 0]
+    M = Am @ np.swapaxes(Am, -1, -2)
+    eps = 1e-13 * np.trace(M, axis1=-2, axis2=-1)[..., None, None] + 1e-300
+    lam = np.linalg.solve(M + eps * np.eye(6), w[..., None])
+    return (np.swapaxes(Am, -1, -2) @ lam)[..., 0]
 
 
 def solve_contact_forces(points, frames, wrench, loaded=None, fixed=None, fixed_values=None) -> ContactForces:

@@ -466,7 +466,11 @@ class RoverSim:
         A = A * loaded[..., None, None]
         A = A.reshape(N, 18, 6)
         b = (v * loaded[..., None]).reshape(N, 18)
-        return (np.linalg.pinv(A, rcond=1e-10) @ b[..., None])[..., 0]
+        # normal equations, 6 x 6, with a relative Tikhonov floor (fewer than 3 wheels: the
+        # minimum-norm twist's limit instead of a division by zero)
+        AtA = np.swapaxes(A, -1, -2) @ A
+        eps = 1e-12 * np.trace(AtA, axis1=-2, axis2=-1)[..., None, None] + 1e-300
+        return np.linalg.solve(AtA + eps * np.eye(6), (np.swapaxes(A, -1, -2) @ b[..., None]))[..., 0]
 
     def step(self, state: RoverState, wheel_rates, dt: float) -> tuple[RoverState, StepInfo]:
         """Advance every rover by ``dt`` [s] at ``wheel_rates`` (N, 6) [rad/s]."""
