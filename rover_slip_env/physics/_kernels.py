@@ -15,9 +15,12 @@ _GOLD = 0.5 * (np.sqrt(5.0) - 1.0)
 
 @nb.njit(cache=True, inline="always")
 def _bilinear(H, cell, ox, oy, ny, nx, k, x, y):
-    """Height and gradient of terrain k at (x, y); outside the grid clamped to the edge."""
+    """Height and gradient of terrain k at (x, y). Outside the grid the height is clamped to
+    the edge, so its derivative across that edge is 0."""
     fx = (x - ox) / cell
     fy = (y - oy) / cell
+    inx = 1.0 if 0.0 <= fx <= nx - 1.0 else 0.0
+    iny = 1.0 if 0.0 <= fy <= ny - 1.0 else 0.0
     fx = min(max(fx, 0.0), nx - 1.0)
     fy = min(max(fy, 0.0), ny - 1.0)
     i0 = min(int(fx), nx - 2)
@@ -31,7 +34,7 @@ def _bilinear(H, cell, ox, oy, ny, nx, k, x, y):
     a = h10 - h00
     b = h01 - h00
     c = h11 - h10 - h01 + h00
-    return h00 + a * u + b * v + c * u * v, (a + c * v) / cell, (b + c * u) / cell
+    return h00 + a * u + b * v + c * u * v, inx * (a + c * v) / cell, iny * (b + c * u) / cell
 
 
 @nb.njit(cache=True)

@@ -45,6 +45,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib  # type: ignore[no-redef]
 
 from .._resources import terrain_dir
+from ._kernels import bilinear as _kernel_bilinear
 from .soil import PARAMS, Soil, SoilBatch, SoilError, load_soil
 
 __all__ = [
@@ -354,36 +355,24 @@ class Terrain:
 
     # ---- bilinear queries ------------------------------------------------------------------
 
-    @cached_property
-    def _geom(self) -> tuple[float, float, float, int, int, float, float, np.ndarray]:
-        """(x0, y0, cell, nx, ny, xmax, ymax, flat heights), cached for the hot queries."""
-        ny, nx = self.shape
-        xmin, xmax, ymin, ymax = self.extent
-        return xmin, ymin, self.cell_size, nx, ny, xmax, ymax, self.heights.ravel()
-
     def _bilinear(self, x: Any, y: Any, grad: bool):
-        """Height (and gradient) of the bilinear interpolant at (x, y), broadcast."""
-        x0, y0, c, nx, ny, xmax, ymax, h = self._geom
-        x = np.asarray(x, dtype=float)
-        y = np.asarray(y, dtype=float)
-        fx = np.clip((x - x0) / c, 0.0, nx - 1.0)
-        fy = np.clip((y - y0) / c, 0.0, ny - 1.0)
-        with np.errstate(invalid="ignore"):  # NaN -> any index; the NaN fraction propagates
-            i = np.clip(fx.astype(np.intp), 0, nx - 2)
-            j = np.clip(fy.astype(np.intp), 0, ny - 2)
-        tx = fx - i
-        ty = fy - j
-        k = j * nx + i
-        h00, h10, h01, h11 = h[k], h[k + 1], h[k + nx], h[k + nx + 1]
-        a = h00 + tx * (h10 - h00)
-        b = h01 + tx * (h11 - h01)
-        z = a + ty * (b - a)
+        """Height (and gradient) of the bilinear interpolant at (x, y), broadcast: the
+        stepper's compiled lookup (:func:`._kernels.bilinear`) on this one grid."""
+        x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+        shape = x.shape
+        ny, nx = self.heights.shape
+        z, gx, gy = _kernel_bilinear(
+            self.heights.reshape(1, ny, nx),
+            np.array([self.cell_size]),
+            np.array([self.origin], dtype=float),
+            np.array([[ny, nx]], dtype=np.int64),
+            np.zeros(x.size, dtype=np.int64),
+            np.ascontiguousarray(x.ravel()),
+            np.ascontiguousarray(y.ravel()),
+        )
         if not grad:
-            return z
-        # across a clamped edge the height is constant: zero derivative there
-        gx = ((1.0 - ty) * (h10 - h00) + ty * (h11 - h01)) / c * ((x >= x0) & (x <= xmax))
-        gy = (b - a) / c * ((y >= y0) & (y <= ymax))
-        return z, gx, gy
+            return z.reshape(shape)
+        return z.reshape(shape), gx.reshape(shape), gy.reshape(shape)
 
     def height(self, x: Any, y: Any) -> np.ndarray:
         """Bilinear height at points (x, y) [m].
