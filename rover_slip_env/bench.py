@@ -42,12 +42,8 @@ def _median_rate(fn, count: int, repeats: int) -> float:
     return statistics.median(rates)
 
 
-def single_env_rate(env_id: str, steps: int, repeats: int, warmup: int = 5) -> float:
-    import gymnasium as gym
-
-    import rover_slip_env  # noqa: F401
-
-    env = gym.make(env_id)
+def _gym_env_rate(env, steps: int, repeats: int, warmup: int) -> float:
+    """Median steps/s of a single Gymnasium env with seeded random actions, auto-resetting."""
     env.reset(seed=0)
     env.action_space.seed(0)
     actions = [env.action_space.sample() for _ in range(64)]
@@ -62,6 +58,14 @@ def single_env_rate(env_id: str, steps: int, repeats: int, warmup: int = 5) -> f
     rate = _median_rate(run, steps, repeats)
     env.close()
     return rate
+
+
+def single_env_rate(env_id: str, steps: int, repeats: int, warmup: int = 5) -> float:
+    import gymnasium as gym
+
+    import rover_slip_env  # noqa: F401
+
+    return _gym_env_rate(gym.make(env_id), steps, repeats, warmup)
 
 
 def vector_env_rate(env_id: str, n_envs: int, steps: int, repeats: int) -> float:
@@ -155,20 +159,7 @@ def halfcheetah_rate(steps: int, repeats: int) -> float | None:
         env = gym.make("HalfCheetah-v5")
     except Exception:  # MuJoCo not installed
         return None
-    env.reset(seed=0)
-    env.action_space.seed(0)
-    actions = [env.action_space.sample() for _ in range(64)]
-
-    def run(n):
-        for i in range(n):
-            _, _, term, trunc, _ = env.step(actions[i % 64])
-            if term or trunc:
-                env.reset()
-
-    run(100)
-    rate = _median_rate(run, steps, repeats)
-    env.close()
-    return rate
+    return _gym_env_rate(env, steps, repeats, warmup=100)
 
 
 def run_benchmark(

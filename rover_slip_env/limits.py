@@ -41,6 +41,19 @@ def _gravity(soils, g):
     return np.array([s.g if g is None else g for s in soils])
 
 
+def _grid_sim(rover, soils, terrains, g):
+    """One rover per (soil, terrain) pair, soil-major, and full wheel rates for all."""
+    nS, nT = len(soils), len(terrains)
+    sim = RoverSim(
+        [rover] * (nS * nT),
+        terrains,
+        terrain_index=np.tile(np.arange(nT), nS),
+        soils=[s for s in soils for _ in range(nT)],
+        g=np.repeat(_gravity(soils, g), nT),
+    )
+    return sim, sim.initial_state(), np.full((sim.n, 6), rover.max_wheel_rate)
+
+
 def slope_progress(rover, soils, angles_deg, g=None, dt=0.5, steps=4):
     """Uphill speed over rim speed and mean slip, arrays (len(soils), len(angles))."""
     rover = load_rover(rover)
@@ -48,15 +61,7 @@ def slope_progress(rover, soils, angles_deg, g=None, dt=0.5, steps=4):
     A = np.asarray(angles_deg, dtype=float)
     ters = [T.slope(a, 0.0, size=(8.0, 6.0), cell_size=0.1, origin=(-4.0, -3.0)) for a in A]
     nS, nA = len(soils), len(A)
-    sim = RoverSim(
-        [rover] * (nS * nA),
-        ters,
-        terrain_index=np.tile(np.arange(nA), nS),
-        soils=[s for s in soils for _ in A],
-        g=np.repeat(_gravity(soils, g), nA),
-    )
-    st = sim.initial_state()
-    rates = np.full((sim.n, 6), rover.max_wheel_rate)
+    sim, st, rates = _grid_sim(rover, soils, ters, g)
     slips = []
     for _ in range(steps):
         st, info = sim.step(st, rates, dt)
@@ -84,16 +89,8 @@ def step_crossing(rover, soils, heights_R, g=None, dt=0.5, duration=60.0):
         for h in H
     ]
     nS, nH = len(soils), len(H)
-    sim = RoverSim(
-        [rover] * (nS * nH),
-        ters,
-        terrain_index=np.tile(np.arange(nH), nS),
-        soils=[s for s in soils for _ in H],
-        g=np.repeat(_gravity(soils, g), nH),
-    )
-    st = sim.initial_state()
-    rates = np.full((sim.n, 6), rover.max_wheel_rate)
-    rear_x = -max(x for x, _ in rover.hub_xy) - rover.wheel_radius
+    sim, st, rates = _grid_sim(rover, soils, ters, g)
+    rear_x = min(x for x, _ in rover.hub_xy) - rover.wheel_radius
     goal = x_step - rear_x + 0.05  # the rear wheels' rims are past the edge
     for _ in range(int(round(duration / dt))):
         st, _info = sim.step(st, rates, dt)
