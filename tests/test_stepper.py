@@ -213,3 +213,18 @@ def test_bad_dem_and_bad_input_refused():
         sim.step(sim.initial_state(), np.ones((2, 6)), 0.1)
     with pytest.raises(ValueError, match="dt"):
         sim.step(sim.initial_state(), np.ones((1, 6)), -1.0)
+
+
+def test_changing_soil_or_gravity_between_steps_takes_effect():
+    """The placement reused from the previous step must not outlive a change of settings."""
+    sim = RoverSim(IARES, _flat())
+    st, _ = sim.step(sim.initial_state(), np.full((1, 6), 2.0), 0.5)
+    sim.set_soils(load_soil("wong_lete_sand"))
+    sim.set_gravity(3.711)
+    got, info = sim.step(st, np.full((1, 6), 2.0), 0.5)
+    fresh = RoverSim(IARES, _flat(), soils=load_soil("wong_lete_sand"), g=3.711)
+    ref, info_ref = fresh.step(st, np.full((1, 6), 2.0), 0.5)
+    np.testing.assert_array_equal(got.pose, ref.pose)
+    np.testing.assert_array_equal(info.sinkage, info_ref.sinkage)
+    with pytest.raises(ValueError, match="read-only"):
+        sim.g[0] = 1.0

@@ -191,8 +191,8 @@ class RoverSim:
                         f"terrain {getattr(t, 'name', k)!r} ({L:.3g} m x {W:.3g} m) is smaller than rover "
                         f"{self.rover.rovers[i].name!r} ({fl:.3g} m x {fw:.3g} m)"
                     )
-        self.g = np.broadcast_to(np.asarray(g, dtype=float), (N,)).copy()
-        if np.any(~np.isfinite(self.g)) or np.any(self.g <= 0):
+        self._g = np.broadcast_to(np.asarray(g, dtype=float), (N,)).copy()
+        if np.any(~np.isfinite(self._g)) or np.any(self._g <= 0):
             raise ValueError(f"g must be finite and > 0 m/s^2, got {g!r}")
         self.slide_speed = float(slide_speed)
         self.max_substep = None if max_substep is None else float(max_substep)
@@ -210,6 +210,13 @@ class RoverSim:
         ny, nx = self.world.shape[k]
         c = self.world.cell[k]
         return (nx - 1) * c, (ny - 1) * c
+
+    @property
+    def g(self) -> np.ndarray:
+        """(N,) gravity [m/s^2], read-only (use :meth:`set_gravity`)."""
+        v = self._g.view()
+        v.setflags(write=False)
+        return v
 
     @property
     def soils(self) -> tuple[Soil, ...]:
@@ -235,12 +242,14 @@ class RoverSim:
                 new_soils[i] = s
         self._override, self._override_soils = new_override, new_soils
         self._soil_batch = SoilBatch.stack(self.soils)
+        self._place_cache = None
 
     def set_terrain_index(self, rovers, k) -> None:
         k = np.broadcast_to(np.asarray(k, dtype=np.int64), np.shape(np.atleast_1d(rovers)))
         if k.min() < 0 or k.max() >= len(self.world):
             raise ValueError(f"terrain index {k!r} outside [0, {len(self.world) - 1}]")
         self.terrain_index[np.atleast_1d(rovers)] = k
+        self._place_cache = None
 
     def set_gravity(self, g, rovers=None) -> None:
         """Gravity [m/s^2] of some rovers (default all), e.g. the body of a newly drawn soil."""
@@ -248,7 +257,8 @@ class RoverSim:
         g = np.broadcast_to(np.asarray(g, dtype=float), idx.shape)
         if np.any(~np.isfinite(g)) or np.any(g <= 0):
             raise ValueError(f"g = {g!r} must be finite and > 0 m/s^2")
-        self.g[idx] = g
+        self._g[idx] = g
+        self._place_cache = None
 
     def initial_state(self, x=0.0, y=0.0, yaw=0.0) -> RoverState:
         pose = np.stack(np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (x, y, yaw))), -1)
@@ -368,9 +378,22 @@ class RoverSim:
         idx = np.arange(self.n) if rovers is None else np.atleast_1d(np.asarray(rovers))
         return self._evaluate(state, np.asarray(wheel_rates, dtype=float), idx)
 
+    def _cached_place(self, state: RoverState, idx) -> Placement:
+        """``place``, reusing the placement that the last ``step`` computed for its new state
+        (the usual next input) when the poses are the same and no setting changed since."""
+        c = self._place_cache
+        if (
+            c is not None
+            and len(idx) == self.n
+            and np.array_equal(idx, np.arange(self.n))
+            and np.array_equal(c[0], state.pose)
+        ):
+            return c[1]
+        return self.place(state, idx)
+
     def _evaluate(self, state: RoverState, omega, idx):
         rb = self.rover
-        pl = self.place(state, idx)
+        pl = self._cached_place(state, idx)
         N = len(state.time)
         mg = rb.mass[idx] * self.g[idx]
         wrench = np.zeros((N, 6))
@@ -509,6 +532,8 @@ class RoverSim:
         pose[:, 2] = (pose[:, 2] + np.pi) % (2 * np.pi) - np.pi
         new = RoverState(pose=pose, time=state.time + dt)
         pl, cf, wr, v_hub, twist, limited = last
+        placement = self.place(new)
+        self._place_cache = (new.pose.copy(), placement)
         rim = np.abs(om * self.rover.radius[:, None])
         commanded = np.max(rim, axis=-1) > 1e-3
         progress = np.linalg.norm(twist[:, :2], axis=-1)
@@ -531,7 +556,7 @@ class RoverSim:
             immobilised=immob,
             traction_limited=limited,
             substeps=nsub,
-            placement=self.place(new),
+            placement=placement,
         )
         return new, info
 
