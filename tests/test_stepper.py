@@ -228,3 +228,24 @@ def test_changing_soil_or_gravity_between_steps_takes_effect():
     np.testing.assert_array_equal(info.sinkage, info_ref.sinkage)
     with pytest.raises(ValueError, match="read-only"):
         sim.g[0] = 1.0
+
+
+def test_substeps_keep_a_long_step_from_jumping_an_edge():
+    """A 0.05 m step blocks on dry sand whether the rover gets there in 0.25 s or 4 s steps."""
+    ter = T.step(0.05, 1.5, size=(5.0, 3.0), cell_size=0.01, origin=(-1.0, -1.5))
+    stops = []
+    for dt in (0.25, 4.0):
+        sim = RoverSim(IARES, ter)
+        st = sim.initial_state()
+        for _ in range(int(40 / dt)):
+            st, info = sim.step(st, np.full((1, 6), IARES.max_wheel_rate), dt)
+        if dt == 4.0:
+            assert info.substeps[0] == 1  # stalled: no motion left to sub-step
+        stops.append(st.pose[0, 0])
+    front_hub = stops[0] + 0.5
+    assert front_hub < 1.5  # stopped at the edge, not beyond
+    assert stops[1] == pytest.approx(stops[0], abs=0.03)
+    # and while moving freely, a 4 s step is cut into sub-steps of at most R/4
+    sim = RoverSim(IARES, _flat())
+    _, info = sim.step(sim.initial_state(), np.full((1, 6), IARES.max_wheel_rate), 4.0)
+    assert info.substeps[0] >= 4.0 * 0.2 / (IARES.wheel_radius / 4)
