@@ -1,0 +1,640 @@
+"""Reference controllers and trained policies behind one small interface.
+
+Every controller (a hand-written reference law or a Stable-Baselines3 policy) is driven the
+same way by :mod:`rover_slip_env.evaluate`::
+
+    ctrl = make_controller("slip_control+heading")          # no env needed yet
+    env = gym.make(env_id, obs_mode=ctrl.obs_mode, action_mode=ctrl.action_mode)
+    ctrl.bind(env)                                          # rover geometry, dt, obs layout
+    obs, info = env.reset(seed=s)
+    ctrl.reset(info, obs)
+    while ...: obs, *_ = env.step(ctrl.act(obs))
+
+``make_controller(spec, env)`` does the first and third lines at once. :class:`Controller`
+is the protocol: ``obs_mode`` / ``action_mode`` (what the env must be built with),
+``bind(env)``, ``reset(env_info, obs)``, ``act(obs) -> np.ndarray`` (float32 action).
+
+Specs (``--controllers`` of ``rover-slip eval``):
+
+* ``open_loop``: constant wheel rates, ``fraction`` (default 1.0) of the rate limit, what
+  the kinematic simulator does. ``obs_mode="sensors"`` (it reads nothing).
+* ``slip_control``: slip-aware traction control on what a real rover measures
+  (``obs_mode="sensors"``: encoders and visual odometry, indices read from the env's
+  observation groups). Per side (left / right; visual odometry gives one rigid-body
+  velocity, so wheels of one side cannot be told apart) the slip is estimated as
+  ``s_hat = 1 - v_side / (R omega_side)`` with ``v_side = v_x -+ r track / 2``, low-pass
+  filtered, and an incremental PI on the rim-speed command (clipped state: no wind-up)
+  lowers the command while ``s_hat`` exceeds the target and raises it back up to
+  ``fraction`` below it, never under ``min_fraction`` (a creeping minimum, above the env's
+  ``immobilised_min_command`` so a stalled rover is still reported blocked). The target is
+  ``target`` if given, else the slip of maximum tractive efficiency ``DP (1 - s) / F_t`` of
+  the :func:`~rover_slip_env.physics.single_wheel` rig for the env's rover on the episode's
+  soil at the nominal load M g / 6 (DP/W itself rises monotonically with slip in this
+  Janosi-Hanamoto model: it has no peak), clipped to [0.15, 0.6]; unknown soil (soil maps):
+  ``default_target`` = 0.3.
+* ``oracle``: the same PI per wheel on the TRUE slip (``obs_mode="state"``): privileged.
+* ``heading``: heading and cross-track keeping towards the straight line from the start
+  to the current waypoint (the waypoint's distance and bearing at reset fix the line; the
+  position is dead-reckoned from the visual-odometry velocity and the IMU heading, so a
+  sideways drift on a cross slope is seen, unlike in the wheel odometry). The desired
+  heading is the path's plus a crab angle ``-atan(k_e e / v_ref)`` (Stanley term on the
+  cross-track error e), clipped to a slip-limited crab limit: driving up across a slope
+  raises the longitudinal slip, so the limit grows (up to ``max_crab_deg``) while the
+  slip estimated from VO stays under ``slip_limit`` and shrinks above it. The yaw-rate
+  command ``k_psi (psi_desired - psi)`` becomes a left/right differential of the wheel
+  rates. Alone it steers ``open_loop``; ``X+heading`` steers the wheel-rate command of X
+  (``slip_control+heading``, ``oracle+heading``; it reads the true velocity in state mode).
+* ``ppo:path/to/model.zip``, ``sac:...`` (also ``a2c``, ``td3``, ``ddpg``): a saved
+  SB3 model, run deterministically; ``obs_mode`` and ``action_mode`` follow from its
+  observation and action spaces. A ``vecnormalize.pkl`` (or ``<stem>_vecnormalize.pkl``)
+  beside the zip is loaded and its observation statistics applied
+  (``VecNormalize.normalize_obs``, no VecEnv needed).
+
+Parameters: ``name[key=value;key=value]``, e.g. ``open_loop[fraction=0.5]``,
+``slip_control[target=0.25;min_fraction=0.3]+heading[k_e=2]``. Values are parsed as
+numbers or booleans (never evaluated); unknown names or keys raise ``ValueError`` naming
+them and listing the allowed ones.
+"""
+
+from __future__ import annotations
+
+import math
+import pickle
+import re
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = [
+    "CONTROLLERS",
+    "Controller",
+    "HeadingKeeper",
+    "OpenLoop",
+    "OracleSlipControl",
+    "SB3Policy",
+    "SlipControl",
+    "Steered",
+    "efficiency_slip",
+    "make_controller",
+    "parse_spec",
+    "split_specs",
+]
+
+LEFT, RIGHT = (0, 2, 4), (1, 3, 5)
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """What the evaluation harness needs of a controller."""
+
+    name: str
+    obs_mode: str  # the env is built with this obs_mode
+    action_mode: str  # and this action_mode
+
+    def bind(self, env) -> None:
+        """Read what the controller needs of the env (rover, dt, observation layout)."""
+
+    def reset(self, env_info: dict, obs) -> None:
+        """Start of an episode: the info and observation returned by ``env.reset``."""
+
+    def act(self, obs) -> np.ndarray:
+        """The action (float32) for this observation."""
+
+
+# --- helpers ---------------------------------------------------------------------------
+def _core(env):
+    u = getattr(env, "unwrapped", env)
+    core = getattr(u, "core", None)
+    if core is None:
+        raise TypeError(f"controller: env {env!r} is not a RoverSlip env (no .unwrapped.core)")
+    return core
+
+
+def _wrap(a):
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+@lru_cache(maxsize=256)
+def _efficiency_slip(rover_name: str, R: float, b: float, mass: float, soil_name: str, g: float | None):
+    from .physics import load_soil, single_wheel
+
+    soil = load_soil(soil_name)
+    g = soil.g if g is None else g
+    s = np.linspace(0.01, 0.95, 189)
+    rig = single_wheel(soil, R, b, mass * g / 6.0, s, g=g)
+    ft = rig.torque / R
+    eta = np.where(ft > 0, rig.drawbar_pull * (1.0 - s) / np.where(ft > 0, ft, 1.0), -np.inf)
+    return float(s[int(np.argmax(eta))])
+
+
+def efficiency_slip(rover, soil: str, g: float | None = None) -> float:
+    """Slip of maximum tractive efficiency ``DP (1 - s) / F_t`` of one wheel of ``rover``
+    (a :class:`~rover_slip_env.physics.Rover`) on ``soil`` (a name) at the load M g / 6
+    (``g`` default: the soil's body gravity), from the single-wheel rig."""
+    return _efficiency_slip(
+        rover.name, rover.wheel_radius, rover.wheel_width, rover.mass, soil, None if g is None else float(g)
+    )
+
+
+class _Base:
+    """Shared plumbing: geometry and observation index map of the bound env."""
+
+    name = "base"
+    obs_mode = "sensors"
+    action_mode = "wheels"
+    params: dict[str, Any] = {}
+
+    def __init__(self, **params):
+        allowed = dict(type(self).params)
+        unknown = set(params) - set(allowed)
+        if unknown:
+            raise ValueError(
+                f"controller {self.name!r}: unknown parameter(s) {sorted(unknown)}; "
+                f"allowed: {sorted(allowed)}"
+            )
+        allowed.update(params)
+        for k, v in allowed.items():
+            setattr(self, k, v)
+        self._bound = False
+
+    def bind(self, env) -> None:
+        core = _core(env)
+        if core.obs_mode != self.obs_mode:
+            raise ValueError(
+                f"controller {self.name!r} needs obs_mode={self.obs_mode!r}, the env has {core.obs_mode!r}"
+            )
+        if core.action_mode != self.action_mode:
+            raise ValueError(
+                f"controller {self.name!r} needs action_mode={self.action_mode!r}, "
+                f"the env has {core.action_mode!r}"
+            )
+        self.rover = core.rover
+        self.R = float(core.R)
+        self.w_max = float(core.w_max)
+        self.dt = float(core.dt)
+        self.track = float(core.track)
+        self.hub_y = np.array([p[1] for p in core.rover.hub_xy])
+        self.groups = dict(core.obs_groups)
+        self.g_fixed = core.g_fixed
+        self._bound = True
+
+    def _need_bound(self):
+        if not self._bound:
+            raise RuntimeError(f"controller {self.name!r}: bind(env) first (or make_controller(spec, env))")
+
+    def _get(self, obs, group):
+        return np.asarray(obs[self.groups[group]], dtype=float)
+
+    def reset(self, env_info: dict, obs) -> None:
+        self._need_bound()
+
+    def __repr__(self):
+        p = ";".join(f"{k}={getattr(self, k)!r}" for k in type(self).params)
+        return f"{type(self).__name__}[{p}]"
+
+
+class OpenLoop(_Base):
+    """Constant wheel rates: ``fraction`` of the rate limit on every wheel."""
+
+    name = "open_loop"
+    params = {"fraction": 1.0}
+
+    def act(self, obs) -> np.ndarray:
+        return np.full(6, float(np.clip(self.fraction, -1.0, 1.0)), dtype=np.float32)
+
+    def wheel_command(self, obs) -> np.ndarray:
+        return np.full(6, float(np.clip(self.fraction, -1.0, 1.0)))
+
+
+class _SlipPI(_Base):
+    """Incremental PI lowering a rim-speed command while the slip exceeds a target."""
+
+    params = {
+        "target": None,  # slip target; None: efficiency peak of the episode's soil
+        "default_target": 0.3,  # when the soil is not a single known soil
+        "fraction": 1.0,  # command fraction of the rate limit when slip is below the target
+        "min_fraction": 0.25,  # creeping minimum (> immobilised_min_command = 0.1)
+        "kp": 0.5,  # per unit slip error
+        "ki": 1.0,  # per unit slip error per s
+        "tau": 0.75,  # s, low-pass of the slip estimate
+    }
+    n_channels = 2
+
+    def bind(self, env) -> None:
+        super().bind(env)
+        if not (0.0 < self.min_fraction <= self.fraction <= 1.0):
+            raise ValueError(
+                f"controller {self.name!r}: need 0 < min_fraction <= fraction <= 1, "
+                f"got {self.min_fraction}, {self.fraction}"
+            )
+
+    def reset(self, env_info: dict, obs) -> None:
+        super().reset(env_info, obs)
+        self.target_slip = self._target(env_info)
+        self.u = np.full(self.n_channels, float(self.fraction))
+        self.s_f = np.full(self.n_channels, np.nan)
+        self.e_prev = np.zeros(self.n_channels)
+        self.alpha = 1.0 - math.exp(-self.dt / self.tau) if self.tau > 0 else 1.0
+        self.history: list[np.ndarray] = []
+
+    def _target(self, env_info):
+        if self.target is not None:
+            return float(self.target)
+        soil = str(env_info.get("soil", ""))
+        base = soil.rstrip("~")  # SoilRandomized: the perturbed soil's nominal table
+        if not base or "+" in base:
+            return float(self.default_target)
+        try:
+            s = efficiency_slip(self.rover, base, self.g_fixed if self.g_fixed is not None else None)
+        except Exception:  # an unknown / path soil: the default
+            return float(self.default_target)
+        return float(np.clip(s, 0.15, 0.6))
+
+    def _update(self, s_hat, valid):
+        """One PI step per channel; ``valid`` False keeps a channel's command."""
+        a = self.alpha
+        first = np.isnan(self.s_f)
+        self.s_f = np.where(valid, np.where(first, s_hat, self.s_f + a * (s_hat - self.s_f)), self.s_f)
+        e = np.where(np.isnan(self.s_f), 0.0, self.s_f - self.target_slip)  # > 0: too much slip
+        de = np.where(valid & ~first, e - self.e_prev, 0.0)
+        du = -(self.kp * de + self.ki * self.dt * e)
+        self.u = np.clip(np.where(valid, self.u + du, self.u), self.min_fraction, self.fraction)
+        self.e_prev = np.where(valid, e, self.e_prev)
+        self.history.append(np.concatenate([self.s_f, self.u]))
+
+
+class SlipControl(_SlipPI):
+    """Per-side slip regulation from encoders and visual odometry (sensors only)."""
+
+    name = "slip_control"
+    obs_mode = "sensors"
+
+    def wheel_command(self, obs) -> np.ndarray:
+        self._need_bound()
+        rates = self._get(obs, "wheel_rates") * self.w_max  # rad/s, last applied
+        vx, _vy, r = self._get(obs, "visual_odometry")
+        s_hat = np.zeros(2)
+        valid = np.zeros(2, dtype=bool)
+        for j, side in enumerate((LEFT, RIGHT)):
+            rim = self.R * float(np.mean(rates[list(side)]))
+            v_side = vx - r * float(np.mean(self.hub_y[list(side)]))
+            if rim > 0.05 * self.R * self.w_max:
+                s_hat[j] = float(np.clip(1.0 - v_side / rim, -1.0, 1.0))
+                valid[j] = True
+        self.s_hat = s_hat
+        self._update(s_hat, valid)
+        out = np.empty(6)
+        out[list(LEFT)] = self.u[0]
+        out[list(RIGHT)] = self.u[1]
+        return out
+
+    def act(self, obs) -> np.ndarray:
+        return self.wheel_command(obs).astype(np.float32)
+
+
+class OracleSlipControl(_SlipPI):
+    """Per-wheel slip regulation on the simulator's true slip (privileged upper bound)."""
+
+    name = "oracle"
+    obs_mode = "state"
+    n_channels = 6
+
+    def wheel_command(self, obs) -> np.ndarray:
+        self._need_bound()
+        s = self._get(obs, "slip")
+        rates = self._get(obs, "wheel_rates")
+        valid = np.abs(rates) > 0.05  # slip is meaningful only on a turning wheel
+        self.s_hat = s
+        self._update(s, valid)
+        return self.u.copy()
+
+    def act(self, obs) -> np.ndarray:
+        return self.wheel_command(obs).astype(np.float32)
+
+
+class HeadingKeeper(_Base):
+    """Heading and cross-track keeping: a left/right differential on a wheel-rate command."""
+
+    name = "heading"
+    obs_mode = "sensors"  # or "state": it reads the velocity and heading groups of either
+    params = {
+        "k_psi": 1.0,  # 1/s, yaw rate per rad of heading error
+        "k_e": 1.5,  # 1/s, cross-track gain of the Stanley term atan(k_e e / v_ref)
+        "k_i": 0.0,  # rad/(m s), optional integral of the cross-track error
+        "max_crab_deg": 35.0,  # largest heading offset from the path
+        "slip_limit": 0.45,  # the crab limit shrinks while the estimated slip exceeds this
+        "crab_rate_deg": 3.0,  # deg per step: fastest change of the slip-limited crab
+        "crab_gain": 5.0,  # per unit slip: the change is crab_rate x clip(gain (limit - slip), -1, 1)
+        "tau": 1.5,  # s, low-pass of the slip estimate
+        "max_diff": 0.6,  # largest left/right differential, fraction of the command
+    }
+    modes = ("sensors", "state")
+
+    def bind(self, env) -> None:
+        core = _core(env)
+        if core.obs_mode not in self.modes:
+            raise ValueError(
+                f"controller {self.name!r} supports obs_mode in {self.modes}, got {core.obs_mode!r}"
+            )
+        self.obs_mode = core.obs_mode
+        super().bind(env)
+
+    def _velocity(self, obs):
+        g = "visual_odometry" if self.obs_mode == "sensors" else "velocity"
+        return self._get(obs, g)
+
+    def _attitude(self, obs):
+        if self.obs_mode == "sensors":
+            imu = self._get(obs, "imu")
+            return imu[0], imu[1], math.atan2(imu[2], imu[3])
+        att, hd = self._get(obs, "attitude"), self._get(obs, "heading")
+        return att[0], att[1], math.atan2(hd[0], hd[1])
+
+    def _goal(self, obs):
+        g = "wheel_odometry" if self.obs_mode == "sensors" else "goal"
+        d, bearing = self._get(obs, g)
+        return d, bearing
+
+    def reset(self, env_info: dict, obs) -> None:
+        super().reset(env_info, obs)
+        _, _, yaw = self._attitude(obs)
+        d, bearing = self._goal(obs)
+        self.psi_path = yaw + bearing  # at reset the odometry is exact: the line start -> goal
+        self.pos = np.zeros(2)  # dead-reckoned position from the start (VO + IMU)
+        self.goal = d * np.array([math.cos(self.psi_path), math.sin(self.psi_path)])
+        self.ie = 0.0
+        self.e = 0.0
+        self.crab = 0.0
+        self.crab_lim = 0.0  # grows while the slip allows (see steer)
+        self.s_f = None
+        self.alpha = 1.0 - math.exp(-self.dt / self.tau) if self.tau > 0 else 1.0
+        self.d_prev = d
+
+    def _new_segment(self, obs, yaw):
+        # a new waypoint: the line from here (the previous waypoint) to it
+        d, bearing = self._goal(obs)
+        self.psi_path = yaw + bearing
+        self.goal = self.pos + d * np.array([math.cos(self.psi_path), math.sin(self.psi_path)])
+        self.ie = 0.0
+
+    def steer(self, obs, base: np.ndarray) -> np.ndarray:
+        """Add the left/right differential to the (6,) wheel command ``base`` in [-1, 1]."""
+        self._need_bound()
+        roll, pitch, yaw = self._attitude(obs)
+        vx, vy, _ = self._velocity(obs)
+        c, s = math.cos(yaw), math.sin(yaw)
+        hx, hy = vx * math.cos(pitch), vy * math.cos(roll)
+        self.pos = self.pos + self.dt * np.array([c * hx - s * hy, s * hx + c * hy])
+        d, _ = self._goal(obs)
+        # a new waypoint: the distance to "the" waypoint jumps up by more than motion can explain
+        if d > self.d_prev + 0.5 + 2.0 * self.R * self.w_max * self.dt:
+            self._new_segment(obs, yaw)
+        self.d_prev = d
+        u = np.array([math.cos(self.psi_path), math.sin(self.psi_path)])
+        # signed cross-track error from the line through the goal along psi_path, left positive
+        rel = self.pos - self.goal
+        e = float(u[0] * rel[1] - u[1] * rel[0])
+        self.e = e
+        # the crab limit: climbing across a slope raises the longitudinal slip, so the limit
+        # shrinks while the slip estimated from VO and the wheel rates exceeds slip_limit
+        rates = self._get(obs, "wheel_rates") * self.w_max
+        rim = self.R * float(np.mean(rates))
+        if rim > 0.05 * self.R * self.w_max:
+            s_hat = 1.0 - vx / rim
+            self.s_f = s_hat if self.s_f is None else self.s_f + self.alpha * (s_hat - self.s_f)
+            step = math.radians(self.crab_rate_deg)
+            grow = float(np.clip(self.crab_gain * (self.slip_limit - self.s_f), -1.0, 1.0)) * step
+            self.crab_lim = float(np.clip(self.crab_lim + grow, 0.0, math.radians(self.max_crab_deg)))
+        v_ref = max(abs(vx), 0.3 * self.R * self.w_max)
+        if self.k_i > 0:
+            cap = self.crab_lim / self.k_i
+            self.ie = float(np.clip(self.ie + e * self.dt, -cap, cap))
+        crab = -math.atan(self.k_e * e / v_ref) - self.k_i * self.ie
+        crab = float(np.clip(crab, -self.crab_lim, self.crab_lim))
+        self.crab = crab
+        yaw_rate = self.k_psi * _wrap(self.psi_path + crab - yaw)
+        base = np.asarray(base, dtype=float)
+        mean_rate = float(np.mean(np.abs(base))) * self.w_max
+        if mean_rate <= 0:
+            return base
+        diff = yaw_rate * (self.track / 2) / (self.R * mean_rate)  # relative left/right split
+        diff = float(np.clip(diff, -self.max_diff, self.max_diff))
+        out = base.copy()
+        out[list(LEFT)] *= 1.0 - diff
+        out[list(RIGHT)] *= 1.0 + diff
+        peak = float(np.max(np.abs(out)))
+        return out / peak * float(np.max(np.abs(base))) if peak > 1.0 else out
+
+    def act(self, obs) -> np.ndarray:
+        return self.steer(obs, np.ones(6)).astype(np.float32)
+
+
+class Steered:
+    """A wheel-rate controller (open_loop, slip_control, oracle) steered by :class:`HeadingKeeper`."""
+
+    action_mode = "wheels"
+
+    def __init__(self, base, steer: HeadingKeeper, name: str):
+        self.base, self.steer, self.name = base, steer, name
+        self.obs_mode = base.obs_mode
+        if self.obs_mode not in steer.modes:
+            raise ValueError(f"controller {name!r}: heading cannot run on obs_mode {self.obs_mode!r}")
+        self.steer.obs_mode = self.obs_mode
+
+    def bind(self, env) -> None:
+        self.base.bind(env)
+        self.steer.bind(env)
+
+    def reset(self, env_info: dict, obs) -> None:
+        self.base.reset(env_info, obs)
+        self.steer.reset(env_info, obs)
+
+    def act(self, obs) -> np.ndarray:
+        return self.steer.steer(obs, self.base.wheel_command(obs)).astype(np.float32)
+
+    def __repr__(self):
+        return f"Steered({self.base!r}, {self.steer!r})"
+
+
+class SB3Policy:
+    """A saved Stable-Baselines3 model (deterministic actions), optionally with VecNormalize stats."""
+
+    ALGOS = ("ppo", "sac", "a2c", "td3", "ddpg")
+
+    def __init__(self, algo: str, path: str | Path, vecnormalize: str | Path | None = None):
+        import stable_baselines3 as sb3
+
+        algo = algo.lower()
+        if algo not in self.ALGOS:
+            raise ValueError(f"unknown SB3 algorithm {algo!r}; allowed: {list(self.ALGOS)}")
+        p = Path(path)
+        if not p.exists() and p.with_suffix(".zip").exists():
+            p = p.with_suffix(".zip")
+        if not p.exists():
+            raise FileNotFoundError(f"controller {algo}:{path}: no such model file")
+        self.path = p
+        self.name = f"{algo}:{path}"
+        self.model = getattr(sb3, algo.upper()).load(str(p), device="cpu")
+        self.vecnormalize_path = None
+        self.obs_rms = None
+        cands = (
+            [vecnormalize]
+            if vecnormalize
+            else [p.parent / "vecnormalize.pkl", p.with_name(f"{p.stem}_vecnormalize.pkl")]
+        )
+        for c in cands:
+            if c is not None and Path(c).exists():
+                with open(c, "rb") as fh:
+                    self.obs_rms = pickle.load(fh)  # a VecNormalize (its venv is not pickled)
+                self.vecnormalize_path = Path(c)
+                break
+        from gymnasium import spaces
+
+        osp, asp = self.model.observation_space, self.model.action_space
+        if isinstance(osp, spaces.Dict):
+            self.obs_mode = "dict"
+        elif osp.shape == (15,):
+            self.obs_mode = "sensors"
+        elif osp.shape == (39,):
+            self.obs_mode = "state"
+        else:
+            raise ValueError(f"controller {self.name}: observation space {osp} matches no RoverSlip obs_mode")
+        if asp.shape == (6,):
+            self.action_mode = "wheels"
+        elif asp.shape == (2,):
+            self.action_mode = "skid"
+        else:
+            raise ValueError(f"controller {self.name}: action space {asp} matches no RoverSlip action_mode")
+
+    def bind(self, env) -> None:
+        core = _core(env)
+        if core.obs_mode != self.obs_mode or core.action_mode != self.action_mode:
+            raise ValueError(
+                f"controller {self.name}: needs obs_mode={self.obs_mode!r}, "
+                f"action_mode={self.action_mode!r}; "
+                f"the env has {core.obs_mode!r}, {core.action_mode!r}"
+            )
+
+    def reset(self, env_info: dict, obs) -> None:
+        pass
+
+    def act(self, obs) -> np.ndarray:
+        if self.obs_rms is not None:
+            obs = self.obs_rms.normalize_obs(obs)
+        a, _ = self.model.predict(obs, deterministic=True)
+        a = np.asarray(a, dtype=np.float32).reshape(self.model.action_space.shape)
+        return np.clip(a, -1.0, 1.0)
+
+    def __repr__(self):
+        vn = str(self.vecnormalize_path) if self.vecnormalize_path else None
+        return f"SB3Policy({self.name!r}, vecnormalize={vn})"
+
+
+#: name -> class of the reference controllers (``heading`` also composes: ``X+heading``)
+CONTROLLERS: dict[str, type] = {
+    "open_loop": OpenLoop,
+    "slip_control": SlipControl,
+    "oracle": OracleSlipControl,
+    "heading": HeadingKeeper,
+}
+_BASES = ("open_loop", "slip_control", "oracle")
+
+_TOKEN = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[(.*)\])?$")
+
+
+def _value(s: str, where: str):
+    t = s.strip()
+    low = t.lower()
+    if low in ("true", "false"):
+        return low == "true"
+    if low in ("none", "null"):
+        return None
+    try:
+        return int(t)
+    except ValueError:
+        pass
+    try:
+        v = float(t)
+    except ValueError:
+        raise ValueError(f"{where}: value {s!r} is not a number or true/false/none") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{where}: value {s!r} must be finite")
+    return v
+
+
+def parse_spec(spec: str) -> list[tuple[str, dict[str, Any]]]:
+    """``"a[k=1]+b"`` -> ``[("a", {"k": 1}), ("b", {})]`` (SB3 specs are not parsed here)."""
+    parts = []
+    for tok in spec.split("+"):
+        m = _TOKEN.match(tok.strip())
+        if not m:
+            raise ValueError(
+                f"controller spec {spec!r}: cannot parse {tok!r} (expected name or name[key=value;...])"
+            )
+        name, body = m.group(1), m.group(2)
+        params: dict[str, Any] = {}
+        if body:
+            for kv in body.split(";"):
+                if not kv.strip():
+                    continue
+                if "=" not in kv:
+                    raise ValueError(f"controller spec {spec!r}: parameter {kv!r} must be key=value")
+                k, v = kv.split("=", 1)
+                params[k.strip()] = _value(v, f"controller spec {spec!r}, parameter {k.strip()!r}")
+        parts.append((name, params))
+    return parts
+
+
+def split_specs(text: str | list[str]) -> list[str]:
+    """Split comma-separated controller specs (commas inside ``[...]`` do not split); lists
+    of such strings are flattened."""
+    items = [text] if isinstance(text, str) else list(text)
+    out: list[str] = []
+    for t in items:
+        depth, cur = 0, ""
+        for ch in t:
+            if ch == "[":
+                depth += 1
+            elif ch == "]":
+                depth -= 1
+            if ch == "," and depth == 0:
+                out.append(cur.strip())
+                cur = ""
+            else:
+                cur += ch
+        out.append(cur.strip())
+    return [s for s in out if s]
+
+
+def make_controller(spec: str, env=None):
+    """Build the controller named by ``spec`` (see the module docstring); bind it to ``env``
+    if given. Unknown names raise ``ValueError`` listing the available ones."""
+    spec = spec.strip()
+    head, sep, rest = spec.partition(":")
+    if sep and head.lower() in SB3Policy.ALGOS:
+        ctrl: Any = SB3Policy(head, rest)
+    else:
+        parts = parse_spec(spec)
+        for name, _ in parts:
+            if name not in CONTROLLERS:
+                avail = ", ".join(list(CONTROLLERS) + [f"{a}:PATH.zip" for a in ("ppo", "sac")])
+                raise ValueError(f"unknown controller {name!r} in {spec!r}; available: {avail}")
+        names = [n for n, _ in parts]
+        if len(parts) == 1:
+            name, params = parts[0]
+            ctrl = CONTROLLERS[name](**params)
+        elif len(parts) == 2 and names[1] == "heading" and names[0] in _BASES:
+            base = CONTROLLERS[names[0]](**parts[0][1])
+            ctrl = Steered(base, HeadingKeeper(**parts[1][1]), spec)
+        else:
+            raise ValueError(
+                f"controller spec {spec!r}: only X+heading composes (X in {list(_BASES)}), got {names}"
+            )
+        if len(parts) == 1 and names[0] == "heading":
+            ctrl = Steered(OpenLoop(), ctrl, spec)
+        ctrl.name = spec
+    if env is not None:
+        ctrl.bind(env)
+    return ctrl

@@ -1,0 +1,219 @@
+"""Reference controllers and SB3 policies behind one interface (rover_slip_env.controllers)."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import rover_slip_env
+from rover_slip_env.controllers import (
+    Controller,
+    SB3Policy,
+    SlipControl,
+    efficiency_slip,
+    make_controller,
+    parse_spec,
+    split_specs,
+)
+from rover_slip_env.physics import load_rover
+
+SPECS = ["open_loop", "slip_control", "heading", "slip_control+heading", "oracle", "oracle+heading"]
+
+
+def _env(spec, env_id="RoverSlip/FlatTraction-v0", **kw):
+    ctrl = make_controller(spec)
+    env = gym.make(env_id, obs_mode=ctrl.obs_mode, action_mode=ctrl.action_mode, **kw)
+    ctrl.bind(env)
+    return ctrl, env
+
+
+@pytest.mark.parametrize("spec", SPECS)
+def test_every_controller_runs_on_every_env(spec):
+    for env_id in rover_slip_env.ENV_IDS:
+        ctrl, env = _env(spec, env_id)
+        assert isinstance(ctrl, Controller)
+        obs, info = env.reset(seed=1)
+        ctrl.reset(info, obs)
+        for _ in range(4):
+            a = ctrl.act(obs)
+            assert a.shape == env.action_space.shape and a.dtype == np.float32
+            assert np.all(np.isfinite(a)) and np.all(np.abs(a) <= 1.0)
+            obs, _, term, trunc, info = env.step(a)
+            if term or trunc:
+                break
+
+
+def test_obs_modes_declared():
+    assert make_controller("open_loop").obs_mode == "sensors"
+    assert make_controller("slip_control").obs_mode == "sensors"
+    assert make_controller("slip_control+heading").obs_mode == "sensors"
+    assert make_controller("oracle").obs_mode == "state"
+    assert make_controller("oracle+heading").obs_mode == "state"
+    with pytest.raises(ValueError, match="needs obs_mode='sensors'"):
+        make_controller("slip_control", gym.make("RoverSlip/FlatTraction-v0"))
+
+
+def test_open_loop_fraction():
+    ctrl, env = _env("open_loop[fraction=0.5]")
+    obs, info = env.reset(seed=0)
+    ctrl.reset(info, obs)
+    assert np.all(ctrl.act(obs) == 0.5)
+
+
+def test_unknown_controller_and_parameter_errors():
+    with pytest.raises(ValueError, match=r"unknown controller 'nope'.*available: open_loop"):
+        make_controller("nope")
+    with pytest.raises(ValueError, match=r"unknown parameter\(s\) \['gain'\].*allowed"):
+        make_controller("slip_control[gain=2]")
+    with pytest.raises(ValueError, match="is not a number"):
+        make_controller("open_loop[fraction=__import__('os')]")
+    with pytest.raises(ValueError, match="only X\\+heading composes"):
+        make_controller("heading+slip_control")
+    with pytest.raises(FileNotFoundError, match="no such model file"):
+        make_controller("ppo:/nonexistent/model.zip")
+
+
+def test_spec_parsing():
+    assert parse_spec("slip_control[target=0.25;min_fraction=0.3]+heading[k_e=2]") == [
+        ("slip_control", {"target": 0.25, "min_fraction": 0.3}),
+        ("heading", {"k_e": 2}),
+    ]
+    assert split_specs(["open_loop,slip_control[target=0.2;kp=1]", "ppo:a.zip"]) == [
+        "open_loop",
+        "slip_control[target=0.2;kp=1]",
+        "ppo:a.zip",
+    ]
+
+
+def test_efficiency_target():
+    # DP/W has no peak in this model (it rises monotonically); the target is the slip of
+    # maximum tractive efficiency DP (1 - s) / F_t, well inside (0, 1)
+    s = efficiency_slip(load_rover("iares"), "dry_sand")
+    assert 0.3 < s < 0.7
+    assert efficiency_slip(load_rover("iares"), "wong_lete_sand") < s  # firmer: lower optimum
+
+
+def _slip_run(spec, steps=30, **env_kw):
+    ctrl, env = _env(spec, "RoverSlip/FlatTraction-v0", soil="dry_sand", **env_kw)
+    core = env.unwrapped.core
+    obs, info = env.reset(seed=7)
+    ctrl.reset(info, obs)
+    true, est, cmd = [], [], []
+    for _ in range(steps):
+        a = ctrl.act(obs)
+        obs, _, term, trunc, info = env.step(a)
+        base = getattr(ctrl, "base", ctrl)
+        true.append(float(np.mean(core.slip[0][core.loaded[0]])))
+        ok = isinstance(base, SlipControl) and np.any(np.isfinite(base.s_f))
+        est.append(float(np.nanmean(base.s_f)) if ok else np.nan)
+        cmd.append(a.copy())
+        if term or trunc:
+            break
+    return ctrl, np.array(true), np.array(est), np.array(cmd)
+
+
+def test_slip_estimate_from_sensors_tracks_true_slip():
+    _, true, est, _ = _slip_run("slip_control")
+    # VO noise (5 % of the speed + 5 mm/s) filtered: the estimate follows the true slip
+    assert abs(np.mean(est[5:]) - np.mean(true[5:])) < 0.03
+    assert np.all(np.abs(est[5:] - true[5:]) < 0.12)
+
+
+def test_slip_control_holds_slip_in_band_on_flat_dry_sand():
+    """Target 0.3, band +-0.05: the TRUE slip stays in the band, the command never drops below
+    the creeping minimum. (In this quasi-static model the slip on flat dry sand, 0.32, is set
+    by the force balance and lies in the band whatever the command: see the next test.)"""
+    ctrl, true, _, cmd = _slip_run("slip_control[target=0.3;min_fraction=0.25]", steps=40)
+    assert np.all(np.abs(true[2:] - 0.3) <= 0.05)
+    assert np.all(cmd >= 0.25 - 1e-6) and np.all(cmd <= 1.0)
+    # with the default target (the efficiency optimum, 0.56 > 0.32) nothing is reduced
+    ctrl, true, _, cmd = _slip_run("slip_control", steps=20)
+    assert 0.5 < ctrl.target_slip < 0.6
+    assert np.all(true <= ctrl.target_slip + 0.05)
+    assert np.all(cmd[3:] > 0.97)
+
+
+def test_wheel_rate_cannot_move_the_quasi_static_slip():
+    """The documented limit: a target below the natural slip drives the command to the
+    creeping minimum (and not below) while the true slip does not change at all."""
+    _, true_ol, _, _ = _slip_run("open_loop", steps=25)
+    _, true_sc, _, cmd = _slip_run("slip_control[target=0.15;min_fraction=0.3]", steps=25)
+    assert np.allclose(true_sc[1:], true_ol[1:], atol=1e-6)
+    assert np.allclose(cmd[-5:], 0.3) and cmd.min() >= 0.3 - 1e-6
+
+
+def test_oracle_lowers_the_spinning_wheels():
+    ctrl, env = _env("oracle[target=0.3]", "RoverSlip/ObstacleCrossing-v0")
+    obs, info = env.reset(seed=0)
+    ctrl.reset(info, obs)
+    for _ in range(40):
+        a = ctrl.act(obs)
+        obs, _, term, trunc, info = env.step(a)
+        if term or trunc:
+            break
+    assert info["blocked"]  # IARES on dry sand against 0.06 m: no controller gives traction
+    assert np.all(a <= 0.25 + 1e-6)  # every wheel spins out (slip 1): all at the floor
+
+
+def _cross_track(spec, steps=40):
+    ctrl, env = _env(
+        spec,
+        "RoverSlip/CrossSlope-v0",
+        soil="dry_sand",
+        task_options={"angles_deg": [15.0], "start_yaw_deg": [0.0, 0.0]},
+    )
+    obs, info = env.reset(seed=3)
+    ctrl.reset(info, obs)
+    x0, y0 = info["pose"][:2]
+    for _ in range(steps):
+        obs, _, term, trunc, info = env.step(ctrl.act(obs))
+        if term or trunc:
+            break
+    x, y = info["pose"][:2]
+    return abs(y - y0), x - x0
+
+
+def test_heading_reduces_lateral_drift_on_15deg_cross_slope():
+    y_ol, x_ol = _cross_track("open_loop")
+    y_hd, x_hd = _cross_track("heading")
+    assert y_hd < 0.85 * y_ol  # less downhill drift in the same time
+    assert y_hd / x_hd < y_ol / x_ol  # and per metre of advance
+    y_sh, _ = _cross_track("slip_control+heading")
+    assert y_sh < 0.85 * y_ol
+
+
+def test_heading_holds_the_line_on_flat():
+    ctrl, env = _env("heading", "RoverSlip/FlatTraction-v0", task_options={"start_yaw_deg": [8.0, 8.0]})
+    obs, info = env.reset(seed=2)
+    ctrl.reset(info, obs)
+    for _ in range(120):
+        obs, _, term, trunc, info = env.step(ctrl.act(obs))
+        if term or trunc:
+            break
+    assert info["is_success"]  # an 8 deg heading error corrected, goal within 0.3 m reached
+
+
+def test_sb3_policy_with_vecnormalize(tmp_path):
+    sb3 = pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    venv = VecNormalize(
+        DummyVecEnv([lambda: gym.make("RoverSlip/FlatTraction-v0", obs_mode="sensors", max_episode_steps=64)])
+    )
+    model = sb3.PPO("MlpPolicy", venv, n_steps=128, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=256)
+    path = tmp_path / "model.zip"
+    model.save(path)
+    venv.save(tmp_path / "vecnormalize.pkl")
+    ctrl = make_controller(f"ppo:{path}")
+    assert isinstance(ctrl, SB3Policy)
+    assert ctrl.obs_mode == "sensors" and ctrl.action_mode == "wheels"
+    assert ctrl.vecnormalize_path == tmp_path / "vecnormalize.pkl"
+    env = gym.make("RoverSlip/FlatTraction-v0", obs_mode="sensors")
+    ctrl.bind(env)
+    obs, info = env.reset(seed=0)
+    ctrl.reset(info, obs)
+    a = ctrl.act(obs)
+    expect, _ = model.predict(venv.normalize_obs(obs), deterministic=True)
+    assert np.allclose(a, np.clip(expect, -1, 1))
+    with pytest.raises(ValueError, match="needs obs_mode='sensors'"):
+        ctrl.bind(gym.make("RoverSlip/FlatTraction-v0"))
