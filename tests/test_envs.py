@@ -426,3 +426,18 @@ def test_demo_runs_blocked_and_saves_figure(tmp_path, capsys):
     assert 1.0 < s["distance_m"] < 2.0 and s["mean_slip"] > 0.3 and s["max_sinkage_m"] > 0
     assert (tmp_path / "demo.png").stat().st_size > 10_000
     assert "blocked: yes" in capsys.readouterr().out
+
+
+def test_make_max_episode_steps_overrides_the_registered_limit():
+    """gymnasium.make(..., max_episode_steps=N) truncates at N, above or below the default."""
+    for n in (3, 320):
+        env = gym.make("RoverSlip/FlatTraction-v0", max_episode_steps=n)
+        env.reset(seed=0)
+        zero = np.zeros(6, dtype=np.float32)  # standing still: never blocked, never at the goal
+        steps, truncated = 0, False
+        while not truncated:
+            _, _, terminated, truncated, _ = env.step(zero)
+            assert not terminated
+            steps += 1
+        assert steps == n
+        env.close()

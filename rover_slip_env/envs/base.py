@@ -163,6 +163,10 @@ class RoverSlipEnv(gym.Env):
             config=config,
             sim_options=sim_options,
         )
+        if max_episode_steps is None:
+            # Gymnasium's TimeLimit truncates (the registered limit, or the one given to
+            # gymnasium.make(..., max_episode_steps=N)); the config value only sizes bounds
+            self.core.time_limit = None
         self.metadata = {**type(self).metadata, "render_fps": max(1, round(1.0 / self.core.dt))}
         self.action_space = self.core.single_action_space
         self.observation_space = self.core.single_observation_space

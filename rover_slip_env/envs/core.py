@@ -164,6 +164,9 @@ class RoverSlipCore:
         if mes is not None and (isinstance(mes, bool) or not isinstance(mes, int) or mes < 1):
             raise ValueError(f"max_episode_steps = {mes!r} must be an int >= 1 or None")
         self.max_episode_steps = mes
+        # steps after which the core itself truncates (the vector env); the single env leaves
+        # that to gymnasium's TimeLimit (registration or make(max_episode_steps=...))
+        self.time_limit = mes
         self.action_mode = env_cfg.get("action_mode", "wheels")
         if self.action_mode not in ACTION_MODES:
             raise ValueError(
@@ -455,8 +458,8 @@ class RoverSlipCore:
         self.steps[rows] += 1
         truncated = (
             np.zeros(len(rows), dtype=bool)
-            if self.max_episode_steps is None
-            else self.steps[rows] >= self.max_episode_steps
+            if self.time_limit is None
+            else self.steps[rows] >= self.time_limit
         )
         # reward terms (weighted)
         loaded = info.loaded[rows]
