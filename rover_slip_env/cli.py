@@ -28,7 +28,12 @@ def _limits(args: argparse.Namespace) -> int:
 def _demo(args: argparse.Namespace) -> int:
     from .demo import run_demo
 
-    run_demo(out=args.out, seed=args.seed, progress=not args.no_progress)
+    policy = args.policy
+    if policy == "shipped":
+        from .demo import policy_path
+
+        policy = policy_path()
+    run_demo(out=args.out, seed=args.seed, progress=not args.no_progress, policy=policy)
     return 0
 
 
@@ -55,6 +60,14 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", default="demo.png", help="picture to write (default: demo.png)")
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--no-progress", action="store_true", help="no progress bar")
+    d.add_argument(
+        "--policy",
+        nargs="?",
+        const="shipped",
+        default=None,
+        help="drive with an SB3 policy instead (no value: the shipped PPO slope-climbing policy; "
+        "needs the train extra)",
+    )
     d.set_defaults(func=_demo)
     return p
 

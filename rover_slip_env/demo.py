@@ -20,27 +20,58 @@ __all__ = ["run_demo"]
 ENV_ID = "RoverSlip/ObstacleCrossing-v0"
 
 
+def policy_path() -> Path:
+    """The PPO traction policy shipped with the package (``assets/policy/model.zip``)."""
+    return Path(__file__).resolve().parent / "assets" / "policy" / "model.zip"
+
+
+def _policy_setup(policy: str | Path) -> tuple[str, str, dict]:
+    """(controller spec, env id, env kwargs) from a model zip and the config.yml beside it."""
+    import yaml
+
+    path = Path(policy)
+    if not path.is_file():
+        raise FileNotFoundError(f"policy {str(path)!r} does not exist (expected an SB3 model .zip)")
+    cfg_file = path.with_name("config.yml")
+    cfg = yaml.safe_load(cfg_file.read_text()) if cfg_file.is_file() else {}
+    algo = str(cfg.get("algo", "ppo")).lower()
+    return f"{algo}:{path}", cfg.get("env_id", ENV_ID), dict(cfg.get("env_kwargs") or {})
+
+
 def run_demo(
     out: str | Path | None = "demo.png",
     steps: int | None = None,
     seed: int = 0,
     progress: bool = True,
+    policy: str | Path | None = None,
     **env_kwargs: Any,
 ) -> dict[str, Any]:
     """Run the demo episode; returns the summary (and writes the figure to ``out`` unless None).
 
     ``steps``: at most this many steps (default: the env's max_episode_steps); the episode
-    stops earlier when it terminates. ``env_kwargs`` go to ``gymnasium.make``.
+    stops earlier when it terminates. ``env_kwargs`` go to ``gymnasium.make``. ``policy``: an
+    SB3 model zip (e.g. :func:`policy_path`); it then drives its own task (the env id and
+    kwargs of the ``config.yml`` beside it) instead of full forward on the blocking step.
     """
     import gymnasium as gym
     from tqdm.auto import tqdm
 
     import rover_slip_env  # noqa: F401  (registers the ids)
 
-    env = gym.make(ENV_ID, **env_kwargs)
+    env_id, ctrl = ENV_ID, None
+    if policy is not None:
+        from .controllers import make_controller
+
+        spec, env_id, kw = _policy_setup(policy)
+        env_kwargs = {**kw, **env_kwargs}
+    env = gym.make(env_id, **env_kwargs)
+    if policy is not None:
+        ctrl = make_controller(spec, env)
     core = env.unwrapped.core
     limit = steps if steps is not None else env.spec.max_episode_steps
     obs, info = env.reset(seed=seed)
+    if ctrl is not None:
+        ctrl.reset(info, obs)
     x0 = info["pose"].copy()
     t, slip, sink, xs, zs = (
         [0.0],
@@ -52,10 +83,13 @@ def run_demo(
     action = np.ones(env.action_space.shape, dtype=np.float32)  # full forward on every wheel
     end = "time limit"
     with tqdm(
-        total=limit, desc="demo: IARES on dry sand vs a 0.06 m step", unit="step", disable=not progress
+        total=limit,
+        desc="demo: IARES on dry sand vs a 0.06 m step" if ctrl is None else f"demo: {env_id}, policy",
+        unit="step",
+        disable=not progress,
     ) as bar:
         for _ in range(limit):
-            obs, r, term, trunc, info = env.step(action)
+            obs, r, term, trunc, info = env.step(action if ctrl is None else ctrl.act(obs))
             t.append(info["sim_time"])
             slip.append(core.slip[0].copy())
             sink.append(core.sinkage[0].copy())
@@ -78,7 +112,8 @@ def run_demo(
                 break
     slip_a, sink_a = np.array(slip), np.array(sink)
     summary = {
-        "env_id": ENV_ID,
+        "env_id": env_id,
+        "controller": "full forward" if ctrl is None else ctrl.name,
         "rover": core.rover.name,
         "soil": info["soil"],
         "terrain": info["terrain"],

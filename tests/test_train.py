@@ -1,0 +1,293 @@
+"""train/train.py (zoo-format hyperparameters, native vector env adapter, VecNormalize,
+checkpoints, --resume) and the shipped policy under rover_slip_env/assets/policy/."""
+
+from __future__ import annotations
+
+import importlib.util
+import pickle
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+yaml = pytest.importorskip("yaml")
+
+import gymnasium as gym  # noqa: E402
+
+import rover_slip_env  # noqa: E402, F401
+
+ROOT = Path(__file__).resolve().parents[1]
+POLICY_DIR = ROOT / "rover_slip_env" / "assets" / "policy"
+ENV_ID = "RoverSlip/SlopeClimb-v0"
+
+
+def _load(name: str, path: Path):
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def tr():
+    return _load("rover_slip_train", ROOT / "train" / "train.py")
+
+
+# short episodes keep the evaluations cheap; the rest is the shipped SlopeClimb entry
+SHORT = ["--env-kwargs", "max_episode_steps=40"]
+QUIET = ["--no-progress-bar", "-v", "0", "--eval-episodes", "2", "--n-eval-envs", "2"]
+
+
+# --- hyperparameter loader ------------------------------------------------------------------
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_shipped_hyperparams_load(tr, algo):
+    hp, key = tr.load_hyperparams(algo, ENV_ID)
+    assert key == ENV_ID and hp["env_kwargs"] == {"obs_mode": "sensors"}
+    assert isinstance(hp["n_timesteps"], int) and hp["n_timesteps"] > 0
+    kw = tr.build_model_kwargs(algo, hp, gym.spaces.Box(-1, 1, (6,)))
+    assert kw["policy_kwargs"]["net_arch"] == [64, 64]
+    hp2, key2 = tr.load_hyperparams(algo, "RoverSlip/FlatTraction-v0")
+    assert key2 == "default" and "n_envs" in hp2
+
+
+def _write(tmp_path, entry):
+    p = tmp_path / "hp.yml"
+    p.write_text(yaml.safe_dump({"default": {"n_timesteps": 100, **entry}}))
+    return p
+
+
+def test_loader_rejects_unknown_keys(tr, tmp_path):
+    with pytest.raises(tr.HyperparamsError, match=r"unknown hyperparameter\(s\) for ppo: \['learnin_rate'\]"):
+        tr.load_hyperparams("ppo", ENV_ID, _write(tmp_path, {"learnin_rate": 1e-3}))
+    with pytest.raises(tr.HyperparamsError, match="buffer_size"):  # a SAC key is unknown to PPO
+        tr.load_hyperparams("ppo", ENV_ID, _write(tmp_path, {"buffer_size": 1000}))
+    with pytest.raises(tr.HyperparamsError, match=r"policy_kwargs: unknown key\(s\) \['net_arc'\]"):
+        tr.load_hyperparams("ppo", ENV_ID, _write(tmp_path, {"policy_kwargs": {"net_arc": [8]}}))
+    with pytest.raises(tr.HyperparamsError, match="unknown activation 'sigmoid2'"):
+        tr.load_hyperparams("ppo", ENV_ID, _write(tmp_path, {"policy_kwargs": {"activation_fn": "sigmoid2"}}))
+    with pytest.raises(tr.HyperparamsError, match="expected an integer"):
+        tr.load_hyperparams("ppo", ENV_ID, _write(tmp_path, {"n_steps": 12.5}))
+    with pytest.raises(tr.HyperparamsError, match="--hyperparams.*unknown.*'gama'"):
+        tr.load_hyperparams("ppo", ENV_ID, None, {"gama": 0.9})
+
+
+def test_loader_never_evaluates_strings(tr, tmp_path):
+    marker = tmp_path / "PWNED"
+    code = f"__import__('pathlib').Path({str(marker)!r}).touch()"
+    for entry in (
+        {"learning_rate": code},
+        {"n_envs": code},
+        {"policy_kwargs": code},
+        {"policy_kwargs": "dict(net_arch=[64, 64])"},
+        {"normalize": code},
+        {"policy_kwargs": {"activation_fn": code}},
+        {"policy": code},
+        {"clip_range": code},
+    ):
+        with pytest.raises(tr.HyperparamsError):
+            tr.load_hyperparams("ppo", ENV_ID, _write(tmp_path, entry))
+    # env kwargs and --hyperparams values are parsed as YAML: a code string stays a string
+    kv = tr.parse_key_values(
+        [f"obs_mode={code}", "task_options={angles_deg: [5.0]}", "x=1e-3"], "--env-kwargs"
+    )
+    assert kv["obs_mode"] == code and kv["task_options"] == {"angles_deg": [5.0]}
+    with pytest.raises(tr.HyperparamsError):
+        tr.load_hyperparams("ppo", ENV_ID, None, tr.parse_key_values([f"gamma={code}"], "--hyperparams"))
+    # python-object YAML tags are refused by safe_load
+    p = tmp_path / "tag.yml"
+    p.write_text("default:\n  n_timesteps: !!python/object/apply:os.getcwd []\n")
+    with pytest.raises(yaml.YAMLError):
+        tr.load_hyperparams("ppo", ENV_ID, p)
+    assert not marker.exists()
+    # the plain-YAML forms are accepted and mapped through the whitelists
+    hp, _ = tr.load_hyperparams(
+        "ppo",
+        ENV_ID,
+        _write(
+            tmp_path,
+            {"learning_rate": "lin_3e-4", "n_envs": "4", "policy_kwargs": {"activation_fn": "nn.ReLU"}},
+        ),
+    )
+    import torch
+
+    kw = tr.build_model_kwargs("ppo", hp)
+    assert kw["policy_kwargs"]["activation_fn"] is torch.nn.ReLU
+    assert kw["learning_rate"](1.0) == pytest.approx(3e-4) and kw["learning_rate"](0.5) == pytest.approx(
+        1.5e-4
+    )
+    assert hp["n_envs"] == 4
+
+
+# --- the gymnasium -> SB3 vector adapter ------------------------------------------------------
+def test_native_adapter_matches_dummy_vec_env(tr):
+    """Same-step autoreset, terminal_observation and TimeLimit.truncated as SB3's DummyVecEnv
+    over seeded single envs, step for step."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    kw = {"obs_mode": "sensors", "max_episode_steps": 7}
+    nat, kind = tr.make_vec_env(ENV_ID, 3, kw, "native")
+    assert kind == "native"
+    dum = DummyVecEnv([lambda: gym.make(ENV_ID, **kw)] * 3)
+    nat.seed(5)
+    dum.seed(5)
+    o1, o2 = nat.reset(), dum.reset()
+    np.testing.assert_allclose(o1, o2, rtol=0, atol=1e-6)
+    rng = np.random.default_rng(0)
+    n_done = 0
+    for _ in range(20):
+        a = rng.uniform(-1, 1, (3, 6)).astype(np.float32)
+        o1, r1, d1, i1 = nat.step(a)
+        o2, r2, d2, i2 = dum.step(a)
+        np.testing.assert_allclose(o1, o2, atol=1e-6)
+        np.testing.assert_allclose(r1, r2, atol=1e-6)
+        np.testing.assert_array_equal(d1, d2)
+        for x, y, d in zip(i1, i2, d1, strict=True):
+            assert x["is_success"] == y["is_success"]
+            if d:
+                n_done += 1
+                np.testing.assert_allclose(x["terminal_observation"], y["terminal_observation"], atol=1e-6)
+                assert x["TimeLimit.truncated"] == y["TimeLimit.truncated"]
+    assert n_done >= 3
+    nat.close()
+    dum.close()
+
+
+# --- training, checkpoints, resume ------------------------------------------------------------
+def _cfg(run):
+    return yaml.safe_load((run / "config.yml").read_text())
+
+
+def test_ppo_train_checkpoint_resume(tr, tmp_path):
+    from stable_baselines3 import PPO
+
+    common = ["--algo", "ppo", "--env", ENV_ID, "-f", str(tmp_path), *QUIET]
+    hp = ["--hyperparams", "n_envs=4", "n_steps=128", "batch_size=256", "n_epochs=2"]
+    run = tr.main(
+        [*common, *hp, *SHORT, "-n", "1024", "--save-freq", "512", "--eval-freq", "512", "--seed", "3"]
+    )
+    for f in ("model.zip", "vecnormalize.pkl", "config.yml", "evaluations.npz", "monitor.csv"):
+        assert (run / f).exists(), f
+    assert (run / "checkpoints" / "rl_model_512_steps.zip").exists()
+    assert (run / "checkpoints" / "rl_model_vecnormalize_1024_steps.pkl").exists()
+    assert (run / "best" / "best_model.zip").exists() and (run / "best" / "vecnormalize.pkl").exists()
+    assert list((run / "tb").glob("PPO_1/events.out.tfevents.*"))
+    cfg = _cfg(run)
+    assert cfg["algo"] == "ppo" and cfg["env_id"] == ENV_ID and cfg["seed"] == 3
+    assert cfg["env_kwargs"] == {"obs_mode": "sensors", "max_episode_steps": 40}
+    assert cfg["hyperparams"]["n_envs"] == 4 and cfg["num_timesteps"] == 1024 and cfg["status"] == "finished"
+    assert "--save-freq" in cfg["argv"] and cfg["versions"]["stable_baselines3"]
+    with open(run / "vecnormalize.pkl", "rb") as fh:
+        vn = pickle.load(fh)
+    assert vn.obs_rms.mean.shape == (15,) and vn.obs_rms.count > 1000
+
+    # "interrupted" after the 512-step checkpoint: drop the later state, resume to 2048
+    for p in (*run.glob("model.zip"), *(run / "checkpoints").glob("*1024*")):
+        p.unlink()
+    run2 = tr.main(["--resume", str(run), "-n", "2048", *QUIET])
+    assert run2 == run
+    model = PPO.load(run / "model.zip")
+    assert model.num_timesteps == 2048  # continued from 512, not restarted (a restart ends at 1536)
+    assert (run / "checkpoints" / "rl_model_1024_steps.zip").exists()  # 512 + 512: counting continued
+    assert (run / "checkpoints" / "rl_model_2048_steps.zip").exists()
+    cfg = _cfg(run)
+    assert cfg["num_timesteps"] == 2048 and [h["from_step"] for h in cfg["history"]] == [0, 512]
+    # the saved zip does not need this script (the lin_ schedule is SB3's LinearSchedule)
+    code = f"from stable_baselines3 import PPO; print(PPO.load({str(run / 'model.zip')!r}).num_timesteps)"
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, check=True
+    )
+    assert out.stdout.strip() == "2048"
+    ev = np.load(run / "evaluations.npz")
+    assert list(ev["timesteps"]) == [512, 1024, 1536, 2048]  # the pre-resume history is kept
+    assert (run / "resume_512.monitor.csv").exists()  # the first session's monitor.csv is not overwritten
+    assert len((run / "monitor.csv").read_text().splitlines()) > 2
+
+
+def test_sac_train_checkpoint_resume(tr, tmp_path):
+    from stable_baselines3 import SAC
+
+    hp = ["--hyperparams", "n_envs=4", "learning_starts=256", "batch_size=64", "buffer_size=4000"]
+    args = ["--algo", "sac", "--env", ENV_ID, "-f", str(tmp_path), *QUIET, *hp, *SHORT]
+    run = tr.main([*args, "-n", "1024", "--save-freq", "512", "--eval-freq", "-1", "--no-tensorboard"])
+    ck = run / "checkpoints"
+    for f in (
+        "rl_model_512_steps.zip",
+        "rl_model_vecnormalize_512_steps.pkl",
+        "rl_model_replay_buffer_512_steps.pkl",
+    ):
+        assert (ck / f).exists(), f
+    assert (
+        (run / "model.zip").exists()
+        and (run / "vecnormalize.pkl").exists()
+        and (run / "replay_buffer.pkl").exists()
+    )
+    # resume from the final model (the most advanced state) up to 1536 steps
+    tr.main(["--resume", str(run), "-n", "1536", *QUIET])
+    model = SAC.load(run / "model.zip")
+    assert model.num_timesteps == 1536
+    model.load_replay_buffer(run / "replay_buffer.pkl")
+    assert model.replay_buffer.size() == 1536 // 4  # the buffer came back with the checkpoint
+
+
+def test_seed_makes_runs_repeatable(tr, tmp_path):
+    from stable_baselines3 import PPO
+
+    args = ["--algo", "ppo", "--env", ENV_ID, *QUIET, *SHORT, "-n", "256", "--eval-freq", "-1",
+            "--save-freq", "-1", "--no-tensorboard", "--seed", "11",
+            "--hyperparams", "n_envs=2", "n_steps=64", "batch_size=64", "n_epochs=1"]  # fmt: skip
+    a = tr.main([*args, "-f", str(tmp_path / "a")])
+    b = tr.main([*args, "-f", str(tmp_path / "b")])
+    pa = PPO.load(a / "model.zip").policy.state_dict()
+    pb = PPO.load(b / "model.zip").policy.state_dict()
+    for k in pa:
+        np.testing.assert_array_equal(pa[k].numpy(), pb[k].numpy())
+
+
+def test_resume_without_run_fails_clearly(tr, tmp_path):
+    with pytest.raises(FileNotFoundError, match="no run of ppo"):
+        tr.main(["--resume", "--algo", "ppo", "--env", ENV_ID, "-f", str(tmp_path), *QUIET])
+
+
+# --- the shipped policy ---------------------------------------------------------------------
+def test_shipped_policy_loads_and_runs():
+    model = POLICY_DIR / "model.zip"
+    if not model.exists():
+        pytest.skip("no policy shipped under rover_slip_env/assets/policy/")
+    cfg = yaml.safe_load((POLICY_DIR / "config.yml").read_text())
+    assert (POLICY_DIR / "vecnormalize.pkl").exists()
+    from rover_slip_env.controllers import make_controller
+
+    ctrl = make_controller(f"{cfg['algo']}:{model}")
+    assert ctrl.obs_rms is not None  # the VecNormalize statistics beside it were found
+    kw = {k: v for k, v in cfg["env_kwargs"].items() if k not in ("obs_mode", "action_mode")}
+    env = gym.make(cfg["env_id"], obs_mode=ctrl.obs_mode, action_mode=ctrl.action_mode, **kw)
+    ctrl.bind(env)
+    obs, info = env.reset(seed=0)
+    ctrl.reset(info, obs)
+    x0 = info["pose"][0]
+    for _ in range(30):
+        a = ctrl.act(obs)
+        assert a.shape == env.action_space.shape and np.all(np.abs(a) <= 1.0)
+        obs, _r, term, trunc, info = env.step(a)
+        if term or trunc:
+            break
+    assert info["pose"][0] > x0 + 0.3  # it drives up the slope
+
+
+def test_demo_with_the_shipped_policy_drives_its_own_task(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    pytest.importorskip("matplotlib")
+    from rover_slip_env.demo import policy_path, run_demo
+
+    if not policy_path().is_file():
+        pytest.skip("no policy shipped")
+    s = run_demo(out=tmp_path / "p.png", steps=20, seed=3, progress=False, policy=policy_path())
+    assert s["env_id"] == "RoverSlip/SlopeClimb-v0" and s["controller"].startswith("ppo:")
+    assert s["steps"] == 20 and s["distance_m"] > 0.2  # it drives, not stalls
+    assert (tmp_path / "p.png").stat().st_size > 10_000
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        run_demo(out=None, policy=tmp_path / "missing.zip")

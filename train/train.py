@@ -1,0 +1,1201 @@
+"""Train a Stable-Baselines3 agent on a RoverSlip/* environment (rl-baselines3-zoo style).
+
+    python train/train.py --algo ppo --env RoverSlip/SlopeClimb-v0
+    python train/train.py --algo ppo --env RoverSlip/SlopeClimb-v0 --env-kwargs obs_mode=sensors \\
+        --n-timesteps 300000 --seed 0 --log-folder logs
+    python train/train.py --resume logs/ppo/RoverSlip-SlopeClimb-v0_1     # continue a run
+    python train/train.py --resume --algo ppo --env RoverSlip/SlopeClimb-v0  # its latest run
+
+Hyperparameters come from ``train/hyperparams/<algo>.yml`` (rl-baselines3-zoo's format): a
+mapping keyed by env id, with a ``default`` entry for ids not listed. Each entry holds the
+zoo's special keys ``n_envs``, ``n_timesteps``, ``policy``, ``normalize`` (bool or a mapping
+of VecNormalize keywords), ``env_kwargs`` (mapping) and ``policy_kwargs`` (a plain YAML
+mapping), plus the algorithm's constructor keywords (``learning_rate``, ``n_steps``,
+``batch_size``, ``gamma``, ...). Strings are NEVER evaluated as Python: ``policy_kwargs`` must
+be a mapping (``net_arch: [64, 64]``, ``activation_fn: tanh`` looked up in an explicit
+whitelist), schedules are ``lin_<float>`` (linear decay to 0, the zoo's notation), numbers may
+be written ``3.0e-4``, ``!!float 1e6`` or ``"1e6"``. Unknown keys and ill-typed values raise
+:class:`HyperparamsError` naming them.
+
+Every run gets a folder ``<log-folder>/<algo>/<env id with / as ->_<k>`` holding:
+
+* ``model.zip`` (final), ``vecnormalize.pkl`` (its VecNormalize statistics) and
+  ``config.yml`` (the resolved hyperparameters, env id, env kwargs, seed, versions, argv);
+* ``best/best_model.zip`` + ``best/vecnormalize.pkl`` + ``best/config.yml``: the best model of
+  the EvalCallback (run on a separate env seeded apart from the training env, the same
+  episodes at every evaluation);
+* ``evaluations.npz`` (EvalCallback), ``monitor.csv`` (training episodes; a resumed session
+  writes ``resume_<step>.monitor.csv``, so no history is overwritten), ``tb/`` (TensorBoard);
+* ``checkpoints/rl_model_<steps>_steps.zip`` with ``rl_model_vecnormalize_<steps>_steps.pkl``
+  (and the replay buffer for off-policy algorithms): periodic, and on Ctrl-C / SIGTERM.
+
+``--resume`` reloads the most advanced checkpoint (or final model) of a run folder with its
+VecNormalize statistics and replay buffer and continues counting timesteps
+(``reset_num_timesteps=False``) up to ``n_timesteps`` (``--n-timesteps`` may raise it); the
+saved ``config.yml`` is authoritative for everything else. The environments restart their
+episodes (reseeded with ``seed + step``); a ``lin_`` schedule is evaluated against the new
+total, so raising ``--n-timesteps`` on resume raises the learning rate again (an interrupted
+run resumed with its own n_timesteps keeps the schedule continuous).
+
+``--env-kwargs`` is merged into the entry's ``env_kwargs`` (rl_zoo3's ``--env-kwargs``
+replaces them). The same YAML files drive rl_zoo3 unchanged::
+
+    python -m rl_zoo3.train --algo ppo --env RoverSlip/SlopeClimb-v0 --gym-packages rover_slip_env \
+        -conf train/hyperparams/ppo.yml
+
+RoverSlip ids are trained on their native vector env (one batched stepper for all
+``n_envs`` rovers) through :class:`GymVecToSB3`, an adapter from gymnasium's NEXT_STEP
+autoreset vector API to SB3's VecEnv (same-step reset, ``terminal_observation``,
+``TimeLimit.truncated``); other ids use SB3's DummyVecEnv / SubprocVecEnv
+(``--vec-env``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import functools
+import math
+import os
+import platform
+import re
+import shlex
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import yaml
+
+HERE = Path(__file__).resolve().parent
+DEFAULT_HYPERPARAMS_DIR = HERE / "hyperparams"
+ALGOS = ("ppo", "sac", "a2c", "td3")
+CHECKPOINT_PREFIX = "rl_model"
+
+__all__ = [
+    "ACTIVATIONS",
+    "ALGOS",
+    "HyperparamsError",
+    "build_model_kwargs",
+    "latest_checkpoint",
+    "load_hyperparams",
+    "main",
+    "parse_key_values",
+    "validate_hyperparams",
+]
+
+
+class HyperparamsError(ValueError):
+    """A hyperparameter file or override is invalid (unknown key, wrong type, code string)."""
+
+
+# ============================================================================================
+# Hyperparameter schema: every accepted key and the kind of value it takes.
+# ============================================================================================
+_NUM = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
+_LIN = re.compile(r"^lin_([+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?)$")
+
+#: activation_fn names (policy_kwargs) -> torch.nn class name; nothing else is accepted.
+ACTIVATIONS = {
+    "tanh": "Tanh",
+    "relu": "ReLU",
+    "elu": "ELU",
+    "leaky_relu": "LeakyReLU",
+    "gelu": "GELU",
+    "silu": "SiLU",
+    "selu": "SELU",
+}
+#: optimizer_class names (policy_kwargs) -> torch.optim class name.
+OPTIMIZERS = {"adam": "Adam", "adamw": "AdamW", "rmsprop": "RMSprop", "sgd": "SGD"}
+#: policy names accepted per algorithm family.
+POLICIES = ("MlpPolicy", "MultiInputPolicy")
+NOISE_TYPES = ("normal", "ornstein-uhlenbeck")
+
+# keys that are not constructor keywords of the algorithm (handled by this script, as in the zoo)
+SPECIAL = {
+    "n_envs": "int+",
+    "n_timesteps": "int+",
+    "policy": "policy",
+    "normalize": "normalize",
+    "env_kwargs": "mapping",
+    "policy_kwargs": "policy_kwargs",
+}
+_COMMON = {
+    "learning_rate": "schedule",
+    "gamma": "unit",
+    "use_sde": "bool",
+    "sde_sample_freq": "int",
+    "stats_window_size": "int+",
+}
+_ON_POLICY = {
+    **_COMMON,
+    "n_steps": "int+",
+    "gae_lambda": "unit",
+    "ent_coef": "float",
+    "vf_coef": "float",
+    "max_grad_norm": "float",
+    "normalize_advantage": "bool",
+}
+_OFF_POLICY = {
+    **_COMMON,
+    "buffer_size": "int+",
+    "learning_starts": "int",
+    "batch_size": "int+",
+    "tau": "unit",
+    "train_freq": "train_freq",
+    "gradient_steps": "int",
+    "optimize_memory_usage": "bool",
+    "n_steps": "int+",
+    "noise_type": "noise_type",  # zoo keys for the action noise (TD3, SAC)
+    "noise_std": "float",
+}
+ALGO_KEYS: dict[str, dict[str, str]] = {
+    "ppo": {
+        **_ON_POLICY,
+        "batch_size": "int+",
+        "n_epochs": "int+",
+        "clip_range": "schedule",
+        "clip_range_vf": "schedule?",
+        "target_kl": "float?",
+    },
+    "a2c": {**_ON_POLICY, "rms_prop_eps": "float", "use_rms_prop": "bool"},
+    "sac": {
+        **_OFF_POLICY,
+        "ent_coef": "ent_coef",
+        "target_update_interval": "int+",
+        "target_entropy": "target_entropy",
+        "use_sde_at_warmup": "bool",
+    },
+    "td3": {
+        **{k: v for k, v in _OFF_POLICY.items() if k not in ("use_sde", "sde_sample_freq")},
+        "policy_delay": "int+",
+        "target_policy_noise": "float",
+        "target_noise_clip": "float",
+    },
+}
+POLICY_KWARGS = {
+    "net_arch": "net_arch",
+    "activation_fn": "activation",
+    "ortho_init": "bool",
+    "log_std_init": "float",
+    "full_std": "bool",
+    "use_expln": "bool",
+    "squash_output": "bool",
+    "share_features_extractor": "bool",
+    "n_critics": "int+",
+    "clip_mean": "float",
+    "normalize_images": "bool",
+    "optimizer_class": "optimizer",
+    "optimizer_kwargs": "optimizer_kwargs",
+}
+NORMALIZE_KEYS = {
+    "norm_obs": "bool",
+    "norm_reward": "bool",
+    "clip_obs": "float",
+    "clip_reward": "float",
+    "gamma": "unit",
+    "epsilon": "float",
+}
+
+
+def _fail(where: str, msg: str):
+    raise HyperparamsError(f"{where}: {msg}")
+
+
+def _is_code_like(s: str) -> bool:
+    return any(c in s for c in "()[]{}") or "__" in s or "lambda" in s
+
+
+def _number(v: Any, where: str) -> float:
+    if isinstance(v, bool):
+        _fail(where, f"expected a number, got the boolean {v!r}")
+    if isinstance(v, (int, float)):
+        f = float(v)
+    elif isinstance(v, str) and _NUM.match(v.strip()):
+        f = float(v.strip())  # a numeric literal such as "1e6" (parsed, never evaluated)
+    else:
+        hint = " (strings are never evaluated as Python)" if isinstance(v, str) and _is_code_like(v) else ""
+        _fail(where, f"expected a number, got {v!r}{hint}")
+    if not math.isfinite(f):
+        _fail(where, f"must be finite, got {v!r}")
+    return f
+
+
+def _int(v: Any, where: str, positive: bool = False) -> int:
+    f = _number(v, where)
+    if f != int(f):
+        _fail(where, f"expected an integer, got {v!r}")
+    i = int(f)
+    if positive and i <= 0:
+        _fail(where, f"must be > 0, got {v!r}")
+    if not positive and i < -1:
+        _fail(where, f"must be >= -1, got {v!r}")
+    return i
+
+
+def _check_value(kind: str, v: Any, where: str) -> Any:
+    """Validate one value of ``kind``; returns its canonical plain-YAML form."""
+    if kind.endswith("?"):
+        if v is None:
+            return None
+        kind = kind[:-1]
+    if kind == "int":
+        return _int(v, where)
+    if kind == "int+":
+        return _int(v, where, positive=True)
+    if kind == "float":
+        return _number(v, where)
+    if kind == "unit":
+        f = _number(v, where)
+        if not 0.0 <= f <= 1.0:
+            _fail(where, f"must lie in [0, 1], got {v!r}")
+        return f
+    if kind == "bool":
+        if not isinstance(v, bool):
+            _fail(where, f"expected true or false, got {v!r}")
+        return v
+    if kind == "schedule":
+        if isinstance(v, str) and _LIN.match(v.strip()):
+            return v.strip()
+        if isinstance(v, str) and not _NUM.match(v.strip()):
+            hint = " (strings are never evaluated as Python)" if _is_code_like(v) else ""
+            _fail(where, f"expected a number or 'lin_<float>' (linear schedule), got {v!r}{hint}")
+        return _number(v, where)
+    if kind == "policy":
+        if v not in POLICIES:
+            _fail(
+                where, f"expected one of {list(POLICIES)}, got {v!r} (custom policy classes are not imported)"
+            )
+        return v
+    if kind == "noise_type":
+        if v not in NOISE_TYPES:
+            _fail(where, f"expected one of {list(NOISE_TYPES)}, got {v!r}")
+        return v
+    if kind == "train_freq":
+        if isinstance(v, (list, tuple)):
+            if len(v) != 2 or v[1] not in ("step", "episode"):
+                _fail(where, f"expected an integer or [integer, 'step' | 'episode'], got {v!r}")
+            return [_int(v[0], where, positive=True), v[1]]
+        return _int(v, where, positive=True)
+    if kind == "ent_coef":
+        if isinstance(v, str) and (v == "auto" or re.match(r"^auto_[0-9.eE+-]+$", v)):
+            if v != "auto":
+                _number(v[5:], where)
+            return v
+        return _number(v, where)
+    if kind == "target_entropy":
+        if v == "auto":
+            return v
+        return _number(v, where)
+    if kind == "mapping":
+        if not isinstance(v, Mapping):
+            _fail(where, f"expected a YAML mapping, got {v!r}")
+        _check_plain(v, where)
+        return dict(v)
+    if kind == "normalize":
+        if isinstance(v, bool):
+            return v
+        if isinstance(v, str):
+            _fail(
+                where,
+                f"expected true/false or a YAML mapping of VecNormalize keywords, got the string {v!r} "
+                "(strings are never evaluated as Python; write e.g. "
+                "`normalize: {norm_obs: true, norm_reward: false}`)",
+            )
+        if not isinstance(v, Mapping):
+            _fail(where, f"expected true/false or a mapping, got {v!r}")
+        return _check_mapping(v, NORMALIZE_KEYS, where)
+    if kind == "policy_kwargs":
+        if isinstance(v, str):
+            _fail(
+                where,
+                f"must be a YAML mapping, not the string {v!r} (strings are never evaluated as Python; "
+                "write e.g. `policy_kwargs: {net_arch: [64, 64], activation_fn: tanh}`)",
+            )
+        if not isinstance(v, Mapping):
+            _fail(where, f"expected a YAML mapping, got {v!r}")
+        return _check_mapping(v, POLICY_KWARGS, where)
+    if kind == "net_arch":
+        if isinstance(v, Mapping):
+            bad = set(v) - {"pi", "vf", "qf"}
+            if bad:
+                _fail(where, f"unknown net_arch key(s) {sorted(bad)}; allowed: ['pi', 'qf', 'vf']")
+            return {
+                k: [_int(x, f"{where}.{k}", positive=True) for x in _as_list(v[k], f"{where}.{k}")] for k in v
+            }
+        return [_int(x, where, positive=True) for x in _as_list(v, where)]
+    if kind == "activation":
+        name = _torch_name(v, where)
+        if name not in ACTIVATIONS:
+            _fail(where, f"unknown activation {v!r}; allowed: {sorted(ACTIVATIONS)}")
+        return name
+    if kind == "optimizer":
+        name = _torch_name(v, where)
+        if name not in OPTIMIZERS:
+            _fail(where, f"unknown optimizer {v!r}; allowed: {sorted(OPTIMIZERS)}")
+        return name
+    if kind == "optimizer_kwargs":
+        if not isinstance(v, Mapping):
+            _fail(where, f"expected a YAML mapping, got {v!r}")
+        out = {}
+        for k, x in v.items():
+            if isinstance(x, bool):
+                out[str(k)] = x
+            elif isinstance(x, (list, tuple)):
+                out[str(k)] = [_number(e, f"{where}.{k}") for e in x]
+            else:
+                out[str(k)] = _number(x, f"{where}.{k}")
+        return out
+    raise AssertionError(f"unhandled kind {kind!r}")  # pragma: no cover
+
+
+def _as_list(v, where):
+    if not isinstance(v, (list, tuple)):
+        _fail(where, f"expected a list of layer sizes, got {v!r}")
+    return list(v)
+
+
+def _torch_name(v, where) -> str:
+    if not isinstance(v, str):
+        _fail(where, f"expected a name, got {v!r}")
+    s = v.strip()
+    for prefix in ("torch.nn.", "nn.", "th.nn.", "torch.optim.", "th.optim.", "optim."):
+        if s.startswith(prefix):
+            s = s[len(prefix) :]
+    s = s.lower()
+    return {"leakyrelu": "leaky_relu"}.get(s, s)
+
+
+def _check_plain(v: Any, where: str) -> None:
+    """Only plain YAML data (no Python objects can come from safe_load anyway)."""
+    if isinstance(v, Mapping):
+        for k, x in v.items():
+            if not isinstance(k, str):
+                _fail(where, f"mapping keys must be strings, got {k!r}")
+            _check_plain(x, f"{where}.{k}")
+    elif isinstance(v, (list, tuple)):
+        for i, x in enumerate(v):
+            _check_plain(x, f"{where}[{i}]")
+    elif not (v is None or isinstance(v, (str, int, float, bool))):
+        _fail(where, f"unsupported value {v!r}")
+
+
+def _check_mapping(m: Mapping, schema: Mapping[str, str], where: str) -> dict[str, Any]:
+    unknown = sorted(set(map(str, m)) - set(schema))
+    if unknown:
+        _fail(where, f"unknown key(s) {unknown}; allowed: {sorted(schema)}")
+    return {k: _check_value(schema[k], m[k], f"{where}.{k}") for k in m}
+
+
+def validate_hyperparams(algo: str, hp: Mapping[str, Any], where: str = "hyperparams") -> dict[str, Any]:
+    """Check every key and value of one hyperparameter entry of ``algo``; returns it in a
+    canonical plain-YAML form (numbers parsed, no objects). Raises :class:`HyperparamsError`
+    naming unknown keys (and listing the allowed ones) or ill-typed values."""
+    algo = algo.lower()
+    if algo not in ALGO_KEYS:
+        raise HyperparamsError(f"unknown algorithm {algo!r}; allowed: {list(ALGOS)}")
+    if not isinstance(hp, Mapping):
+        raise HyperparamsError(f"{where}: expected a mapping of hyperparameters, got {hp!r}")
+    schema = {**SPECIAL, **ALGO_KEYS[algo]}
+    unknown = sorted(set(map(str, hp)) - set(schema))
+    if unknown:
+        raise HyperparamsError(
+            f"{where}: unknown hyperparameter(s) for {algo}: {unknown}; allowed: {sorted(schema)}"
+        )
+    out = {k: _check_value(schema[k], hp[k], f"{where}.{k}") for k in hp}
+    if "noise_std" in out and "noise_type" not in out:
+        raise HyperparamsError(f"{where}: noise_std needs noise_type ({list(NOISE_TYPES)})")
+    return out
+
+
+def load_hyperparams(
+    algo: str,
+    env_id: str,
+    path: str | Path | None = None,
+    overrides: Mapping[str, Any] | None = None,
+) -> tuple[dict[str, Any], str]:
+    """The validated hyperparameters of ``env_id`` (or the ``default`` entry) in the zoo-format
+    YAML file ``path`` (default ``train/hyperparams/<algo>.yml``), with ``overrides`` applied
+    on top. Returns ``(hyperparams, entry_key)``."""
+    algo = algo.lower()
+    if algo not in ALGOS:
+        raise HyperparamsError(f"unknown algorithm {algo!r}; allowed: {list(ALGOS)}")
+    path = Path(path) if path is not None else DEFAULT_HYPERPARAMS_DIR / f"{algo}.yml"
+    if not path.exists():
+        raise HyperparamsError(f"hyperparameter file {path} does not exist")
+    with open(path, encoding="utf-8") as fh:
+        data = yaml.safe_load(fh)  # plain data only: tags that build Python objects are refused
+    if not isinstance(data, Mapping):
+        raise HyperparamsError(f"{path}: expected a mapping of env id -> hyperparameters")
+    if env_id in data:
+        key = env_id
+    elif "default" in data:
+        key = "default"
+    else:
+        raise HyperparamsError(
+            f"{path}: no entry for {env_id!r} and no 'default' entry; entries: {sorted(data)}"
+        )
+    hp = dict(data[key] or {})
+    hp = validate_hyperparams(algo, hp, f"{path}[{key}]")
+    if overrides:
+        hp.update(validate_hyperparams(algo, overrides, "--hyperparams"))
+    if "n_timesteps" not in hp:
+        raise HyperparamsError(f"{path}[{key}]: n_timesteps is required (or pass --n-timesteps)")
+    return hp, key
+
+
+def parse_key_values(items: Sequence[str] | None, where: str) -> dict[str, Any]:
+    """``["a=1", "b=[1, 2]", "c={x: 1}", "d=sensors"]`` -> dict, values parsed with
+    ``yaml.safe_load`` (plain data: numbers, booleans, null, strings, lists, mappings)."""
+    out: dict[str, Any] = {}
+    for item in items or []:
+        if "=" not in item:
+            raise HyperparamsError(f"{where}: {item!r} must be key=value")
+        k, v = item.split("=", 1)
+        k = k.strip()
+        if not k.isidentifier():
+            raise HyperparamsError(f"{where}: {k!r} is not a valid key")
+        try:
+            out[k] = yaml.safe_load(v) if v.strip() else ""
+        except yaml.YAMLError as e:
+            raise HyperparamsError(f"{where}: cannot parse the value of {k!r}: {e}") from None
+        _check_plain(out[k], f"{where}.{k}")
+    return out
+
+
+# ============================================================================================
+# From validated hyperparameters to SB3 objects
+# ============================================================================================
+def _schedule(v):
+    """``lin_<x>`` -> SB3's LinearSchedule from x to 0 (picklable by reference: a saved model
+    loads without this script); a number stays a number."""
+    if isinstance(v, str):
+        from stable_baselines3.common.utils import LinearSchedule
+
+        return LinearSchedule(float(_LIN.match(v).group(1)), 0.0, 1.0)
+    return float(v)
+
+
+def build_model_kwargs(algo: str, hp: Mapping[str, Any], action_space=None) -> dict[str, Any]:
+    """Constructor keywords of the SB3 algorithm (schedules, activation / optimizer classes,
+    action noise built here, from names only)."""
+    import torch as th
+
+    kw = {k: v for k, v in hp.items() if k not in SPECIAL and k not in ("noise_type", "noise_std")}
+    for key in ("learning_rate", "clip_range", "clip_range_vf"):
+        if key in kw and kw[key] is not None:
+            kw[key] = _schedule(kw[key])
+    if isinstance(kw.get("train_freq"), list):
+        kw["train_freq"] = tuple(kw["train_freq"])
+    pk = dict(hp.get("policy_kwargs") or {})
+    if "activation_fn" in pk:
+        pk["activation_fn"] = getattr(th.nn, ACTIVATIONS[pk["activation_fn"]])
+    if "optimizer_class" in pk:
+        pk["optimizer_class"] = getattr(th.optim, OPTIMIZERS[pk["optimizer_class"]])
+    if pk:
+        kw["policy_kwargs"] = pk
+    if "noise_type" in hp:
+        from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+
+        n = int(np.prod(action_space.shape))
+        std = float(hp.get("noise_std", 0.1)) * np.ones(n)
+        cls = NormalActionNoise if hp["noise_type"] == "normal" else OrnsteinUhlenbeckActionNoise
+        kw["action_noise"] = cls(mean=np.zeros(n), sigma=std)
+    return kw
+
+
+def normalize_kwargs(hp: Mapping[str, Any]) -> dict[str, Any] | None:
+    """VecNormalize keywords, or None when ``normalize`` is off (the zoo passes gamma)."""
+    norm = hp.get("normalize", False)
+    if norm is False:
+        return None
+    kw = {} if norm is True else dict(norm)
+    if "gamma" in hp and "gamma" not in kw:
+        kw["gamma"] = hp["gamma"]
+    return kw
+
+
+# ============================================================================================
+# gymnasium VectorEnv (NEXT_STEP autoreset) -> SB3 VecEnv
+# ============================================================================================
+def _split_infos(info: Mapping[str, Any], n: int) -> list[dict[str, Any]]:
+    """gymnasium's batched info dict (``key`` + mask ``_key``) -> one dict per sub-env."""
+    out: list[dict[str, Any]] = [{} for _ in range(n)]
+    for k, v in info.items():
+        if k.startswith("_"):
+            continue
+        mask = info.get(f"_{k}")
+        if isinstance(v, Mapping):
+            sub = _split_infos(v, n)
+            for i in range(n):
+                if mask is None or mask[i]:
+                    out[i][k] = sub[i]
+            continue
+        for i in range(n):
+            if mask is None or mask[i]:
+                x = v[i]
+                out[i][k] = x.item() if isinstance(x, np.generic) else x
+    return out
+
+
+def _take(obs, i):
+    if isinstance(obs, dict):
+        return {k: v[i].copy() for k, v in obs.items()}
+    return obs[i].copy()
+
+
+def _put(obs, new, mask):
+    if isinstance(obs, dict):
+        for k in obs:
+            obs[k][mask] = new[k][mask]
+    else:
+        obs[mask] = new[mask]
+
+
+@functools.lru_cache(maxsize=1)
+def _sb3_vecenv_class():
+    from stable_baselines3.common.vec_env import VecEnv
+
+    class GymVecToSB3(VecEnv):
+        """A gymnasium ``VectorEnv`` with NEXT_STEP autoreset (RoverSlip's native vector env)
+        seen as an SB3 ``VecEnv``: a sub-env that terminates or truncates is reset in the
+        same step (``reset(options={"reset_mask": done})``), its final observation is in
+        ``infos[i]["terminal_observation"]`` and ``infos[i]["TimeLimit.truncated"]`` marks a
+        time limit, exactly as SB3's DummyVecEnv reports them. Seeds set by ``seed()`` go
+        to the next ``reset()`` (sub-env i gets ``seed + i``, as in DummyVecEnv)."""
+
+        def __init__(self, venv: gym.vector.VectorEnv):
+            mode = venv.metadata.get("autoreset_mode")
+            if mode is not None and getattr(mode, "name", str(mode)) != "NEXT_STEP":
+                raise ValueError(f"GymVecToSB3 needs a NEXT_STEP autoreset vector env, got {mode}")
+            self.venv = venv
+            super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
+            self._actions = None
+            self._needs_reset = True
+
+        def reset(self):
+            seeds = list(self._seeds)
+            opts = self._options
+            if any(o != opts[0] for o in opts):
+                raise ValueError("GymVecToSB3: per-env reset options must be equal for a native vector env")
+            obs, info = self.venv.reset(
+                seed=None if all(s is None for s in seeds) else seeds, options=dict(opts[0]) or None
+            )
+            self.reset_infos = _split_infos(info, self.num_envs)
+            self._reset_seeds()
+            self._reset_options()
+            self._needs_reset = False
+            return obs
+
+        def step_async(self, actions) -> None:
+            self._actions = np.asarray(actions)
+
+        def step_wait(self):
+            if self._needs_reset:
+                raise RuntimeError("GymVecToSB3: reset() must be called before step()")
+            acts = self._actions
+            if acts.ndim == 1 and isinstance(self.action_space, gym.spaces.Discrete):
+                acts = acts.astype(np.int64)
+            obs, rew, term, trunc, info = self.venv.step(acts)
+            infos = _split_infos(info, self.num_envs)
+            term, trunc = np.asarray(term, bool), np.asarray(trunc, bool)
+            dones = term | trunc
+            if dones.any():
+                for i in np.flatnonzero(dones):
+                    infos[i]["terminal_observation"] = _take(obs, i)
+                    infos[i]["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
+                r_obs, r_info = self.venv.reset(options={"reset_mask": dones})
+                _put(obs, r_obs, dones)
+                r_infos = _split_infos(r_info, self.num_envs)
+                for i in np.flatnonzero(dones):
+                    self.reset_infos[i] = r_infos[i]
+            return obs, np.asarray(rew, dtype=np.float32), dones, infos
+
+        def close(self) -> None:
+            self.venv.close()
+
+        def _indices(self, indices):
+            if indices is None:
+                return list(range(self.num_envs))
+            if isinstance(indices, int):
+                return [indices]
+            return list(indices)
+
+        def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+            target = self.venv if hasattr(self.venv, attr_name) else self.venv.unwrapped
+            value = getattr(target, attr_name)
+            return [value for _ in self._indices(indices)]
+
+        def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+            if indices is not None and self._indices(indices) != list(range(self.num_envs)):
+                raise ValueError(
+                    "GymVecToSB3.set_attr: a native vector env only sets attributes for all envs"
+                )
+            setattr(self.venv.unwrapped, attr_name, value)
+
+        def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+            res = getattr(self.venv.unwrapped, method_name)(*method_args, **method_kwargs)
+            return [res for _ in self._indices(indices)]
+
+        def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+            return [False for _ in self._indices(indices)]
+
+        def get_images(self):
+            frames = self.venv.render()
+            return list(frames) if frames is not None else [None] * self.num_envs
+
+    return GymVecToSB3
+
+
+def __getattr__(name):  # lazy: importing this module does not import SB3
+    if name == "GymVecToSB3":
+        return _sb3_vecenv_class()
+    raise AttributeError(name)
+
+
+def make_vec_env(env_id: str, n_envs: int, env_kwargs: Mapping[str, Any], vec_env: str = "auto"):
+    """The training / evaluation VecEnv (with VecMonitor added by the caller)."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    spec = gym.spec(env_id)
+    if vec_env == "auto":
+        vec_env = "native" if spec.vector_entry_point is not None else "dummy"
+    if vec_env == "native":
+        if spec.vector_entry_point is None:
+            raise ValueError(f"{env_id} has no native vector env (vector_entry_point); use --vec-env dummy")
+        venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", **env_kwargs)
+        return _sb3_vecenv_class()(venv), vec_env
+
+    def make():
+        return gym.make(env_id, **env_kwargs)
+
+    cls = DummyVecEnv if vec_env == "dummy" else SubprocVecEnv
+    return cls([make] * n_envs), vec_env
+
+
+# ============================================================================================
+# Callbacks
+# ============================================================================================
+def _callbacks():
+    from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
+
+    class SaveVecNormalize(BaseCallback):
+        """On a new best model: its VecNormalize statistics (and config) beside it."""
+
+        def __init__(self, folder: Path, config: Mapping[str, Any]):
+            super().__init__()
+            self.folder, self.config = Path(folder), config
+
+        def _on_step(self) -> bool:
+            vn = self.model.get_vec_normalize_env()
+            if vn is not None:
+                vn.save(str(self.folder / "vecnormalize.pkl"))
+            _write_config(
+                self.folder / "config.yml", {**self.config, "num_timesteps": int(self.model.num_timesteps)}
+            )
+            return True
+
+    class SeededEvalCallback(EvalCallback):
+        """EvalCallback that reseeds its env before every evaluation: the same episodes each
+        time, so the learning curve compares like with like."""
+
+        def __init__(self, *args, eval_seed: int, **kwargs):
+            super().__init__(*args, **kwargs)
+            self.eval_seed = int(eval_seed)
+
+        def _on_step(self) -> bool:
+            if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+                self.eval_env.seed(self.eval_seed)
+            return super()._on_step()
+
+        def restore(self, npz: Path, upto: int) -> None:
+            """Reload the history of ``npz`` (evaluations up to ``upto`` steps) after a resume."""
+            if not npz.exists():
+                return
+            d = np.load(npz)
+            keep = d["timesteps"] <= upto
+            self.evaluations_timesteps = [int(t) for t in d["timesteps"][keep]]
+            self.evaluations_results = [list(r) for r in d["results"][keep]]
+            self.evaluations_length = [list(r) for r in d["ep_lengths"][keep]]
+            if "successes" in d.files and len(d["successes"]):
+                self.evaluations_successes = [list(r) for r in d["successes"][keep]]
+            if self.evaluations_results:
+                self.best_mean_reward = float(max(np.mean(r) for r in self.evaluations_results))
+
+    class WallTimeLimit(BaseCallback):
+        """Stop training (cleanly: the final model is saved) after ``seconds`` of wall time."""
+
+        def __init__(self, seconds: float):
+            super().__init__()
+            self.seconds = float(seconds)
+            self.t0 = time.monotonic()
+            self.hit = False
+
+        def _on_training_start(self) -> None:
+            self.t0 = time.monotonic()
+
+        def _on_step(self) -> bool:
+            if time.monotonic() - self.t0 >= self.seconds:
+                self.hit = True
+                return False
+            return True
+
+    return SaveVecNormalize, SeededEvalCallback, WallTimeLimit
+
+
+# ============================================================================================
+# Run folders, checkpoints, config
+# ============================================================================================
+def env_tag(env_id: str) -> str:
+    return env_id.replace("/", "-").replace(":", "-")
+
+
+def new_run_dir(log_folder: Path, algo: str, env_id: str, name: str | None = None) -> Path:
+    base = Path(log_folder) / algo
+    base.mkdir(parents=True, exist_ok=True)
+    if name:
+        d = base / name
+        if d.exists() and any(d.iterdir()):
+            raise FileExistsError(f"run folder {d} exists and is not empty (use --resume {d} to continue it)")
+        d.mkdir(parents=True, exist_ok=True)
+        return d
+    tag = env_tag(env_id)
+    ids = [
+        int(m.group(1))
+        for p in base.glob(f"{tag}_*")
+        if (m := re.fullmatch(re.escape(tag) + r"_(\d+)", p.name))
+    ]
+    k = max(ids, default=0) + 1
+    while True:
+        d = base / f"{tag}_{k}"
+        try:
+            d.mkdir(parents=True)
+            return d
+        except FileExistsError:
+            k += 1
+
+
+def latest_run_dir(log_folder: Path, algo: str, env_id: str) -> Path:
+    base = Path(log_folder) / algo
+    tag = env_tag(env_id)
+    runs = [
+        (int(m.group(1)), p)
+        for p in base.glob(f"{tag}_*")
+        if (m := re.fullmatch(re.escape(tag) + r"_(\d+)", p.name))
+    ]
+    if not runs:
+        raise FileNotFoundError(f"no run of {algo} on {env_id} under {base} to resume")
+    return max(runs)[1]
+
+
+def latest_checkpoint(run_dir: Path) -> dict[str, Any] | None:
+    """The most advanced saved state of a run: ``{"steps", "model", "vecnormalize",
+    "replay_buffer"}`` (paths or None), from ``checkpoints/`` and the final ``model.zip``."""
+    run_dir = Path(run_dir)
+    cands = []
+    pat = re.compile(re.escape(CHECKPOINT_PREFIX) + r"_(\d+)_steps\.zip")
+    for p in (run_dir / "checkpoints").glob(f"{CHECKPOINT_PREFIX}_*_steps.zip"):
+        m = pat.fullmatch(p.name)
+        if not m:
+            continue
+        n = int(m.group(1))
+        vn = p.with_name(f"{CHECKPOINT_PREFIX}_vecnormalize_{n}_steps.pkl")
+        rb = p.with_name(f"{CHECKPOINT_PREFIX}_replay_buffer_{n}_steps.pkl")
+        cands.append((n, 0, p, vn if vn.exists() else None, rb if rb.exists() else None))
+    final = run_dir / "model.zip"
+    if final.exists():
+        cfg = _read_yaml(run_dir / "config.yml") or {}
+        n = int(cfg.get("num_timesteps", -1))
+        if n >= 0:
+            vn, rb = run_dir / "vecnormalize.pkl", run_dir / "replay_buffer.pkl"
+            cands.append((n, 1, final, vn if vn.exists() else None, rb if rb.exists() else None))
+    if not cands:
+        return None
+    n, _, m, vn, rb = max(cands, key=lambda c: (c[0], c[1]))
+    return {"steps": n, "model": m, "vecnormalize": vn, "replay_buffer": rb}
+
+
+def _read_yaml(path: Path):
+    if not Path(path).exists():
+        return None
+    with open(path, encoding="utf-8") as fh:
+        return yaml.safe_load(fh)
+
+
+def _write_config(path: Path, cfg: Mapping[str, Any]) -> None:
+    tmp = Path(path).with_suffix(".yml.tmp")
+    with open(tmp, "w", encoding="utf-8") as fh:
+        yaml.safe_dump(_plain(cfg), fh, sort_keys=False, default_flow_style=None, width=100)
+    os.replace(tmp, path)
+
+
+def _plain(x):
+    if isinstance(x, Mapping):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, Path):
+        return str(x)
+    return x
+
+
+def versions() -> dict[str, str]:
+    out = {"python": platform.python_version(), "platform": platform.platform()}
+    for mod in ("rover_slip_env", "gymnasium", "stable_baselines3", "torch", "numpy"):
+        try:
+            m = __import__(mod)
+            out[mod] = str(getattr(m, "__version__", "unknown"))
+        except ImportError:  # pragma: no cover
+            out[mod] = "not installed"
+    if out.get("rover_slip_env") == "unknown":
+        try:
+            from importlib.metadata import version
+
+            out["rover_slip_env"] = version("rover-slip-env")
+        except Exception:  # pragma: no cover
+            pass
+    return out
+
+
+def _git_commit() -> str | None:
+    try:
+        r = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=HERE, capture_output=True, text=True, timeout=5, check=False
+        )
+        return r.stdout.strip() or None
+    except Exception:  # pragma: no cover
+        return None
+
+
+# ============================================================================================
+# main
+# ============================================================================================
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="train/train.py",
+        description="Train an SB3 agent on a RoverSlip env (zoo-format hyperparameters, VecNormalize, "
+        "EvalCallback, checkpoints, --resume, TensorBoard).",
+    )
+    p.add_argument("--algo", choices=ALGOS, default="ppo")
+    p.add_argument("--env", default="RoverSlip/SlopeClimb-v0", help="gymnasium id")
+    p.add_argument(
+        "-conf", "--conf-file", "--hyperparams-file", dest="conf_file", default=None,
+        help="zoo-format YAML (default train/hyperparams/<algo>.yml)",
+    )  # fmt: skip
+    p.add_argument(
+        "-params", "--hyperparams", dest="hyperparams", nargs="*", default=None, metavar="KEY=VALUE",
+        help="override hyperparameters (values parsed as YAML, validated like the file)",
+    )  # fmt: skip
+    p.add_argument(
+        "--env-kwargs", nargs="*", default=None, metavar="KEY=VALUE",
+        help="env keywords (YAML values), e.g. obs_mode=sensors task_options='{angles_deg: [5.0]}'",
+    )  # fmt: skip
+    p.add_argument("-n", "--n-timesteps", type=int, default=None, help="override n_timesteps (total)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("-f", "--log-folder", default="logs")
+    p.add_argument("--run-name", default=None, help="run folder name under <log-folder>/<algo>/")
+    p.add_argument(
+        "--resume", nargs="?", const="latest", default=None, metavar="RUN_DIR",
+        help="continue a run from its last checkpoint (no RUN_DIR: the latest run of --algo/--env)",
+    )  # fmt: skip
+    p.add_argument("--vec-env", choices=("auto", "native", "dummy", "subproc"), default="auto")
+    p.add_argument("--eval-freq", type=int, default=20000, help="env steps between evaluations (<= 0: none)")
+    p.add_argument("--eval-episodes", type=int, default=14)
+    p.add_argument("--n-eval-envs", type=int, default=7)
+    p.add_argument("--eval-seed", type=int, default=None, help="default: seed + 10000")
+    p.add_argument("--save-freq", type=int, default=50000, help="env steps between checkpoints (<= 0: none)")
+    p.add_argument("--max-minutes", type=float, default=None, help="stop (and save) after this wall time")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--n-threads", type=int, default=1, help="torch threads (0: torch's default)")
+    p.add_argument("--progress-bar", action=argparse.BooleanOptionalAction, default=True)
+    p.add_argument("--tensorboard", action=argparse.BooleanOptionalAction, default=True)
+    p.add_argument("-v", "--verbose", type=int, default=1)
+    return p
+
+
+class _Interrupted(KeyboardInterrupt):
+    pass
+
+
+def main(argv: Sequence[str] | None = None) -> Path:
+    """Train; returns the run folder."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+
+    import rover_slip_env  # noqa: F401  (registers RoverSlip/*)
+
+    resume_dir: Path | None = None
+    if args.resume is not None:
+        resume_dir = (
+            latest_run_dir(Path(args.log_folder), args.algo, args.env)
+            if args.resume == "latest"
+            else Path(args.resume)
+        )
+        cfg = _read_yaml(resume_dir / "config.yml")
+        if not cfg:
+            raise FileNotFoundError(f"--resume {resume_dir}: no config.yml there")
+        algo, env_id = cfg["algo"], cfg["env_id"]
+        hp = validate_hyperparams(algo, cfg["hyperparams"], f"{resume_dir / 'config.yml'}[hyperparams]")
+        env_kwargs = dict(cfg.get("env_kwargs") or {})
+        seed = int(cfg["seed"])
+        run_opts = dict(cfg["run"])
+        if args.n_timesteps is not None:
+            hp["n_timesteps"] = int(args.n_timesteps)
+        run_dir = resume_dir
+        history = list(cfg.get("history") or [])
+        cfg_base = dict(cfg)
+    else:
+        algo, env_id, seed = args.algo, args.env, int(args.seed)
+        overrides = parse_key_values(args.hyperparams, "--hyperparams")
+        hp, key = load_hyperparams(algo, env_id, args.conf_file, overrides)
+        if args.n_timesteps is not None:
+            hp["n_timesteps"] = _int(args.n_timesteps, "--n-timesteps", positive=True)
+        env_kwargs = dict(hp.get("env_kwargs") or {})
+        env_kwargs.update(parse_key_values(args.env_kwargs, "--env-kwargs"))
+        hp["env_kwargs"] = env_kwargs
+        run_opts = {
+            "vec_env": args.vec_env,
+            "eval_freq": int(args.eval_freq),
+            "eval_episodes": int(args.eval_episodes),
+            "n_eval_envs": int(args.n_eval_envs),
+            "eval_seed": int(args.eval_seed if args.eval_seed is not None else seed + 10000),
+            "save_freq": int(args.save_freq),
+            "device": args.device,
+            "n_threads": int(args.n_threads),
+            "tensorboard": bool(args.tensorboard),
+        }
+        run_dir = new_run_dir(Path(args.log_folder), algo, env_id, args.run_name)
+        history = []
+        cfg_base = {
+            "hyperparams_file": str(args.conf_file or DEFAULT_HYPERPARAMS_DIR / f"{algo}.yml"),
+            "hyperparams_entry": key,
+        }
+
+    import torch as th
+    from stable_baselines3 import A2C, PPO, SAC, TD3
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    if run_opts.get("n_threads", 1) > 0:
+        th.set_num_threads(int(run_opts["n_threads"]))
+    algo_cls = {"ppo": PPO, "sac": SAC, "a2c": A2C, "td3": TD3}[algo]
+    n_envs = int(hp.get("n_envs", 1))
+    n_timesteps = int(hp["n_timesteps"])
+    norm_kw = normalize_kwargs(hp)
+
+    state = latest_checkpoint(run_dir) if resume_dir is not None else None
+    done_steps = state["steps"] if state else 0
+    if resume_dir is not None and state is None and args.verbose:
+        print(f"--resume {run_dir}: no checkpoint yet, starting this run from step 0")
+
+    # --- envs -------------------------------------------------------------------------------
+    set_random_seed(seed)
+    train_env, vec_kind = make_vec_env(env_id, n_envs, env_kwargs, run_opts["vec_env"])
+    # SB3's monitor writer truncates its file: a resumed session gets its own
+    mon = run_dir / ("monitor.csv" if done_steps == 0 else f"resume_{done_steps}.monitor.csv")
+    train_env = VecMonitor(train_env, str(mon), info_keywords=("is_success",))
+    train_env.seed(seed + done_steps)  # a resumed run draws fresh episodes
+    eval_env = None
+    if run_opts["eval_freq"] > 0:
+        eval_env, _ = make_vec_env(env_id, run_opts["n_eval_envs"], env_kwargs, run_opts["vec_env"])
+        eval_env = VecMonitor(eval_env)
+    if norm_kw is not None:
+        if state and state["vecnormalize"] is not None:
+            train_env = VecNormalize.load(str(state["vecnormalize"]), train_env)
+            train_env.training, train_env.norm_reward = True, norm_kw.get("norm_reward", True)
+        elif state:
+            raise FileNotFoundError(f"--resume: {state['model']} has no VecNormalize statistics beside it")
+        else:
+            train_env = VecNormalize(train_env, **norm_kw)
+        if eval_env is not None:
+            eval_env = VecNormalize(
+                eval_env,
+                training=False,
+                norm_obs=norm_kw.get("norm_obs", True),
+                norm_reward=False,
+                clip_obs=norm_kw.get("clip_obs", 10.0),
+            )
+
+    # --- config -----------------------------------------------------------------------------
+    now = _dt.datetime.now().isoformat(timespec="seconds")
+    history.append({"start": now, "from_step": int(done_steps), "argv": ["train/train.py", *argv]})
+    config = {
+        **{k: v for k, v in cfg_base.items() if k not in ("history", "num_timesteps", "status")},
+        "algo": algo,
+        "env_id": env_id,
+        "env_kwargs": env_kwargs,
+        "seed": seed,
+        "n_timesteps": n_timesteps,
+        "hyperparams": hp,
+        "run": {**run_opts, "vec_env_resolved": vec_kind},
+        "command": shlex.join([Path(sys.executable).name, "train/train.py", *argv]),
+        "argv": ["train/train.py", *argv],
+        "cwd": os.getcwd(),
+        "versions": versions(),
+        "git_commit": _git_commit(),
+        "history": history,
+    }
+    config.setdefault("created", now)
+    _write_config(run_dir / "config.yml", {**config, "num_timesteps": int(done_steps), "status": "running"})
+
+    # --- model ------------------------------------------------------------------------------
+    tb = str(run_dir / "tb") if run_opts.get("tensorboard", True) else None
+    if state:
+        model = algo_cls.load(
+            str(state["model"]), env=train_env, device=run_opts["device"], tensorboard_log=tb
+        )
+        if state["replay_buffer"] is not None and hasattr(model, "replay_buffer"):
+            model.load_replay_buffer(str(state["replay_buffer"]))
+        if args.verbose:
+            print(f"resuming {run_dir} from {state['model'].name} at {model.num_timesteps} steps")
+    else:
+        model = algo_cls(
+            hp.get("policy", "MlpPolicy"),
+            train_env,
+            seed=seed,
+            device=run_opts["device"],
+            tensorboard_log=tb,
+            verbose=args.verbose,
+            **build_model_kwargs(algo, hp, train_env.action_space),
+        )
+
+    # --- callbacks --------------------------------------------------------------------------
+    SaveVecNormalize, SeededEvalCallback, WallTimeLimit = _callbacks()
+    callbacks = []
+    ckpt_dir = run_dir / "checkpoints"
+    if run_opts["save_freq"] > 0:
+        ckpt_dir.mkdir(exist_ok=True)
+        callbacks.append(
+            CheckpointCallback(
+                save_freq=max(run_opts["save_freq"] // n_envs, 1),
+                save_path=str(ckpt_dir),
+                name_prefix=CHECKPOINT_PREFIX,
+                save_replay_buffer=True,
+                save_vecnormalize=True,
+                verbose=args.verbose,
+            )
+        )
+        _write_config(ckpt_dir / "config.yml", config)
+    eval_cb = None
+    if eval_env is not None:
+        best = run_dir / "best"
+        best.mkdir(exist_ok=True)
+        eval_cb = SeededEvalCallback(
+            eval_env,
+            callback_on_new_best=SaveVecNormalize(best, config),
+            n_eval_episodes=run_opts["eval_episodes"],
+            eval_freq=max(run_opts["eval_freq"] // n_envs, 1),
+            log_path=str(run_dir),
+            best_model_save_path=str(best),
+            deterministic=True,
+            verbose=args.verbose,
+            eval_seed=run_opts["eval_seed"],
+        )
+        eval_cb.restore(run_dir / "evaluations.npz", done_steps)
+        callbacks.append(eval_cb)
+    wall = None
+    if args.max_minutes is not None:
+        wall = WallTimeLimit(60.0 * args.max_minutes)
+        callbacks.append(wall)
+
+    # --- learn ------------------------------------------------------------------------------
+    remaining = n_timesteps - int(model.num_timesteps)
+    status = "finished"
+
+    def _sigterm(signum, frame):
+        raise _Interrupted()
+
+    old = signal.signal(signal.SIGTERM, _sigterm) if _is_main_thread() else None
+    t0 = time.monotonic()
+    try:
+        if remaining > 0:
+            model.learn(
+                total_timesteps=remaining,
+                callback=CallbackList(callbacks),
+                reset_num_timesteps=state is None,
+                tb_log_name=algo.upper(),
+                progress_bar=args.progress_bar,
+            )
+        elif args.verbose:
+            print(f"{run_dir}: already at {model.num_timesteps} >= n_timesteps = {n_timesteps} steps")
+        if wall is not None and wall.hit:
+            status = f"stopped at --max-minutes {args.max_minutes}"
+    except KeyboardInterrupt:
+        status = "interrupted"
+        _save_checkpoint(model, ckpt_dir)
+        _write_config(ckpt_dir / "config.yml", config)
+        if args.verbose:
+            print(f"interrupted at {model.num_timesteps} steps: checkpoint saved in {ckpt_dir}")
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)
+    wall_s = time.monotonic() - t0
+
+    # --- save -------------------------------------------------------------------------------
+    if status != "interrupted":
+        model.save(str(run_dir / "model.zip"))
+        vn = model.get_vec_normalize_env()
+        if vn is not None:
+            vn.save(str(run_dir / "vecnormalize.pkl"))
+        if getattr(model, "replay_buffer", None) is not None:
+            model.save_replay_buffer(str(run_dir / "replay_buffer.pkl"))
+    history[-1].update(
+        {
+            "end": _dt.datetime.now().isoformat(timespec="seconds"),
+            "to_step": int(model.num_timesteps),
+            "wall_s": round(wall_s, 1),
+        }
+    )
+    final_cfg = {
+        **config,
+        "num_timesteps": int(model.num_timesteps),
+        "status": status,
+        "train_wall_s": round(sum(h.get("wall_s", 0.0) for h in history), 1),
+    }
+    if eval_cb is not None and eval_cb.evaluations_results:
+        final_cfg["last_eval"] = {
+            "timesteps": int(eval_cb.evaluations_timesteps[-1]),
+            "mean_reward": float(np.mean(eval_cb.evaluations_results[-1])),
+            "success_rate": float(np.mean(eval_cb.evaluations_successes[-1]))
+            if eval_cb.evaluations_successes
+            else None,
+            "best_mean_reward": float(eval_cb.best_mean_reward),
+        }
+    _write_config(run_dir / "config.yml", final_cfg)
+    train_env.close()
+    if eval_env is not None:
+        eval_env.close()
+    if args.verbose:
+        print(f"{status}: {model.num_timesteps} steps in {wall_s:.0f} s; run folder {run_dir}")
+    return run_dir
+
+
+def _is_main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+def _save_checkpoint(model, ckpt_dir: Path) -> None:
+    ckpt_dir.mkdir(parents=True, exist_ok=True)
+    n = int(model.num_timesteps)
+    model.save(str(ckpt_dir / f"{CHECKPOINT_PREFIX}_{n}_steps.zip"))
+    vn = model.get_vec_normalize_env()
+    if vn is not None:
+        vn.save(str(ckpt_dir / f"{CHECKPOINT_PREFIX}_vecnormalize_{n}_steps.pkl"))
+    if getattr(model, "replay_buffer", None) is not None:
+        model.save_replay_buffer(str(ckpt_dir / f"{CHECKPOINT_PREFIX}_replay_buffer_{n}_steps.pkl"))
+
+
+if __name__ == "__main__":
+    _run = main()
+    # an interrupted run (Ctrl-C / SIGTERM, checkpoint saved) exits 130, as an interrupt does
+    sys.exit(130 if (_read_yaml(_run / "config.yml") or {}).get("status") == "interrupted" else 0)
