@@ -15,6 +15,28 @@ def _find(name: str) -> Path:
     raise FileNotFoundError(f"cannot find the shipped folder {name!r} next to {here}")
 
 
+def read_named_toml(name_or_path, folder: Path, kind: str, error: type[Exception]) -> tuple[dict, str]:
+    """The TOML table of a shipped ``<folder>/<name>.toml`` or of a path, and its stem.
+
+    An unknown name raises ``error`` listing the available names; a missing path names it.
+    """
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib  # type: ignore[no-redef]
+
+    p = Path(name_or_path)
+    if p.suffix != ".toml" and not p.exists():
+        p = folder / f"{name_or_path}.toml"
+        if not p.exists():
+            names = ", ".join(sorted(q.stem for q in folder.glob("*.toml")))
+            raise error(f"unknown {kind} {str(name_or_path)!r}; available {kind}s: {names}")
+    if not p.exists():
+        raise error(f"{kind} file {str(p)!r} does not exist")
+    with open(p, "rb") as fh:
+        return tomllib.load(fh), p.stem
+
+
 @cache
 def config_dir() -> Path:
     """The ``configs/`` folder (soils, rovers, scenarios, env defaults)."""

@@ -8,11 +8,6 @@ left/right).
 from __future__ import annotations
 
 import math
-
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib  # type: ignore[no-redef]
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from .._resources import config_dir
+from .._resources import config_dir, read_named_toml
 
 __all__ = [
     "Rover",
@@ -146,14 +141,5 @@ def load_rover(name_or_path: str | Path | Rover = DEFAULT_ROVER) -> Rover:
     """Load a rover by shipped name (see :func:`available_rovers`) or TOML path."""
     if isinstance(name_or_path, Rover):
         return name_or_path
-    p = Path(name_or_path)
-    if p.suffix != ".toml" and not p.exists():
-        p = config_dir() / "rovers" / f"{name_or_path}.toml"
-        if not p.exists():
-            raise RoverError(
-                f"unknown rover {str(name_or_path)!r}; available rovers: {', '.join(available_rovers())}"
-            )
-    if not p.exists():
-        raise RoverError(f"rover file {str(p)!r} does not exist")
-    with open(p, "rb") as fh:
-        return Rover.from_mapping(tomllib.load(fh), name=p.stem)
+    data, stem = read_named_toml(name_or_path, config_dir() / "rovers", "rover", RoverError)
+    return Rover.from_mapping(data, name=stem)

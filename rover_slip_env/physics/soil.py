@@ -12,11 +12,6 @@ and the list of assumed values). :func:`load_soil` reads one by name or path,
 from __future__ import annotations
 
 import math
-
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib  # type: ignore[no-redef]
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -24,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from .._resources import config_dir
+from .._resources import config_dir, read_named_toml
 
 __all__ = [
     "Soil",
@@ -238,17 +233,5 @@ def load_soil(name_or_path: str | Path | Soil = DEFAULT_SOIL) -> Soil:
     """
     if isinstance(name_or_path, Soil):
         return name_or_path
-    p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
-        path = p
-    else:
-        path = soil_dir() / f"{name_or_path}.toml"
-        if not path.exists():
-            raise SoilError(
-                f"unknown soil {str(name_or_path)!r}; available soils: {', '.join(available_soils())}"
-            )
-    if not path.exists():
-        raise SoilError(f"soil file {str(path)!r} does not exist")
-    with open(path, "rb") as fh:
-        data = tomllib.load(fh)
-    return Soil.from_mapping(data, name=path.stem)
+    data, stem = read_named_toml(name_or_path, soil_dir(), "soil", SoilError)
+    return Soil.from_mapping(data, name=stem)
