@@ -13,6 +13,14 @@ import numpy as np
 _GOLD = 0.5 * (np.sqrt(5.0) - 1.0)
 
 
+def cross(a, b):
+    """``a x b`` over the last axis (length 3), broadcast: numpy's formula without the
+    overhead of ``np.cross`` on small arrays."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 @nb.njit(cache=True, inline="always")
 def _bilinear(H, cell, ox, oy, ny, nx, k, x, y):
     """Height and gradient of terrain k at (x, y). Outside the grid the height is clamped to

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._kernels import cross
+
 __all__ = ["ContactForces", "equilibrium_matrix", "contact_forces", "solve_contact_forces"]
 
 #: A solved normal force below ``-FN_TOL * |w|`` counts as pulling (lift-off).
@@ -40,7 +42,7 @@ def equilibrium_matrix(points, frames) -> np.ndarray:
     """The (..., 6, 18) matrix A of ``A f = w`` (forces rows 0-2, moments about G rows 3-5)."""
     p = np.asarray(points, dtype=float)
     e = np.asarray(frames, dtype=float)  # (..., 6, 3 comps, 3 xyz)
-    mom = np.cross(p[..., :, None, :], e)  # (..., 6, 3, 3)
+    mom = cross(p[..., :, None, :], e)  # (..., 6, 3, 3)
     cols = np.concatenate([e, mom], axis=-1)  # (..., 6, 3, 6)
     lead = cols.shape[:-3]
     return np.swapaxes(cols.reshape(*lead, 18, 6), -1, -2)

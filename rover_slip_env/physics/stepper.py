@@ -33,7 +33,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._kernels import contact_search
+from ._kernels import contact_search, cross
 from .kinematics import SLIDE_SPEED
 from .rover import Rover, RoverBatch
 from .soil import Soil, SoilBatch
@@ -312,7 +312,7 @@ class RoverSim:
             coef = np.linalg.solve(ATA, ATb[..., None])[..., 0]
             nz = _unit(np.stack([-coef[:, 1], -coef[:, 2], np.ones_like(x)], -1))
             bx = _unit(heading - np.sum(heading * nz, -1, keepdims=True) * nz)
-            by = np.cross(nz, bx)
+            by = cross(nz, bx)
             rot = np.stack([bx, by, nz], -1)
             origin = np.stack([x, y, coef[:, 0]], -1)
             hub_true = np.concatenate([hub_xy, z_hub[..., None]], -1)
@@ -361,8 +361,8 @@ class RoverSim:
         lat0 = np.stack([-e[:, 1], e[:, 0]], -1)[:, None, :]
         slope_l = gx * lat0[..., 0] + gy * lat0[..., 1]
         lvec = np.concatenate([np.broadcast_to(lat0, c_xy.shape), slope_l[..., None]], -1)
-        n = _unit(np.cross(t, lvec))
-        l = np.cross(n, t)
+        n = _unit(cross(t, lvec))
+        l = cross(n, t)
         frames = np.stack([n, t, l], -2)
         com = origin + np.einsum("nij,nj->ni", rot, rb.com[idx])
         label = self.world.soil_label(k[:, None], c_xy[..., 0], c_xy[..., 1])
@@ -525,7 +525,7 @@ class RoverSim:
             pl, twist = cur.placement, cur.twist
             h = dt / nsub[act]
             V, Om = twist[:, :3], twist[:, 3:]
-            vb = V + np.cross(Om, pl.origin - pl.com)  # velocity of the reference point B
+            vb = V + cross(Om, pl.origin - pl.com)  # velocity of the reference point B
             pose[act, 0] += vb[:, 0] * h
             pose[act, 1] += vb[:, 1] * h
             pose[act, 2] += Om[:, 2] * h
