@@ -41,7 +41,12 @@ def _gravity(soils, g):
     return np.array([s.g if g is None else g for s in soils])
 
 
-def _grid_sim(rover, soils, terrains, g):
+#: RoverSim options of ``--fine``: a smooth rim-profile search and 2 mm sub-steps, so that a
+#: rover cannot step over the narrow zero-velocity zones at step edges (slow: for measuring).
+FINE = {"contact_samples": 61, "max_substep": 0.002, "max_substeps": 512}
+
+
+def _grid_sim(rover, soils, terrains, g, sim_options=None):
     """One rover per (soil, terrain) pair, soil-major, and full wheel rates for all."""
     nS, nT = len(soils), len(terrains)
     sim = RoverSim(
@@ -50,18 +55,19 @@ def _grid_sim(rover, soils, terrains, g):
         terrain_index=np.tile(np.arange(nT), nS),
         soils=[s for s in soils for _ in range(nT)],
         g=np.repeat(_gravity(soils, g), nT),
+        **(sim_options or {}),
     )
     return sim, sim.initial_state(), np.full((sim.n, 6), rover.max_wheel_rate)
 
 
-def slope_progress(rover, soils, angles_deg, g=None, dt=0.5, steps=4):
+def slope_progress(rover, soils, angles_deg, g=None, dt=0.5, steps=4, sim_options=None):
     """Uphill speed over rim speed and mean slip, arrays (len(soils), len(angles))."""
     rover = load_rover(rover)
     soils = [load_soil(s) for s in soils]
     A = np.asarray(angles_deg, dtype=float)
     ters = [T.slope(a, 0.0, size=(8.0, 6.0), cell_size=0.1, origin=(-4.0, -3.0)) for a in A]
     nS, nA = len(soils), len(A)
-    sim, st, rates = _grid_sim(rover, soils, ters, g)
+    sim, st, rates = _grid_sim(rover, soils, ters, g, sim_options)
     slips = []
     for _ in range(steps):
         st, info = sim.step(st, rates, dt)
@@ -71,7 +77,7 @@ def slope_progress(rover, soils, angles_deg, g=None, dt=0.5, steps=4):
     return speed.reshape(nS, nA), np.mean(slips, axis=0).reshape(nS, nA)
 
 
-def step_crossing(rover, soils, heights_R, g=None, dt=0.5, duration=60.0):
+def step_crossing(rover, soils, heights_R, g=None, dt=0.5, duration=60.0, sim_options=None):
     """Whether the rover gets all wheels over a single step, (len(soils), len(heights))."""
     rover = load_rover(rover)
     soils = [load_soil(s) for s in soils]
@@ -89,7 +95,7 @@ def step_crossing(rover, soils, heights_R, g=None, dt=0.5, duration=60.0):
         for h in H
     ]
     nS, nH = len(soils), len(H)
-    sim, st, rates = _grid_sim(rover, soils, ters, g)
+    sim, st, rates = _grid_sim(rover, soils, ters, g, sim_options)
     rear_x = min(x for x, _ in rover.hub_xy) - rover.wheel_radius
     goal = x_step - rear_x + 0.05  # the rear wheels' rims are past the edge
     for _ in range(int(round(duration / dt))):
@@ -99,12 +105,14 @@ def step_crossing(rover, soils, heights_R, g=None, dt=0.5, duration=60.0):
     return (st.pose[:, 0] > goal).reshape(nS, nH)
 
 
-def traversability_limits(rover="iares", soils=None, angles_deg=None, heights_R=None, g=None):
+def traversability_limits(
+    rover="iares", soils=None, angles_deg=None, heights_R=None, g=None, sim_options=None
+):
     soils = available_soils() if soils is None else list(soils)
     angles = np.arange(0.0, 41.0, 1.0) if angles_deg is None else np.asarray(angles_deg, dtype=float)
     heights = np.arange(0.25, 1.51, 0.125) if heights_R is None else np.asarray(heights_R, dtype=float)
-    speed, slip = slope_progress(rover, soils, angles, g)
-    crossed = step_crossing(rover, soils, heights, g)
+    speed, slip = slope_progress(rover, soils, angles, g, sim_options=sim_options)
+    crossed = step_crossing(rover, soils, heights, g, sim_options=sim_options)
     out = []
     for i, name in enumerate(soils):
         stall = np.flatnonzero(speed[i] < 0.02)
@@ -144,8 +152,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--soils", default=None, help="comma-separated soil names (default: all shipped)")
     p.add_argument("--g", type=float, default=None, help="gravity for every soil (default: each soil's body)")
     p.add_argument("--json", default=None, help="also write the results to this JSON file")
+    p.add_argument(
+        "--fine",
+        action="store_true",
+        help="61-sample rim search and 2 mm sub-steps: blocking heights independent of dt (slow)",
+    )
     a = p.parse_args(argv)
-    rows = traversability_limits(a.rover, a.soils.split(",") if a.soils else None, g=a.g)
+    rows = traversability_limits(
+        a.rover, a.soils.split(",") if a.soils else None, g=a.g, sim_options=FINE if a.fine else None
+    )
     print(format_table(rows, a.rover))
     if a.json:
         Path(a.json).write_text(json.dumps([r.__dict__ for r in rows], indent=2))

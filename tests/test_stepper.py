@@ -249,3 +249,24 @@ def test_substeps_keep_a_long_step_from_jumping_an_edge():
     sim = RoverSim(IARES, _flat())
     _, info = sim.step(sim.initial_state(), np.full((1, 6), IARES.max_wheel_rate), 4.0)
     assert info.substeps[0] >= 4.0 * 0.2 / (IARES.wheel_radius / 4)
+
+
+def test_fine_options_make_blocking_independent_of_dt_and_speed():
+    """With limits.FINE (61-sample rim search, 2 mm sub-steps) a rover stops at the same
+    place in front of a blocking step whatever its step length and wheel speed."""
+    from rover_slip_env.limits import FINE
+
+    rover = load_rover("exomader")
+    ter = T.step(0.5 * rover.wheel_radius, 4.0, size=(6.0, 3.0), cell_size=0.01, origin=(2.0, -1.5))
+    stops = []
+    for dt, frac in ((0.25, 1.0), (1.0, 1.0), (0.5, 0.6)):
+        sim = RoverSim(rover, ter, soils=load_soil("dry_sand"), **FINE)
+        st = sim.initial_state(x=3.6)
+        for _ in range(int(12 / dt)):
+            st, info = sim.step(st, np.full((1, 6), frac * rover.max_wheel_rate), dt)
+        assert info.immobilised[0]
+        stops.append(st.pose[0, 0])
+    assert max(stops) - min(stops) < 1e-3
+    # the rear wheel's rim is at the edge: blocked by the last pair of wheels
+    rear_rim = stops[0] + min(x for x, _ in rover.hub_xy) + rover.wheel_radius
+    assert 3.95 < rear_rim < 4.05
