@@ -126,11 +126,8 @@ def memory_per_env(env_id: str, n_envs: int, steps: int = 3) -> dict:
         env.step(a)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    sim = getattr(env.unwrapped, "sim", None) or getattr(getattr(env.unwrapped, "core", None), "sim", None)
-    shared = 0
-    if sim is not None:
-        w = sim.world
-        shared = w.heights.nbytes + w.labels.nbytes
+    w = env.unwrapped.core.sim.world
+    shared = w.heights.nbytes + w.labels.nbytes
     env.close()
     total = peak - base
     return {

@@ -24,6 +24,7 @@ from gymnasium import spaces
 
 from ..physics import SLIDE_SPEED, Rover, RoverSim, RoverState, load_rover
 from ..physics.kinematics import BRAKE_FLOOR
+from ..physics.stepper import scatter_rows, take_rows
 from .config import ENV_KEYS, REWARD_TERMS, load_env_config, merge
 from .observations import Bounds, bounds_arrays, groups, layout
 from .tasks import Episode, SoilRandomized, Task, make_task, resolve_soil
@@ -377,7 +378,7 @@ class RoverSlipCore:
         self.Fn[rows] = np.where(loaded, forces[..., 0], 0.0)
         self.forces[rows] = np.where(loaded[..., None], forces, 0.0)
         self.loaded[rows] = loaded
-        self.placement = _scatter_placement(self.placement, pl, rows)
+        self.placement = scatter_rows(self.placement, pl, rows)
 
     # --- step ----------------------------------------------------------------------------
     def step_rows(self, actions, rngs: Sequence[np.random.Generator], active: np.ndarray | None = None):
@@ -399,7 +400,7 @@ class RoverSlipCore:
             np.where(active[:, None], new.pose, self.state.pose), np.where(active, new.time, self.state.time)
         )
         pl = info.placement
-        pl_rows = _take_placement(pl, rows)
+        pl_rows = take_rows(pl, rows)
         self._store(
             rows,
             pl_rows,
@@ -617,20 +618,3 @@ class RoverSlipCore:
             soil_names=tuple(self.soil_names[r].split("+")),
             title=f"{env_name}  {self.rover.name} on {self.soil_names[r]}  terrain {t.name}",
         )
-
-
-def _take_placement(pl, rows):
-    from dataclasses import fields, replace
-
-    return replace(pl, **{f.name: getattr(pl, f.name)[rows] for f in fields(pl)})
-
-
-def _scatter_placement(full, part, rows):
-    from dataclasses import fields, replace
-
-    out = {}
-    for f in fields(full):
-        a = getattr(full, f.name).copy()
-        a[rows] = getattr(part, f.name)
-        out[f.name] = a
-    return replace(full, **out)

@@ -7,9 +7,13 @@ Public names (``shared/DESIGN.md`` section 7): :class:`Soil`, :func:`load_soil`,
 :func:`single_wheel`.
 """
 
+from . import terrain
 from .kinematics import SLIDE_SPEED, hub_speed, slip_ratio
+from .rover import DEFAULT_ROVER, WHEEL_NAMES, Rover, RoverBatch, RoverError, available_rovers, load_rover
 from .soil import DEFAULT_SOIL, GRAVITY, Soil, SoilBatch, SoilError, available_soils, load_soil
 from .statics import ContactForces, contact_forces, equilibrium_matrix, solve_contact_forces
+from .stepper import Evaluation, Placement, RoverSim, RoverState, StepInfo
+from .terrain import Terrain, TerrainError, available_terrains, load_terrain
 from .wheel import SingleWheelResult, WheelResponse, single_wheel, wheel_response
 from .wheel_soil import (
     bekker_k,
@@ -28,58 +32,52 @@ from .wheel_soil import (
 )
 
 __all__ = [
-    "DEFAULT_SOIL",
-    "GRAVITY",
-    "SLIDE_SPEED",
-    "ContactForces",
-    "SingleWheelResult",
-    "Soil",
-    "SoilBatch",
-    "SoilError",
-    "WheelResponse",
+    "available_rovers",
     "available_soils",
+    "available_terrains",
     "bekker_k",
     "bulldozing_resistance",
     "compaction_resistance",
     "contact_forces",
     "contact_length",
+    "ContactForces",
+    "DEFAULT_ROVER",
+    "DEFAULT_SOIL",
     "equilibrium_matrix",
+    "Evaluation",
+    "GRAVITY",
     "hub_speed",
+    "load_rover",
     "load_soil",
+    "load_terrain",
     "max_shear",
     "normal_force",
-    "resultant_slip_from_shear",
-    "saturation_force",
-    "shear_force",
-    "shear_ratio",
-    "shear_ratio_inverse",
-    "single_wheel",
-    "sinkage",
-    "slip_from_shear",
-    "slip_ratio",
-    "solve_contact_forces",
-    "wheel_response",
-]
-
-from .rover import DEFAULT_ROVER, WHEEL_NAMES, Rover, RoverBatch, RoverError, available_rovers, load_rover  # noqa: E402
-from .stepper import Evaluation, Placement, RoverSim, RoverState, StepInfo  # noqa: E402
-
-__all__ += [
-    "DEFAULT_ROVER",
-    "WHEEL_NAMES",
-    "Evaluation",
     "Placement",
+    "resultant_slip_from_shear",
     "Rover",
     "RoverBatch",
     "RoverError",
     "RoverSim",
     "RoverState",
+    "saturation_force",
+    "shear_force",
+    "shear_ratio",
+    "shear_ratio_inverse",
+    "single_wheel",
+    "SingleWheelResult",
+    "sinkage",
+    "SLIDE_SPEED",
+    "slip_from_shear",
+    "slip_ratio",
+    "Soil",
+    "SoilBatch",
+    "SoilError",
+    "solve_contact_forces",
     "StepInfo",
-    "available_rovers",
-    "load_rover",
+    "terrain",
+    "Terrain",
+    "TerrainError",
+    "WHEEL_NAMES",
+    "wheel_response",
+    "WheelResponse",
 ]
-
-from . import terrain  # noqa: E402
-from .terrain import Terrain, TerrainError, available_terrains, load_terrain  # noqa: E402
-
-__all__ += ["Terrain", "TerrainError", "available_terrains", "load_terrain", "terrain"]

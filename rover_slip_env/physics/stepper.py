@@ -518,10 +518,10 @@ class RoverSim:
         for it in range(int(nsub.max())):
             act = np.flatnonzero(nsub > it)
             if it == 0:
-                cur = Evaluation(*(_take(v, act) for v in ev))
+                cur = Evaluation(*(take_rows(v, act) for v in ev))
             else:
                 cur = self._evaluate(RoverState(pose[act], state.time[act]), om[act], act)
-                last = Evaluation(*(_scatter(a, b, act) for a, b in zip(last, cur, strict=True)))
+                last = Evaluation(*(scatter_rows(a, b, act) for a, b in zip(last, cur, strict=True)))
             pl, twist = cur.placement, cur.twist
             h = dt / nsub[act]
             V, Om = twist[:, :3], twist[:, 3:]
@@ -561,19 +561,21 @@ class RoverSim:
         return new, info
 
 
-def _take(full, rows):
-    """Rows ``rows`` of a (dataclass of) arrays."""
+def take_rows(full, rows):
+    """Rows ``rows`` of an array or of a (nested) dataclass of arrays."""
     if isinstance(full, np.ndarray):
         return full[rows]
-    return replace(full, **{f.name: _take(getattr(full, f.name), rows) for f in fields(full)})
+    return replace(full, **{f.name: take_rows(getattr(full, f.name), rows) for f in fields(full)})
 
 
-def _scatter(full, part, rows):
-    """Write the rows ``rows`` of a (dataclass of) arrays ``part`` into a copy of ``full``."""
+def scatter_rows(full, part, rows):
+    """A copy of ``full`` (an array or a nested dataclass of arrays) with its rows ``rows``
+    replaced by ``part``."""
     if isinstance(full, np.ndarray):
         out = full.copy()
         out[rows] = part
         return out
     return replace(
-        full, **{f.name: _scatter(getattr(full, f.name), getattr(part, f.name), rows) for f in fields(full)}
+        full,
+        **{f.name: scatter_rows(getattr(full, f.name), getattr(part, f.name), rows) for f in fields(full)},
     )
