@@ -8,6 +8,7 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+from _helpers import deep_equal
 
 import rover_slip_env
 from rover_slip_env.envs import ENV_IDS, RoverSlipEnv, observation_table, randomize_soil
@@ -18,15 +19,6 @@ from rover_slip_env.physics import SoilError, load_soil
 FORWARD = np.ones(6, dtype=np.float32)
 
 
-def _equal(a, b) -> bool:
-    """Exact equality of nested obs/info structures (arrays, dicts, scalars)."""
-    if isinstance(a, dict):
-        return isinstance(b, dict) and a.keys() == b.keys() and all(_equal(a[k], b[k]) for k in a)
-    if isinstance(a, (list, tuple)):
-        return type(a) is type(b) and len(a) == len(b) and all(map(_equal, a, b))
-    if isinstance(a, np.ndarray):
-        return isinstance(b, np.ndarray) and a.dtype == b.dtype and np.array_equal(a, b)
-    return type(a) is type(b) and a == b
 
 
 def _run(env, actions, seed):
@@ -124,7 +116,7 @@ def test_same_seed_same_actions_identical(env_id, obs_mode):
     b = _run(gym.make(env_id, obs_mode=obs_mode, max_episode_steps=30), actions, seed=7)
     assert len(a) == len(b) and len(a) > len(actions) + 1  # at least one reset inside
     for x, y in zip(a, b, strict=True):
-        assert _equal(list(x), list(y))
+        assert deep_equal(list(x), list(y))
 
 
 def test_reset_seed_then_reset_reproducible():
@@ -133,9 +125,9 @@ def test_reset_seed_then_reset_reproducible():
     o2, i2 = env.reset()
     o3, i3 = env.reset(seed=11)
     o4, i4 = env.reset()
-    assert _equal(o1, o3) and _equal(i1, i3)
-    assert _equal(o2, o4) and _equal(i2, i4)
-    assert not _equal(i1["soil"], i2["soil"]) or not _equal(o1, o2)
+    assert deep_equal(o1, o3) and deep_equal(i1, i3)
+    assert deep_equal(o2, o4) and deep_equal(i2, i4)
+    assert not deep_equal(i1["soil"], i2["soil"]) or not deep_equal(o1, o2)
 
 
 def test_observations_fresh_float32():
@@ -344,7 +336,7 @@ def test_pickle_roundtrip_continues_identically():
     for _ in range(3):
         a = env.step(FORWARD)
         b = clone.step(FORWARD)
-        assert _equal(list(a), list(b))
+        assert deep_equal(list(a), list(b))
 
 
 def test_sb3_subproc_vec_env():

@@ -7,27 +7,10 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+from _helpers import deep_equal
 from gymnasium.vector import AutoresetMode
 
 from rover_slip_env.envs import ENV_IDS, RoverSlipVectorEnv
-
-
-def _equal(a, b) -> bool:
-    if isinstance(a, dict):
-        return isinstance(b, dict) and a.keys() == b.keys() and all(_equal(a[k], b[k]) for k in a)
-    if isinstance(a, (list, tuple)):
-        return type(a) is type(b) and len(a) == len(b) and all(map(_equal, a, b))
-    if isinstance(a, np.ndarray):
-        return (
-            a.dtype == b.dtype
-            and a.shape == b.shape
-            and (
-                np.array_equal(a, b)
-                if a.dtype != object
-                else all(_equal(x, y) for x, y in zip(a, b, strict=True))
-            )
-        )
-    return type(a) is type(b) and a == b
 
 
 def test_metadata_and_spaces():
@@ -60,7 +43,7 @@ def test_vector_equals_seeded_single_envs(env_id, kw):
     assert sync.metadata["autoreset_mode"] is native.metadata["autoreset_mode"]
     o1, i1 = native.reset(seed=123)
     o2, i2 = sync.reset(seed=123)
-    assert _equal(o1, o2) and _equal(i1, i2)
+    assert deep_equal(o1, o2) and deep_equal(i1, i2)
     rng = np.random.default_rng(0)
     adim = native.single_action_space.shape[0]
     ends = 0
@@ -70,7 +53,7 @@ def test_vector_equals_seeded_single_envs(env_id, kw):
         r1 = native.step(a)
         r2 = sync.step(a)
         for x, y in zip(r1, r2, strict=True):
-            assert _equal(x, y), (k, x, y)
+            assert deep_equal(x, y), (k, x, y)
         ends += int(np.sum(r1[2] | r1[3]))
     assert ends >= n  # every sub-env ended at least once and was autoreset
     native.close()
