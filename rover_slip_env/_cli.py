@@ -1,0 +1,41 @@
+"""The project's one command-line convention, shared by every subcommand and the train scripts.
+
+A user error (a bad option value, an unknown name, a malformed file) is printed as ONE line,
+``<prog>: error: <message>``, naming the bad value and the allowed ones, and the command exits
+with code 2 (argparse's own code for usage errors). Anything else is a bug and keeps its
+traceback.
+
+Raise :class:`UserError` (or one of the validation errors listed in :data:`USER_ERRORS`, all
+``ValueError`` subclasses raised with a message that names field, value and range) from a
+command, and run it through :func:`run`.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+
+EXIT_USER_ERROR = 2
+
+
+class UserError(ValueError):
+    """A mistake in the user's input; its message names the bad value and the allowed ones."""
+
+
+def user_error_types() -> tuple[type[BaseException], ...]:
+    """The exception types reported as one line (imported lazily: no physics import at start)."""
+    from .physics.rover import RoverError
+    from .physics.soil import SoilError
+    from .physics.terrain import TerrainError
+
+    return (UserError, SoilError, TerrainError, RoverError, FileNotFoundError, IsADirectoryError)
+
+
+def run(prog: str, fn: Callable[[], int | None], extra: tuple[type[BaseException], ...] = ()) -> int:
+    """Call ``fn()``; a user error becomes one line on stderr and exit code 2."""
+    try:
+        return int(fn() or 0)
+    except user_error_types() + tuple(extra) as e:
+        msg = str(e) if not isinstance(e, OSError) or not e.filename else f"{e.strerror}: {e.filename}"
+        print(f"{prog}: error: {msg}", file=sys.stderr)
+        return EXIT_USER_ERROR
