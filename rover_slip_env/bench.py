@@ -27,8 +27,11 @@ import sys
 import time
 import tracemalloc
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
+
+from ._cli import UserError, run, write_text_atomic
 
 DEFAULT_ENV = "RoverSlip/FlatTraction-v0"
 
@@ -231,30 +234,86 @@ def format_table(res: dict) -> str:
     return "\n".join(lines)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="rover-slip bench", description=__doc__.split("\n\n")[0])
-    p.add_argument("--envs", default=None, help="comma-separated env ids (default: all)")
-    p.add_argument("--sizes", default="1,64,1024,4096", help="vector-env sizes N")
-    p.add_argument("--single-steps", type=int, default=200)
-    p.add_argument("--vector-steps", type=int, default=5)
-    p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--json", default=None, help="also write the results as JSON to this file")
-    p.add_argument("--no-progress", action="store_true")
-    a = p.parse_args(argv)
-    res = run_benchmark(
-        a.envs.split(",") if a.envs else None,
-        [int(s) for s in a.sizes.split(",")],
-        a.single_steps,
-        a.vector_steps,
-        a.repeats,
-        not a.no_progress,
+def _int_list(text: str, option: str) -> list[int]:
+    try:
+        vals = [int(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        raise UserError(
+            f"{option} {text!r}: expected comma-separated integers >= 1, e.g. 1,64,1024"
+        ) from None
+    if not vals or min(vals) < 1:
+        raise UserError(f"{option} {text!r}: expected comma-separated integers >= 1, e.g. 1,64,1024")
+    return vals
+
+
+def _env_ids(text: str | None) -> list[str] | None:
+    """The ids of ``--envs``, each checked against gymnasium's registry before anything runs."""
+    if text is None:
+        return None
+    import gymnasium as gym
+
+    import rover_slip_env
+
+    ids = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [i for i in ids if i not in gym.registry]
+    if bad or not ids:
+        raise UserError(
+            f"--envs {text!r}: unknown env id(s) {bad}; rover-slip-env's ids: "
+            f"{', '.join(rover_slip_env.ENV_IDS)} (or any id registered in gymnasium)"
+        )
+    return ids
+
+
+def build_parser(prog: str = "rover-slip bench") -> argparse.ArgumentParser:
+    from .cli import subcommand_parser
+
+    p = subcommand_parser(
+        prog,
+        __doc__.split("\n\n")[0].replace("``", "")
+        + " Warm-up, then the median of --repeats timed runs; a few minutes with the default sizes.",
     )
-    print(format_table(res))
-    if a.json:
-        with open(a.json, "w") as fh:
-            json.dump(res, fh, indent=2)
-    return 0
+    p.add_argument(
+        "--envs", default=None, help="comma-separated env ids for the single-env rates (default: all)"
+    )
+    p.add_argument(
+        "--sizes", default="1,64,1024,4096", help="vector-env and raw-stepper sizes N, comma-separated"
+    )
+    p.add_argument("--single-steps", type=int, default=200, help="timed steps per single-env repeat")
+    p.add_argument(
+        "--vector-steps", type=int, default=5, help="timed steps per vector-env repeat (x10 for N <= 64)"
+    )
+    p.add_argument("--repeats", type=int, default=3, help="timed repeats; the median is reported")
+    p.add_argument("--json", default=None, help="also write the results as JSON to this file (default: none)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def main(argv: Sequence[str] | None = None, prog: str = "rover-slip bench") -> int:
+    a = build_parser(prog).parse_args(argv)
+
+    def go():
+        for opt, v in (
+            ("--single-steps", a.single_steps),
+            ("--vector-steps", a.vector_steps),
+            ("--repeats", a.repeats),
+        ):
+            if v < 1:
+                raise UserError(f"{opt} {v}: must be an integer >= 1")
+        res = run_benchmark(
+            _env_ids(a.envs),
+            _int_list(a.sizes, "--sizes"),
+            a.single_steps,
+            a.vector_steps,
+            a.repeats,
+            not a.no_progress,
+        )
+        print(format_table(res))
+        if a.json:
+            write_text_atomic(Path(a.json), json.dumps(res, indent=2, allow_nan=False) + "\n")
+            print(f"JSON: {a.json}")
+
+    return run(prog, go)
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    sys.exit(main(prog="python -m rover_slip_env.bench"))

@@ -1,93 +1,173 @@
-"""The ``rover-slip`` command line: ``validate``, ``demo``, ``eval``, ``bench``."""
+"""The ``rover-slip`` command line: one table of subcommands, each with its own parser.
+
+``rover-slip COMMAND [options]`` runs ``COMMAND``; ``rover-slip COMMAND --help`` lists its
+options with their defaults. Every subcommand follows the project's one convention
+(:mod:`rover_slip_env._cli`): a user error (bad option value, unknown name, missing file) is
+one line ``rover-slip COMMAND: error: ...`` naming the bad value and the allowed ones, exit
+code 2; a missing optional dependency names the extra to install, also exit code 2.
+
+The table below is all there is: a subcommand's module is imported only when it runs, and
+its ``main(argv, prog)`` parses its own options with argparse.
+"""
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from collections.abc import Sequence
 
+from ._cli import EXIT_USER_ERROR
 
-def _validate(args: argparse.Namespace) -> int:
-    from .validate import write_report
+#: name -> (module, function, one-line help). The function is ``main(argv, prog) -> int``.
+COMMANDS: dict[str, tuple[str, str, str]] = {
+    "demo": (
+        "rover_slip_env.demo",
+        "main",
+        "drive the default blocking scenario (or a policy): progress bar, summary, picture",
+    ),
+    "validate": (
+        "rover_slip_env.cli",
+        "validate_main",
+        "wheel-soil validation report: markdown + PNG plots, model vs measured K10 wheel data",
+    ),
+    "limits": (
+        "rover_slip_env.limits",
+        "main",
+        "critical slope and blocking step height of a rover per soil (table, optional JSON)",
+    ),
+    "eval": (
+        "rover_slip_env.evaluate",
+        "main",
+        "evaluate controllers and policies on scenario sets (CSV, summary, plots)",
+    ),
+    "bench": (
+        "rover_slip_env.bench",
+        "main",
+        "throughput benchmark: single env, vector env, raw stepper, memory, start-up",
+    ),
+}
+
+#: importable module -> the extra that provides it (for the install hint)
+EXTRAS = {
+    "matplotlib": "plots",
+    "yaml": "train",
+    "stable_baselines3": "train",
+    "torch": "train",
+    "moviepy": "render",
+    "mujoco": "bench",
+}
+
+
+def version() -> str:
+    """The installed distribution's version (the package's ``__version__`` when not installed)."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as dist_version
 
     try:
-        path = write_report(args.out, data=args.data, quick=args.quick)
-    except (FileNotFoundError, ValueError) as e:
-        print(f"rover-slip validate: error: {e}", file=sys.stderr)
-        return 2
-    print(f"validation report written to {path}")
-    return 0
+        return dist_version("rover-slip-env")
+    except PackageNotFoundError:  # pragma: no cover - running from a source tree
+        from . import __version__
+
+        return __version__
 
 
-def _limits(args: argparse.Namespace) -> int:
-    from .limits import main as limits_main
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Defaults shown after every option's help; descriptions keep their line breaks.
 
-    return limits_main(args.rest)
+    An option whose default is ``None`` says in its help what not giving it means (the
+    formatter does not append a bare "(default: None)"); flags (``store_true``) are off by
+    default and get no suffix either.
+    """
+
+    def _get_help_string(self, action):
+        if action.default is None or isinstance(action, (argparse._StoreTrueAction, argparse._VersionAction)):
+            return action.help
+        return super()._get_help_string(action)
 
 
-def _demo(args: argparse.Namespace) -> int:
-    from .demo import run_demo
-
-    policy = args.policy
-    if policy == "shipped":
-        from .demo import policy_path
-
-        policy = policy_path()
-    run_demo(out=args.out, seed=args.seed, progress=not args.no_progress, policy=policy)
-    return 0
+def subcommand_parser(prog: str, description: str) -> argparse.ArgumentParser:
+    """The parser every subcommand starts from (same formatter everywhere)."""
+    return argparse.ArgumentParser(prog=prog, description=description, formatter_class=HelpFormatter)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="rover-slip", description=__doc__)
-    sub = p.add_subparsers(dest="command", required=True)
-    v = sub.add_parser("validate", help="write the wheel-soil validation report (markdown + PNG)")
-    v.add_argument("--out", default="report", help="output folder (default: report)")
-    v.add_argument(
+    p = argparse.ArgumentParser(
+        prog="rover-slip",
+        description="Gymnasium environments for slip-aware locomotion of planetary rovers on loose soil: "
+        "command-line tools. 'rover-slip COMMAND --help' lists a command's options.",
+        formatter_class=HelpFormatter,
+    )
+    p.add_argument("--version", action="version", version=f"%(prog)s {version()}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND", title="commands")
+    for name, (_mod, _fn, text) in COMMANDS.items():
+        # the subcommand's own parser (in its module) reads the rest, --help included
+        sub.add_parser(name, help=text, add_help=False)
+    return p
+
+
+def _missing_extra(e: ModuleNotFoundError) -> str | None:
+    top = (e.name or "").split(".")[0]
+    extra = EXTRAS.get(top)
+    if extra is None:
+        return None
+    return (
+        f"this command needs {top!r}, which is not installed; "
+        f"install it with: pip install 'rover-slip-env[{extra}]'"
+    )
+
+
+def run_command(name: str, argv: Sequence[str]) -> int:
+    """Run subcommand ``name`` with its own arguments (a missing extra becomes a one-line hint)."""
+    prog = f"rover-slip {name}"
+    module, fn, _ = COMMANDS[name]
+    try:
+        func = getattr(importlib.import_module(module), fn)
+        return int(func(list(argv), prog=prog) or 0)
+    except ModuleNotFoundError as e:
+        hint = _missing_extra(e)
+        if hint is None:
+            raise
+        print(f"{prog}: error: {hint}", file=sys.stderr)
+        return EXIT_USER_ERROR
+
+
+# --- validate (its report code lives in rover_slip_env.validate) -------------------------
+def validate_main(argv: Sequence[str] | None = None, prog: str = "rover-slip validate") -> int:
+    from ._cli import run
+
+    p = subcommand_parser(
+        prog,
+        "Write the wheel-soil validation report: closed forms against quadrature for every soil, "
+        "and the model against measured single-wheel data (a soil fitted to it by least squares).",
+    )
+    p.add_argument("--out", default="results/validation", help="output folder (markdown + PNG)")
+    p.add_argument(
         "--data",
         default=None,
-        help="measured single-wheel CSV (default: the K10 smooth-wheel data shipped in the package)",
+        help="measured single-wheel CSV (None: the K10 smooth-wheel data shipped in the package)",
     )
-    v.add_argument("--quick", action="store_true", help="coarser sweeps (for tests)")
-    v.set_defaults(func=_validate)
-    lim = sub.add_parser(
-        "limits", help="critical slope and blocking step height per soil (rover-slip limits --help)"
-    )
-    lim.add_argument("rest", nargs=argparse.REMAINDER)
-    lim.set_defaults(func=_limits)
-    sub.add_parser("bench", help="throughput benchmark (rover-slip bench --help)")
-    sub.add_parser("eval", help="evaluate controllers on scenario sets (rover-slip eval --help)")
-    d = sub.add_parser("demo", help="run the default blocking scenario and save a picture of it")
-    d.add_argument("--out", default="demo.png", help="picture to write (default: demo.png)")
-    d.add_argument("--seed", type=int, default=0)
-    d.add_argument("--no-progress", action="store_true", help="no progress bar")
-    d.add_argument(
-        "--policy",
-        nargs="?",
-        const="shipped",
-        default=None,
-        help="drive with an SB3 policy instead (no value: the shipped PPO slope-climbing policy; "
-        "needs the train extra)",
-    )
-    d.set_defaults(func=_demo)
-    return p
+    p.add_argument("--quick", action="store_true", help="coarser sweeps (seconds; for tests)")
+    a = p.parse_args(argv)
+
+    def go():
+        from .validate import write_report
+
+        print(
+            f"{prog}: sweeping every soil and fitting the measured data (tens of seconds) ...",
+            file=sys.stderr,
+        )
+        path = write_report(a.out, data=a.data, quick=a.quick)
+        print(f"validation report written to {path}")
+
+    # the report's own input checks raise ValueError naming the file and the field
+    return run(prog, go, extra=(ValueError,))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv[:1] == ["limits"]:  # its own parser: pass every option through
-        from .limits import main as limits_main
-
-        return limits_main(argv[1:])
-    if argv[:1] == ["bench"]:
-        from .bench import main as bench_main
-
-        return bench_main(argv[1:])
-    if argv[:1] == ["eval"]:
-        from .evaluate import main as eval_main
-
-        return eval_main(argv[1:])
-    args = build_parser().parse_args(argv)
-    return int(args.func(args) or 0)
+    args, rest = build_parser().parse_known_args(argv)
+    return run_command(args.command, rest)
 
 
 if __name__ == "__main__":  # pragma: no cover

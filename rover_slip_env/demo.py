@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["run_demo"]
+__all__ = ["DEFAULT_OUT", "main", "policy_path", "run_demo"]
 
 ENV_ID = "RoverSlip/ObstacleCrossing-v0"
 
@@ -38,8 +38,11 @@ def _policy_setup(policy: str | Path) -> tuple[str, str, dict]:
     return f"{algo}:{path}", cfg.get("env_id", ENV_ID), dict(cfg.get("env_kwargs") or {})
 
 
+DEFAULT_OUT = "results/demo.png"
+
+
 def run_demo(
-    out: str | Path | None = "demo.png",
+    out: str | Path | None = DEFAULT_OUT,
     steps: int | None = None,
     seed: int = 0,
     progress: bool = True,
@@ -110,6 +113,9 @@ def run_demo(
                     else "truncated"
                 )
                 break
+        if bar.total != bar.n:  # ended before the step limit: the bar ends at the steps run
+            bar.total = bar.n
+            bar.refresh()
     slip_a, sink_a = np.array(slip), np.array(sink)
     summary = {
         "env_id": env_id,
@@ -149,7 +155,7 @@ def _figure(out, env, t, xs, zs, slip, sink, summary):
 
     core = env.unwrapped.core
     d = core.render_data(0)
-    fig = Figure(figsize=(9, 7), dpi=100)
+    fig = Figure(figsize=(9, 7), dpi=100, layout="constrained")
     FigureCanvasAgg(fig)
     ax1, ax2, ax3 = fig.subplots(3, 1, gridspec_kw={"height_ratios": (1.3, 1, 1)})
     ter = d.terrain
@@ -178,10 +184,12 @@ def _figure(out, env, t, xs, zs, slip, sink, summary):
     ax1.set_xlabel("x [m]")
     ax1.set_ylabel("z [m]")
     ax1.legend(loc="upper left", fontsize=8)
+    # two short lines (a one-line title is wider than the canvas and gets clipped)
     ax1.set_title(
         f"{summary['rover']} on {summary['soil']}, {summary['terrain']}: {summary['distance_m']:.2f} m, "
-        f"mean slip {summary['mean_slip']:.2f}, max sinkage {1e3 * summary['max_sinkage_m']:.0f} mm, "
-        f"{'BLOCKED' if summary['blocked'] else summary['end']}  (arrows: ground forces, 0.3 m = M g / 6)",
+        f"{'BLOCKED' if summary['blocked'] else summary['end']}\n"
+        f"mean slip {summary['mean_slip']:.2f}, max sinkage {1e3 * summary['max_sinkage_m']:.0f} mm "
+        "(arrows: ground forces, 0.3 m = M g / 6)",
         fontsize=9,
     )
     for i, name in enumerate(WHEEL_NAMES):
@@ -194,12 +202,66 @@ def _figure(out, env, t, xs, zs, slip, sink, summary):
     ax3.set_xlabel("time [s]")
     for ax in (ax2, ax3):
         ax.grid(alpha=0.3)
-    fig.tight_layout()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out)
     return out
 
 
+def build_parser(prog: str = "rover-slip demo"):
+    from .cli import subcommand_parser
+
+    p = subcommand_parser(
+        prog,
+        "Drive RoverSlip/ObstacleCrossing-v0 (the paper's rover on its dry sand against a 0.06 m step) "
+        "with every wheel at full rate until the episode ends, print a summary and save a picture; "
+        "or drive an SB3 policy on its own task (--policy). A few seconds (more on the first run, "
+        "while numba compiles its cache).",
+    )
+    p.add_argument("--out", default=DEFAULT_OUT, help="picture to write (PNG; its folder is created)")
+    p.add_argument("--seed", type=int, default=0, help="reset seed of the episode")
+    p.add_argument(
+        "--steps", type=int, default=None, help="at most this many steps (default: the env's limit)"
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-figure", action="store_true", help="summary only, no picture (no matplotlib needed)")
+    p.add_argument(
+        "--policy",
+        nargs="?",
+        const="shipped",
+        default=None,
+        help="drive with an SB3 model .zip instead (no value: the shipped PPO slope-climbing policy; "
+        "needs the train extra)",
+    )
+    return p
+
+
+def main(argv=None, prog: str = "rover-slip demo") -> int:
+    from ._cli import UserError, run
+
+    a = build_parser(prog).parse_args(argv)
+
+    def go():
+        if a.steps is not None and a.steps < 1:
+            raise UserError(f"--steps {a.steps}: must be an integer >= 1")
+        policy = policy_path() if a.policy == "shipped" else a.policy
+        if policy is not None and not Path(policy).is_file():
+            raise UserError(
+                f"--policy {str(policy)!r}: no such file (expected an SB3 model .zip, or --policy alone "
+                "for the shipped policy)"
+            )
+        run_demo(
+            out=None if a.no_figure else a.out,
+            steps=a.steps,
+            seed=a.seed,
+            progress=not a.no_progress,
+            policy=policy,
+        )
+
+    return run(prog, go)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    run_demo()
+    import sys
+
+    sys.exit(main(prog="python -m rover_slip_env.demo"))

@@ -22,10 +22,19 @@ from pathlib import Path
 
 import numpy as np
 
+from ._cli import UserError, run, write_text_atomic
 from .physics import RoverSim, available_soils, load_rover, load_soil
 from .physics import terrain as T
 
-__all__ = ["LimitResult", "format_table", "slope_progress", "step_crossing", "traversability_limits", "main"]
+__all__ = [
+    "LimitResult",
+    "format_table",
+    "slope_progress",
+    "step_crossing",
+    "to_json",
+    "traversability_limits",
+    "main",
+]
 
 
 @dataclass(frozen=True)
@@ -60,8 +69,10 @@ def _grid_sim(rover, soils, terrains, g, sim_options=None):
     return sim, sim.initial_state(), np.full((sim.n, 6), rover.max_wheel_rate)
 
 
-def slope_progress(rover, soils, angles_deg, g=None, dt=0.5, steps=4, sim_options=None):
-    """Uphill speed over rim speed and mean slip, arrays (len(soils), len(angles))."""
+def slope_progress(rover, soils, angles_deg, g=None, dt=0.5, steps=4, sim_options=None, bar=None):
+    """Uphill speed over rim speed and mean slip, arrays (len(soils), len(angles)).
+
+    ``bar``: a tqdm bar advanced by one per step (optional)."""
     rover = load_rover(rover)
     soils = [load_soil(s) for s in soils]
     A = np.asarray(angles_deg, dtype=float)
@@ -72,13 +83,18 @@ def slope_progress(rover, soils, angles_deg, g=None, dt=0.5, steps=4, sim_option
     for _ in range(steps):
         st, info = sim.step(st, rates, dt)
         slips.append(info.slip.mean(axis=1))
+        if bar is not None:
+            bar.update(1)
     along = st.pose[:, 0] / np.cos(np.radians(np.tile(A, nS)))
     speed = along / (steps * dt) / rover.max_rim_speed
     return speed.reshape(nS, nA), np.mean(slips, axis=0).reshape(nS, nA)
 
 
-def step_crossing(rover, soils, heights_R, g=None, dt=0.5, duration=60.0, sim_options=None):
-    """Whether the rover gets all wheels over a single step, (len(soils), len(heights))."""
+def step_crossing(rover, soils, heights_R, g=None, dt=0.5, duration=60.0, sim_options=None, bar=None):
+    """Whether the rover gets all wheels over a single step, (len(soils), len(heights)).
+
+    ``bar``: a tqdm bar advanced by one per step; when every rover is over before
+    ``duration``, the bar is advanced to its end (the remaining steps are not needed)."""
     rover = load_rover(rover)
     soils = [load_soil(s) for s in soils]
     H = np.asarray(heights_R, dtype=float) * rover.wheel_radius
@@ -98,21 +114,46 @@ def step_crossing(rover, soils, heights_R, g=None, dt=0.5, duration=60.0, sim_op
     sim, st, rates = _grid_sim(rover, soils, ters, g, sim_options)
     rear_x = min(x for x, _ in rover.hub_xy) - rover.wheel_radius
     goal = x_step - rear_x + 0.05  # the rear wheels' rims are past the edge
-    for _ in range(int(round(duration / dt))):
+    n_steps = int(round(duration / dt))
+    for k in range(n_steps):
         st, _info = sim.step(st, rates, dt)
+        if bar is not None:
+            bar.update(1)
         if np.all(st.pose[:, 0] > goal):
+            if bar is not None:
+                bar.update(n_steps - k - 1)
             break
     return (st.pose[:, 0] > goal).reshape(nS, nH)
 
 
+#: the default grids: slopes 0..40 deg by 1 deg, steps 0.25..1.5 R by 0.125 R
+DEFAULT_ANGLES_DEG = np.arange(0.0, 41.0, 1.0)
+DEFAULT_HEIGHTS_R = np.arange(0.25, 1.51, 0.125)
+SLOPE_STEPS, STEP_DURATION, DT = 4, 60.0, 0.5
+
+
 def traversability_limits(
-    rover="iares", soils=None, angles_deg=None, heights_R=None, g=None, sim_options=None
+    rover="iares", soils=None, angles_deg=None, heights_R=None, g=None, sim_options=None, progress=False
 ):
+    """One :class:`LimitResult` per soil (all shipped soils by default); ``progress``: a tqdm bar.
+
+    Names are checked first (an unknown rover or soil raises before anything runs)."""
+    from tqdm.auto import tqdm
+
     soils = available_soils() if soils is None else list(soils)
-    angles = np.arange(0.0, 41.0, 1.0) if angles_deg is None else np.asarray(angles_deg, dtype=float)
-    heights = np.arange(0.25, 1.51, 0.125) if heights_R is None else np.asarray(heights_R, dtype=float)
-    speed, slip = slope_progress(rover, soils, angles, g, sim_options=sim_options)
-    crossed = step_crossing(rover, soils, heights, g, sim_options=sim_options)
+    load_rover(rover)
+    for s in soils:
+        load_soil(s)
+    angles = DEFAULT_ANGLES_DEG if angles_deg is None else np.asarray(angles_deg, dtype=float)
+    heights = DEFAULT_HEIGHTS_R if heights_R is None else np.asarray(heights_R, dtype=float)
+    total = SLOPE_STEPS + int(round(STEP_DURATION / DT))
+    with tqdm(
+        total=total, desc=f"limits: {rover}, {len(soils)} soils", unit="step", disable=not progress
+    ) as bar:
+        bar.set_postfix_str("slopes")
+        speed, slip = slope_progress(rover, soils, angles, g, DT, SLOPE_STEPS, sim_options, bar)
+        bar.set_postfix_str("steps")
+        crossed = step_crossing(rover, soils, heights, g, DT, STEP_DURATION, sim_options, bar)
     out = []
     for i, name in enumerate(soils):
         stall = np.flatnonzero(speed[i] < 0.02)
@@ -146,22 +187,69 @@ def format_table(rows: Sequence[LimitResult], rover: str) -> str:
     return "\n".join(lines)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="rover-slip limits", description=__doc__.split("\n\n")[0])
-    p.add_argument("--rover", default="iares")
-    p.add_argument("--soils", default=None, help="comma-separated soil names (default: all shipped)")
-    p.add_argument("--g", type=float, default=None, help="gravity for every soil (default: each soil's body)")
-    p.add_argument("--json", default=None, help="also write the results to this JSON file")
+def to_json(rows: Sequence[LimitResult]) -> str:
+    """Valid JSON (RFC 8259): a value beyond the grid (NaN in :class:`LimitResult`) is ``null``."""
+    out = [
+        {k: (None if isinstance(v, float) and np.isnan(v) else v) for k, v in r.__dict__.items()}
+        for r in rows
+    ]
+    return json.dumps(out, indent=2, allow_nan=False)
+
+
+def _names(text: str | None, what: str) -> list[str] | None:
+    if text is None:
+        return None
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    if not names:
+        raise UserError(f"--{what} {text!r} names no {what}; give comma-separated names")
+    return names
+
+
+def build_parser(prog: str = "rover-slip limits") -> argparse.ArgumentParser:
+    from .cli import subcommand_parser
+
+    p = subcommand_parser(prog, __doc__.split("\n\n")[0].rstrip(".") + " (about 15-30 s on 2 cores).")
+    p.add_argument("--rover", default="iares", help="rover name (configs/rovers) or TOML path")
+    p.add_argument("--soils", default=None, help="comma-separated soil names (default: every shipped soil)")
+    p.add_argument(
+        "--g", type=float, default=None, help="gravity for every soil, m/s^2 (default: each soil's body)"
+    )
+    p.add_argument(
+        "--json",
+        default=None,
+        help="also write the results to this JSON file (default: none; null = beyond the grid)",
+    )
     p.add_argument(
         "--fine",
         action="store_true",
-        help="61-sample rim search and 2 mm sub-steps: blocking heights independent of dt (slow)",
+        help="61-sample rim search and 2 mm sub-steps: blocking heights independent of dt (about 2x slower)",
     )
-    a = p.parse_args(argv)
-    rows = traversability_limits(
-        a.rover, a.soils.split(",") if a.soils else None, g=a.g, sim_options=FINE if a.fine else None
-    )
-    print(format_table(rows, a.rover))
-    if a.json:
-        Path(a.json).write_text(json.dumps([r.__dict__ for r in rows], indent=2))
-    return 0
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def main(argv: Sequence[str] | None = None, prog: str = "rover-slip limits") -> int:
+    a = build_parser(prog).parse_args(argv)
+
+    def go():
+        if a.g is not None and not (np.isfinite(a.g) and a.g > 0):
+            raise UserError(f"--g {a.g!r} must be a finite gravity > 0 m/s^2")
+        rows = traversability_limits(
+            a.rover,
+            _names(a.soils, "soils"),
+            g=a.g,
+            sim_options=FINE if a.fine else None,
+            progress=not a.no_progress,
+        )
+        print(format_table(rows, a.rover))
+        if a.json:
+            write_text_atomic(Path(a.json), to_json(rows) + "\n")
+            print(f"JSON: {a.json}")
+
+    return run(prog, go)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import sys
+
+    sys.exit(main(prog="python -m rover_slip_env.limits"))
