@@ -133,9 +133,7 @@ def run_command(name: str, argv: Sequence[str]) -> int:
 
 
 # --- validate (its report code lives in rover_slip_env.validate) -------------------------
-def validate_main(argv: Sequence[str] | None = None, prog: str = "rover-slip validate") -> int:
-    from ._cli import run
-
+def build_validate_parser(prog: str = "rover-slip validate") -> argparse.ArgumentParser:
     p = subcommand_parser(
         prog,
         "Write the wheel-soil validation report: closed forms against quadrature for every soil, "
@@ -145,9 +143,16 @@ def validate_main(argv: Sequence[str] | None = None, prog: str = "rover-slip val
     p.add_argument(
         "--data",
         default=None,
-        help="measured single-wheel CSV (None: the K10 smooth-wheel data shipped in the package)",
+        help="measured single-wheel CSV (default: the K10 smooth-wheel data shipped in the package)",
     )
     p.add_argument("--quick", action="store_true", help="coarser sweeps (seconds; for tests)")
+    return p
+
+
+def validate_main(argv: Sequence[str] | None = None, prog: str = "rover-slip validate") -> int:
+    from ._cli import run
+
+    p = build_validate_parser(prog)
     a = p.parse_args(argv)
 
     def go():

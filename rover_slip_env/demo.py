@@ -244,6 +244,8 @@ def main(argv=None, prog: str = "rover-slip demo") -> int:
     def go():
         if a.steps is not None and a.steps < 1:
             raise UserError(f"--steps {a.steps}: must be an integer >= 1")
+        if not a.no_figure:
+            import matplotlib  # noqa: F401  (a missing plots extra is reported before the episode runs)
         policy = policy_path() if a.policy == "shipped" else a.policy
         if policy is not None and not Path(policy).is_file():
             raise UserError(

@@ -224,8 +224,36 @@ def build_parser(prog: str = "rover-slip limits") -> argparse.ArgumentParser:
         action="store_true",
         help="61-sample rim search and 2 mm sub-steps: blocking heights independent of dt (about 2x slower)",
     )
+    p.add_argument(
+        "--angles",
+        default="0:40:1",
+        help="slope grid in deg: comma-separated values or start:stop:step (stop included)",
+    )
+    p.add_argument(
+        "--heights",
+        default="0.25:1.5:0.125",
+        help="step-height grid in wheel radii: comma-separated values or start:stop:step (stop included)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
+
+
+def parse_grid(text: str, option: str, low: float = 0.0) -> np.ndarray:
+    """``"a,b,c"`` or ``"start:stop:step"`` (stop included) -> sorted array; values must be >= low."""
+    msg = f"{option} {text!r}: expected comma-separated numbers or start:stop:step (numbers >= {low:g})"
+    try:
+        if ":" in text:
+            a, b, c = (float(t) for t in text.split(":"))
+            if not c > 0 or b < a:
+                raise ValueError
+            vals = np.arange(a, b + c / 2, c)
+        else:
+            vals = np.array([float(t) for t in text.split(",") if t.strip()])
+    except ValueError:
+        raise UserError(msg) from None
+    if vals.size == 0 or not np.all(np.isfinite(vals)) or vals.min() < low:
+        raise UserError(msg)
+    return np.unique(vals)
 
 
 def main(argv: Sequence[str] | None = None, prog: str = "rover-slip limits") -> int:
@@ -237,6 +265,8 @@ def main(argv: Sequence[str] | None = None, prog: str = "rover-slip limits") -> 
         rows = traversability_limits(
             a.rover,
             _names(a.soils, "soils"),
+            angles_deg=parse_grid(a.angles, "--angles"),
+            heights_R=parse_grid(a.heights, "--heights", low=1e-9),
             g=a.g,
             sim_options=FINE if a.fine else None,
             progress=not a.no_progress,

@@ -11,7 +11,33 @@ import numpy as np
 from .core import DEFAULT, RoverSlipCore
 from .observations import observation_table
 
-__all__ = ["RoverSlipEnv"]
+__all__ = ["RESET_OPTIONS", "RoverSlipEnv", "check_reset_options", "refuse_unknown_kwargs"]
+
+#: the keys ``reset(options=...)`` accepts (anything else is refused, never ignored)
+RESET_OPTIONS = {"soil": "soil name, path or Soil pinned for this episode (SoilRandomized: unperturbed)"}
+
+
+def check_reset_options(options, allowed=RESET_OPTIONS) -> None:
+    """Raise ``ValueError`` naming any key of ``options`` that reset does not know."""
+    if options is None:
+        return
+    if not isinstance(options, Mapping):
+        raise ValueError(
+            f"reset(options={options!r}): options must be a dict; allowed keys: {sorted(allowed)}"
+        )
+    bad = sorted(set(options) - set(allowed))
+    if bad:
+        raise ValueError(f"reset(options=...): unknown key(s) {bad}; allowed: {sorted(allowed)}")
+
+
+def refuse_unknown_kwargs(cls, unknown: Mapping[str, Any]) -> None:
+    """Raise ``TypeError`` listing the valid keywords of ``cls`` when ``unknown`` is not empty."""
+    if unknown:
+        import inspect
+
+        params = inspect.signature(cls.__init__).parameters
+        valid = [n for n, p in params.items() if n != "self" and p.kind is not p.VAR_KEYWORD]
+        raise TypeError(f"{cls.__name__}: unknown keyword argument(s) {sorted(unknown)}; valid: {valid}")
 
 
 class RoverSlipEnv(gym.Env):
@@ -46,7 +72,9 @@ class RoverSlipEnv(gym.Env):
     ``yaw_max = 2 v_max / track``, mapped by skid steering (the paper's remote-control mode):
     ``w_left = (v v_max - yaw_rate yaw_max track / 2) / R``, ``w_right = (v v_max + yaw_rate
     yaw_max track / 2) / R``, scaled down together if one exceeds ``w_max``. Finite actions
-    outside [-1, 1] are clipped; NaN or inf raise ``ValueError``.
+    outside [-1, 1] are clipped to it and counted: ``info["action_clipped"]`` is the number of
+    components beyond 1 + 1e-6 in magnitude this step (0 normally), and the first clipping of
+    an env warns once through gymnasium's logger. NaN or inf raise ``ValueError``.
 
     ## Observation Space
 
@@ -113,7 +141,9 @@ class RoverSlipEnv(gym.Env):
       ``tip_roll_deg``, ``vo_noise_std``, ...); ``sim_options``: RoverSim keywords.
 
     ``reset(options={{"soil": name}})`` pins the soil of that episode (SoilRandomized:
-    unperturbed); an unknown name raises ``SoilError`` listing the available soils.
+    unperturbed); an unknown name raises ``SoilError`` listing the available soils. Any other
+    reset option raises ``ValueError`` and an unknown constructor keyword ``TypeError``, each
+    listing the valid ones.
 
     ## Version History
 
@@ -141,7 +171,9 @@ class RoverSlipEnv(gym.Env):
         task_options: Mapping[str, Any] | None = None,
         config: Mapping[str, Any] | None = None,
         sim_options: Mapping[str, Any] | None = None,
+        **unknown: Any,
     ):
+        refuse_unknown_kwargs(type(self), unknown)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode = {render_mode!r}; allowed: {self.metadata['render_modes']} or None"
@@ -175,6 +207,7 @@ class RoverSlipEnv(gym.Env):
 
     # --- gymnasium API -------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        check_reset_options(options)
         super().reset(seed=seed)
         obs, infos = self.core.reset_rows([0], [self.np_random], options)
         if self.render_mode == "human":

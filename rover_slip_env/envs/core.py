@@ -44,6 +44,8 @@ class _Default:
 DEFAULT = _Default()
 
 ACTION_MODES = ("wheels", "skid")
+#: an action component beyond [-1 - tol, 1 + tol] counts as clipped (float32 round-off does not)
+ACTION_CLIP_TOL = 1e-6
 LEFT, RIGHT = [0, 2, 4], [1, 3, 5]
 
 
@@ -249,6 +251,8 @@ class RoverSlipCore:
         self.soil_names = [""] * N
         self.traj: list[list[np.ndarray]] = [[] for _ in range(N)]
         self.started = np.zeros(N, dtype=bool)
+        self.action_clipped = np.zeros(N, dtype=np.int64)
+        self._clip_warned = False
 
     # --- pickling -----------------------------------------------------------------------
     # RoverSim holds SoilBatch objects, which do not unpickle (immutable __slots__ class), so
@@ -298,7 +302,9 @@ class RoverSlipCore:
     # --- actions -------------------------------------------------------------------------
     def wheel_rates(self, actions) -> np.ndarray:
         """(N, A) actions in [-1, 1] -> (N, 6) wheel rates [rad/s]. NaN/inf raise ValueError;
-        finite values outside [-1, 1] are clipped (the Box's bounds)."""
+        finite values outside [-1, 1] are clipped to the Box's bounds and counted: the number
+        of clipped components of each row is ``self.action_clipped`` (the step's
+        ``info["action_clipped"]``), and the first clipping warns once (gymnasium's logger)."""
         a = np.asarray(actions, dtype=float)
         adim = self.single_action_space.shape[0]
         if a.shape != (self.n, adim):
@@ -312,6 +318,15 @@ class RoverSlipCore:
             raise ValueError(
                 f"action{where} = {float(a[tuple(bad)])!r}: actions must be finite numbers in [-1, 1] "
                 f"({self.action_mode} mode)"
+            )
+        self.action_clipped = np.sum(np.abs(a) > 1.0 + ACTION_CLIP_TOL, axis=1)
+        if self.action_clipped.any() and not self._clip_warned:
+            self._clip_warned = True
+            from gymnasium import logger
+
+            logger.warn(
+                f"action outside the action space [-1, 1] ({self.action_mode} mode): clipped; "
+                'info["action_clipped"] counts the clipped components of every step (warned once)'
             )
         a = np.clip(a, -1.0, 1.0)
         if self.action_mode == "wheels":
@@ -589,6 +604,7 @@ class RoverSlipCore:
             "terrain": self.terrains[int(self.sim.terrain_index[r])].name,
             "g": float(self.sim.g[r]),
             "obs_clipped": bool(clipped),
+            "action_clipped": int(self.action_clipped[r]) if extra is not None else 0,
         }
 
     # --- rendering -----------------------------------------------------------------------

@@ -22,7 +22,11 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
+from .base import RESET_OPTIONS, check_reset_options, refuse_unknown_kwargs
 from .core import DEFAULT, RoverSlipCore
+
+#: reset options of the vector env: those of the single env, plus the rows to reset
+VECTOR_RESET_OPTIONS = {**RESET_OPTIONS, "reset_mask": "bool array (num_envs,): reset only these rows"}
 
 __all__ = ["RoverSlipVectorEnv"]
 
@@ -51,7 +55,9 @@ class RoverSlipVectorEnv(gym.vector.VectorEnv):
         task_options: Mapping[str, Any] | None = None,
         config: Mapping[str, Any] | None = None,
         sim_options: Mapping[str, Any] | None = None,
+        **unknown: Any,
     ):
+        refuse_unknown_kwargs(type(self), unknown)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode = {render_mode!r}; allowed: {self.metadata['render_modes']} or None"
@@ -102,6 +108,7 @@ class RoverSlipVectorEnv(gym.vector.VectorEnv):
             seeds = list(seed)
             if len(seeds) != N:
                 raise ValueError(f"seed list must have length num_envs={N}, got {len(seeds)}")
+        check_reset_options(options, VECTOR_RESET_OPTIONS)
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
         if mask is None:

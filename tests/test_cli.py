@@ -1,0 +1,207 @@
+"""The ``rover-slip`` command line: help of every subcommand, one small run each, one-line errors.
+
+The convention (rover_slip_env._cli): a user error is ONE line ``rover-slip CMD: error: ...``
+on stderr naming the bad value and the allowed ones, exit code 2. The bench's small run is
+in test_bench.py (it calls the same ``bench.main`` the CLI dispatches to).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+import rover_slip_env
+from rover_slip_env import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _one_line_error(capsys, rc, *needles):
+    err = capsys.readouterr().err.strip().splitlines()
+    # progress bars and notices may precede it; the error is the last line and only one
+    assert rc == 2
+    errors = [ln for ln in err if ": error: " in ln]
+    assert len(errors) == 1, err
+    assert err[-1] == errors[0]
+    for n in needles:
+        assert n in errors[0], errors[0]
+    return errors[0]
+
+
+def test_top_level_help_lists_every_subcommand_and_version():
+    out = subprocess.run(
+        [sys.executable, "-m", "rover_slip_env.cli", "--help"], cwd=ROOT, capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr
+    for name in ("demo", "validate", "limits", "eval", "bench"):
+        assert f"    {name} " in out.stdout, out.stdout
+    assert set(cli.COMMANDS) == {"demo", "validate", "limits", "eval", "bench"}
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(["--version"])
+    assert e.value.code == 0
+    assert capsys.readouterr().out.strip() == f"rover-slip {rover_slip_env.__version__}"
+
+
+@pytest.mark.parametrize("name", sorted(cli.COMMANDS))
+def test_every_subcommand_has_help_with_defaults(name, capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main([name, "--help"])
+    assert e.value.code == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"usage: rover-slip {name}")
+
+
+def test_every_option_of_our_parsers_has_help_and_the_shared_formatter():
+    from rover_slip_env import bench, demo, limits
+
+    for build in (demo.build_parser, limits.build_parser, bench.build_parser, cli.build_validate_parser):
+        p = build()
+        assert p.formatter_class is cli.HelpFormatter
+        for act in p._actions:
+            assert act.help, (p.prog, act.option_strings)
+            # a None default must say in words what "not given" means (no bare "default: None")
+            if act.default is None:
+                assert "default" in act.help or "instead" in act.help, (p.prog, act.option_strings)
+        assert "(default: " in p.format_help()
+
+
+def test_unknown_subcommand_is_a_usage_error(capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(["nosuch"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "invalid choice: 'nosuch'" in err and "demo" in err and "limits" in err
+
+
+@pytest.mark.parametrize(
+    "argv, needles",
+    [
+        (["limits", "--rover", "curiosity"], ["'curiosity'", "iares", "exomars"]),
+        (["limits", "--soils", "dry_snad"], ["'dry_snad'", "dry_sand", "marssim_sand"]),
+        (["limits", "--angles", "0:x:1"], ["--angles", "start:stop:step"]),
+        (["limits", "--g", "-3"], ["--g", "> 0"]),
+        (["demo", "--policy", "nosuch.zip"], ["'nosuch.zip'", "SB3 model .zip"]),
+        (["demo", "--steps", "0"], ["--steps 0", ">= 1"]),
+        (["bench", "--envs", "RoverSlip/Foo-v0"], ["RoverSlip/Foo-v0", "RoverSlip/FlatTraction-v0"]),
+        (["bench", "--sizes", "1,x"], ["--sizes '1,x'", "integers >= 1"]),
+        (["bench", "--repeats", "0"], ["--repeats 0", ">= 1"]),
+        (["validate", "--data", "nosuch.csv"], ["nosuch.csv"]),
+        (["eval", "--scenarios", "nosuch_set"], ["nosuch_set"]),
+    ],
+)
+def test_user_errors_are_one_line_exit_2(argv, needles, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # nothing may be written in the working folder on an error
+    rc = cli.main(argv)
+    line = _one_line_error(capsys, rc, *needles)
+    assert line.startswith(f"rover-slip {argv[0]}: error: ")
+    assert not any(tmp_path.iterdir())
+
+
+def test_missing_extra_names_the_extra(capsys, monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib -> ModuleNotFoundError
+    rc = cli.main(["demo", "--out", str(tmp_path / "d.png"), "--no-progress"])
+    _one_line_error(capsys, rc, "'matplotlib'", "pip install 'rover-slip-env[plots]'")
+    assert not (tmp_path / "d.png").exists()
+
+
+def test_demo_small_run_writes_the_picture(capsys, tmp_path):
+    out = tmp_path / "sub" / "demo.png"
+    assert cli.main(["demo", "--steps", "3", "--no-progress", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "demo summary: iares on dry_sand" in text and "in 1.5 s" in text  # 3 steps of 0.5 s
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_demo_default_output_is_under_results(tmp_path, monkeypatch):
+    from rover_slip_env.demo import DEFAULT_OUT, build_parser
+
+    assert build_parser().parse_args([]).out == DEFAULT_OUT
+    assert Path(DEFAULT_OUT).parts[0] == "results"
+
+
+def test_demo_bar_ends_at_the_steps_run_when_the_episode_ends_early(capsys):
+    from rover_slip_env.demo import run_demo
+
+    # a step right in front of the start and a short immobilisation window: blocked early
+    s = run_demo(out=None, progress=True, immobilised_time=1.0, task_options={"step_x": 2.7})
+    assert s["end"] == "blocked" and s["steps"] < 200
+    err = capsys.readouterr().err.replace("\r", "\n")
+    last = [ln for ln in err.splitlines() if "step/s" in ln or "it/s" in ln][-1]
+    assert f"{s['steps']}/{s['steps']} " in last and "100%" in last, last
+
+
+def test_limits_small_run_table_and_json(tmp_path, capsys):
+    js = tmp_path / "out" / "limits.json"
+    argv = ["limits", "--soils", "dry_sand,marssim_sand", "--angles", "0,10", "--heights", "0.25"]
+    assert cli.main(argv + ["--json", str(js), "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    assert "| dry_sand | 9.81 |" in text and "> grid" in text
+    raw = js.read_text()
+    assert "NaN" not in raw
+    rows = {r["soil"]: r for r in json.loads(raw)}
+    # dry sand stalls between 0 and 10 deg (IARES stops near 8 deg at 9.81 m/s^2);
+    # marssim_sand at Mars gravity climbs 10 deg: beyond the grid is null; both climb 0.25 R
+    assert rows["dry_sand"]["critical_slope_deg"] == 10.0
+    assert rows["marssim_sand"]["critical_slope_deg"] is None
+    assert rows["dry_sand"]["blocking_step_R"] is None and rows["marssim_sand"]["blocking_step_R"] is None
+    assert rows["marssim_sand"]["g"] == pytest.approx(3.711)
+    assert 0 < rows["marssim_sand"]["flat_slip"] < rows["dry_sand"]["flat_slip"] < 1
+
+
+@pytest.mark.slow
+def test_limits_run_with_a_blocking_step(tmp_path, capsys):
+    js = tmp_path / "out" / "limits.json"
+    argv = ["limits", "--soils", "dry_sand,marssim_sand", "--angles", "0,10", "--heights", "0.25,1.5"]
+    assert cli.main(argv + ["--json", str(js), "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    assert "| dry_sand | 9.81 |" in text and "> grid" in text
+    raw = js.read_text()
+    assert "NaN" not in raw
+    rows = {r["soil"]: r for r in json.loads(raw)}
+    # dry sand stalls between 0 and 10 deg (a slope of ~8 deg stops IARES at 9.81 m/s^2) and
+    # is blocked by a step of 1.5 R; marssim_sand at Mars gravity climbs 10 deg and 1.5 R:
+    # beyond the grid is null
+    assert rows["dry_sand"]["critical_slope_deg"] == 10.0
+    assert rows["dry_sand"]["blocking_step_R"] == 1.5
+    assert rows["marssim_sand"]["critical_slope_deg"] is None
+    assert rows["marssim_sand"]["g"] == pytest.approx(3.711)
+    assert 0 < rows["dry_sand"]["flat_slip"] < 1
+
+
+@pytest.mark.slow  # ~20 s; test_validate.py runs the same write_report(quick=True)
+def test_validate_small_run(tmp_path, capsys):
+    out = tmp_path / "report"
+    assert cli.main(["validate", "--quick", "--out", str(out)]) == 0
+    assert "validation report written to" in capsys.readouterr().out
+    assert any(out.glob("*.md")) and any(out.glob("*.png"))
+
+
+def test_eval_small_run(tmp_path, capsys):
+    sc = tmp_path / "tiny.toml"
+    sc.write_text(
+        textwrap.dedent(
+            """
+            [set]
+            episodes = 1
+
+            [[scenario]]
+            name = "tiny"
+            env_id = "RoverSlip/FlatTraction-v0"
+            seed = 1
+            """
+        )
+    )
+    out = tmp_path / "res"
+    argv = ["eval", "--scenarios", str(sc), "--controllers", "open_loop", "--max-steps", "2"]
+    rc = cli.main(argv + ["--workers", "1", "--no-plots", "--no-progress", "--out", str(out)])
+    assert rc == 0, capsys.readouterr().err
+    lines = (out / "episodes.csv").read_text().strip().splitlines()
+    assert len(lines) == 2 and "tiny" in lines[1]
