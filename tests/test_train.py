@@ -207,6 +207,7 @@ def test_ppo_train_checkpoint_resume(tr, tmp_path):
     assert len((run / "monitor.csv").read_text().splitlines()) > 2
 
 
+@pytest.mark.slow  # ~2.5 min on 2 cores; PPO's checkpoint and --resume stay in the default run
 def test_sac_train_checkpoint_resume(tr, tmp_path):
     from stable_baselines3 import SAC
 

@@ -108,7 +108,14 @@ def _random_steps(env_id, total, n=200):
     envs.close()
 
 
+@pytest.mark.slow  # ~5 min on 2 cores for the six ids; the default run has the 2,000-step version
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_10000_random_steps_obs_in_space_finite(env_id):
-    """The issue's 10,000 random steps per id, as 200 sub-envs x 50 steps of the batched stepper."""
+    """10,000 random steps per id, as 200 sub-envs x 50 steps of the batched stepper."""
     _random_steps(env_id, 10_000)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_2000_random_steps_obs_in_space_finite(env_id):
+    """The default run's version: 200 sub-envs x 10 steps of the batched stepper."""
+    _random_steps(env_id, 2_000)
