@@ -1,6 +1,6 @@
 """rover_slip_env.physics: the EDRES quasi-static terramechanics, batch-first, no gymnasium.
 
-Public names (``shared/DESIGN.md`` section 7): :class:`Soil`, :func:`load_soil`,
+Public names (``docs/physics.md`` section 7): :class:`Soil`, :func:`load_soil`,
 :func:`available_soils`, :func:`normal_force`, :func:`sinkage`,
 :func:`compaction_resistance`, :func:`bulldozing_resistance`, :func:`shear_force`,
 :func:`slip_from_shear`, :func:`slip_ratio`, :func:`hub_speed`, :func:`contact_forces`,

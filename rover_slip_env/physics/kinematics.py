@@ -1,4 +1,4 @@
-"""Slip ratio over every (v, omega) and its inverse, the hub speed (DESIGN.md section 3).
+"""Slip ratio over every (v, omega) and its inverse, the hub speed (docs/physics.md section 3).
 
 ``v`` is the hub speed along the wheel's longitudinal axis t [m/s], ``omega`` the wheel rate
 [rad/s], ``R omega`` the rim speed.

@@ -34,7 +34,7 @@ __all__ = [
 
 DEFAULT_SOIL = "dry_sand"
 
-#: Surface gravity of the bodies a soil can belong to [m/s^2] (DESIGN.md section 5).
+#: Surface gravity of the bodies a soil can belong to [m/s^2] (see docs/physics.md, section 5).
 GRAVITY = {"earth": 9.81, "mars": 3.711, "moon": 1.62}
 
 #: Physical parameter names, in the order of :class:`SoilBatch` arrays.

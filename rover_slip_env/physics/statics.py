@@ -1,4 +1,4 @@
-"""Static equilibrium of the six contact forces by pseudo-inverse, with lift-off (DESIGN §1.2).
+"""Static equilibrium of the six contact forces by pseudo-inverse, with lift-off (docs/physics.md section 1).
 
 For each rover, the 18 unknowns ``f = (Fn1, Ft1, Fl1, ..., Fn6, Ft6, Fl6)`` solve
 ``A f = w``: A is 6 x 18, the column of wheel i and component j is ``(e_ij, p_i x e_ij)``

@@ -1,4 +1,4 @@
-"""The EDRES locomotion loop for N rovers at once (DESIGN.md sections 1 and 4).
+"""The EDRES locomotion loop for N rovers at once (docs/physics.md sections 1 and 4).
 
 One :meth:`RoverSim.step` runs, for every rover of the batch::
 
@@ -331,7 +331,7 @@ class RoverSim:
         # of touching. The in-plane contact normal is that of the depth-weighted least-squares
         # line through those profile points: on a plane it is the plane's normal exactly; a step
         # lower than the rut only tilts it a little; on a high step edge the band holds the edge
-        # face and the normal tilts backwards (DESIGN.md section 4).
+        # face and the normal tilts backwards (docs/physics.md section 4).
         label0 = self.world.soil_label(k[:, None], hub_xy[..., 0], hub_xy[..., 1])
         over = self._override[idx]
         soil_index0 = np.where(over[:, None], len(self.world.soils) + np.arange(self.n)[idx][:, None], label0)

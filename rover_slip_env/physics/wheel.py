@@ -2,7 +2,7 @@
 
 * :func:`wheel_response` is what the rover stepper runs per wheel: from the net contact
   forces (Fn, Ft, Fl) of the statics and the wheel rate, the sinkage, the resistances, the
-  raw shear, its direction xi, the slip and the hub velocity (DESIGN.md sections 2-3).
+  raw shear, its direction xi, the slip and the hub velocity (docs/physics.md sections 2-3).
 * :func:`single_wheel` is a virtual single-wheel rig: load, slip and slip angle imposed,
   drawbar pull, lateral force, sinkage and torque measured.
 

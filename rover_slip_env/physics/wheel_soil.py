@@ -4,7 +4,7 @@ Every function is vectorised: ``z``, ``Fn``, ``slip``, ``xi``, ``radius``, ``wid
 soil fields broadcast together (any leading shape, e.g. (N, 6) for N rovers). ``soil`` is a
 :class:`~rover_slip_env.physics.soil.Soil` (scalars) or a ``SoilBatch`` (arrays).
 
-Model (``shared/DESIGN.md`` section 2; R radius, b width, z sinkage):
+Model (``docs/physics.md`` section 2; R radius, b width, z sinkage):
 
 * contact length ``l_c = sqrt(2 R z)``; loaded width ``l_w = min(b, l_c)``;
   ``k = k_c / l_w + k_phi``.
