@@ -750,10 +750,16 @@ def _f(r, k):
         return float("nan")
 
 
+#: per-metre aggregates (energy/m, slip/m) are undefined ("-") below this mean distance per
+#: episode [m]: a rover that did not measurably move has no energy per metre
+MIN_MEAN_DISTANCE = 0.01
+
+
 def _agg(rows: list[dict[str, str]]) -> dict[str, float]:
     n = len(rows)
     E = sum(_f(r, "energy_J") for r in rows)
     d = sum(_f(r, "distance_m") for r in rows)
+    moved = n > 0 and d >= MIN_MEAN_DISTANCE * n
     mg_d = sum(_f(r, "energy_J") / _f(r, "cost_of_transport") for r in rows if _f(r, "cost_of_transport") > 0)
     E_cot = sum(_f(r, "energy_J") for r in rows if _f(r, "cost_of_transport") > 0)
 
@@ -766,7 +772,7 @@ def _agg(rows: list[dict[str, str]]) -> dict[str, float]:
         "n": n,
         "success": sum(r["success"] == "1" for r in rows) / n if n else float("nan"),
         "blocked": sum(r["blocked"] == "1" for r in rows) / n if n else float("nan"),
-        "energy_per_m": E / d if d > 1e-9 else float("nan"),
+        "energy_per_m": E / d if moved else float("nan"),
         "cot": E_cot / mg_d if mg_d > 0 else float("nan"),
         "mean_slip": mean("mean_slip"),
         "mean_slip_dist": sum(
@@ -775,7 +781,7 @@ def _agg(rows: list[dict[str, str]]) -> dict[str, float]:
             if math.isfinite(_f(r, "mean_slip_dist"))
         )
         / d
-        if d > 1e-9
+        if moved
         else float("nan"),
         "max_sinkage_mm": 1000 * mean("max_sinkage_m"),
         "distance": mean("distance_m"),
@@ -913,7 +919,8 @@ def write_summary(rows: list[dict[str, str]], path: str | Path, command: str | N
         "same slip weighted by the distance covered in each step (over all episodes); lateral "
         "drift: largest |cross-track error| from the start-to-waypoint line; drift/m: final "
         "|cross-track error| per metre of advance along it; mean command: mean |wheel command| "
-        "(fraction of the rate limit).",
+        "(fraction of the rate limit). A '-' is undefined: e.g. energy/m and slip/m when the "
+        "episodes moved less than 1 cm each on average (no energy per metre without metres).",
         "",
         summary_tables(rows),
     ]
