@@ -13,7 +13,9 @@ command, and run it through :func:`run`.
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 EXIT_USER_ERROR = 2
@@ -50,3 +52,27 @@ def write_text_atomic(path: str | Path, text: str) -> Path:
     tmp.write_text(text)
     tmp.replace(path)
     return path
+
+
+@contextmanager
+def busy(desc: str, disable: bool = False, interval: float = 0.5) -> Iterator[None]:
+    """A live elapsed-time line (tqdm, no total) for work that reports no progress of its own.
+
+    Closes cleanly when the block ends, normally or by an exception."""
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=None, desc=desc, bar_format="{desc}: {elapsed}", disable=disable)
+    stop = threading.Event()
+
+    def tick():
+        while not stop.wait(interval):
+            bar.refresh()
+
+    t = threading.Thread(target=tick, daemon=True)
+    t.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        t.join()
+        bar.close()

@@ -146,6 +146,7 @@ def build_validate_parser(prog: str = "rover-slip validate") -> argparse.Argumen
         help="measured single-wheel CSV (default: the K10 smooth-wheel data shipped in the package)",
     )
     p.add_argument("--quick", action="store_true", help="coarser sweeps (seconds; for tests)")
+    p.add_argument("--no-progress", action="store_true", help="no elapsed-time line while it works")
     return p
 
 
@@ -156,13 +157,16 @@ def validate_main(argv: Sequence[str] | None = None, prog: str = "rover-slip val
     a = p.parse_args(argv)
 
     def go():
+        from pathlib import Path
+
+        from ._cli import UserError, busy
         from .validate import write_report
 
-        print(
-            f"{prog}: sweeping every soil and fitting the measured data (tens of seconds) ...",
-            file=sys.stderr,
-        )
-        path = write_report(a.out, data=a.data, quick=a.quick)
+        if a.data is not None and not Path(a.data).is_file():
+            raise UserError(f"--data {a.data!r}: no such file (expected a measured single-wheel CSV)")
+
+        with busy(f"{prog}: sweeping every soil, fitting the measured data", disable=a.no_progress):
+            path = write_report(a.out, data=a.data, quick=a.quick)
         print(f"validation report written to {path}")
 
     # the report's own input checks raise ValueError naming the file and the field

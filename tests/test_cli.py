@@ -205,3 +205,19 @@ def test_eval_small_run(tmp_path, capsys):
     assert rc == 0, capsys.readouterr().err
     lines = (out / "episodes.csv").read_text().strip().splitlines()
     assert len(lines) == 2 and "tiny" in lines[1]
+
+
+def test_busy_line_closes_and_stops_its_thread_on_an_error(capsys):
+    import threading
+
+    from rover_slip_env._cli import busy
+
+    def ours():  # tqdm's own monitor thread (TMonitor) may start with the first bar
+        return {t for t in threading.enumerate() if type(t).__name__ != "TMonitor"}
+
+    before = ours()
+    with pytest.raises(RuntimeError), busy("working", interval=0.01):
+        raise RuntimeError("boom")
+    assert ours() == before
+    err = capsys.readouterr().err
+    assert err.endswith("\n") and "working: 00:00" in err
