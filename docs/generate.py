@@ -16,6 +16,8 @@ import sys
 from pathlib import Path
 
 DOC = Path(__file__).resolve().parent / "envs.md"
+# document the checkout this file is in (not another installed copy)
+sys.path.insert(0, str(DOC.parents[1]))
 
 
 def _ids() -> str:
