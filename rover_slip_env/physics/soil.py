@@ -30,6 +30,8 @@ __all__ = [
     "soil_dir",
     "DEFAULT_SOIL",
     "GRAVITY",
+    "LAWS",
+    "WR_PARAMS",
 ]
 
 DEFAULT_SOIL = "dry_sand"
@@ -39,6 +41,22 @@ GRAVITY = {"earth": 9.81, "mars": 3.711, "moon": 1.62}
 
 #: Physical parameter names, in the order of :class:`SoilBatch` arrays.
 PARAMS = ("c", "phi_deg", "rho", "n", "k_c", "k_phi", "K")
+
+#: Wheel-soil laws a soil can select (``law = ...`` in a soil file).
+LAWS = ("bekker_janosi", "wong_reece")
+
+#: Parameters of the Wong-Reece stress law (:mod:`.wong_reece`), with their defaults. The
+#: defaults are ASSUMED values of the order reported for dry sands (theta_m = (a0 + a1 s)
+#: theta_f with a0 ~ 0.4, a1 ~ 0.15-0.3: Wong & Reece 1967, Ishigami et al. 2007; no
+#: slip-sinkage, no rebound); a soil that selects ``law = "wong_reece"`` should state its own.
+WR_PARAMS = {
+    "a0": 0.4,  # -, theta_m / theta_f at zero slip
+    "a1": 0.15,  # -, d(theta_m / theta_f)/ds for s > 0 (driving)
+    "a1_brake": 0.15,  # -, d(theta_m / theta_f)/ds for s < 0 (braking)
+    "n1": 0.0,  # -, slip-sinkage: n = n + n1 |s| for s > 0 (Ding et al. 2011)
+    "n1_brake": 0.0,  # -, slip-sinkage: n = n + n1_brake |s| for s < 0
+    "exit_ratio": 0.0,  # -, rebound behind the wheel: theta_r = -acos(1 - exit_ratio z / R)
+}
 
 
 class SoilError(ValueError):
@@ -59,7 +77,20 @@ class Soil:
     k_c           N/m^(n+1) (cohesive mod.)   >= 0
     k_phi         N/m^(n+2) (frictional mod.) >= 0, and k_c + k_phi > 0
     K             m (shear deformation mod.)  > 0
+    law           wheel-soil law              "bekker_janosi" (default) | "wong_reece"
+    a0            - (theta_m/theta_f at s=0)  0 <= a0 <= 1
+    a1            - (d(theta_m/theta_f)/ds)   -1 <= a1 <= 1 (driving, s > 0)
+    a1_brake      - (same, braking s < 0)     -1 <= a1_brake <= 1
+    n1            - (slip-sinkage, driving)   -n < n1 <= 3 (n(s) = n + n1 |s| > 0)
+    n1_brake      - (slip-sinkage, braking)   -n < n1_brake <= 3
+    exit_ratio    - (rebound / sinkage)       0 <= exit_ratio < 1
+    side_wall     bool                        side-wall bulldozing on (Wong-Reece law)
     ============  ==========================  =====================================
+
+    The last seven fields belong to the Wong-Reece stress law (:mod:`.wong_reece`); the
+    first-order law ignores them. Under that law ``n`` is the sinkage exponent at zero slip
+    (Ding's n0) and ``n(s) = n + n1 |s|`` (``n1_brake`` when braking). ``a0`` and ``n`` are
+    shared by both sides so that the forces stay continuous through s = 0.
 
     ``name``, ``source``, ``assumed`` (names of the fields that are assumptions rather than
     measurements), ``notes`` and ``body`` ("earth", "mars" or "moon": the default gravity
@@ -73,6 +104,14 @@ class Soil:
     k_c: float  # N/m^(n+1)
     k_phi: float  # N/m^(n+2)
     K: float  # m
+    law: str = "bekker_janosi"  # which wheel-soil law a soil file selects
+    a0: float = WR_PARAMS["a0"]  # -
+    a1: float = WR_PARAMS["a1"]  # -
+    a1_brake: float = WR_PARAMS["a1_brake"]  # -
+    n1: float = WR_PARAMS["n1"]  # -
+    n1_brake: float = WR_PARAMS["n1_brake"]  # -
+    exit_ratio: float = WR_PARAMS["exit_ratio"]  # -
+    side_wall: bool = True
     name: str = field(default="custom", compare=False)
     source: str = field(default="", compare=False)
     assumed: tuple[str, ...] = field(default=(), compare=False)
@@ -84,7 +123,12 @@ class Soil:
             raise SoilError(
                 f"soil {self.name!r}: field 'body' = {self.body!r} is not one of {sorted(GRAVITY)}"
             )
-        for p in PARAMS:
+        if self.law not in LAWS:
+            raise SoilError(f"soil {self.name!r}: field 'law' = {self.law!r} is not one of {list(LAWS)}")
+        if not isinstance(self.side_wall, (bool, np.bool_)):
+            raise SoilError(f"soil {self.name!r}: field 'side_wall' = {self.side_wall!r} must be true or false")
+        object.__setattr__(self, "side_wall", bool(self.side_wall))
+        for p in PARAMS + tuple(WR_PARAMS):
             v = getattr(self, p)
             if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
                 raise SoilError(f"soil {self.name!r}: field {p!r} = {v!r} must be a real number")
@@ -99,6 +143,12 @@ class Soil:
             ("k_c", self.k_c >= 0, "k_c >= 0 N/m^(n+1)"),
             ("k_phi", self.k_phi >= 0, "k_phi >= 0 N/m^(n+2)"),
             ("K", self.K > 0, "K > 0 m"),
+            ("a0", 0 <= self.a0 <= 1, "0 <= a0 <= 1"),
+            ("a1", -1 <= self.a1 <= 1, "-1 <= a1 <= 1"),
+            ("a1_brake", -1 <= self.a1_brake <= 1, "-1 <= a1_brake <= 1"),
+            ("n1", -self.n < self.n1 <= 3, f"-n = {-self.n:g} < n1 <= 3"),
+            ("n1_brake", -self.n < self.n1_brake <= 3, f"-n = {-self.n:g} < n1_brake <= 3"),
+            ("exit_ratio", 0 <= self.exit_ratio < 1, "0 <= exit_ratio < 1"),
         )
         for name, ok, allowed in checks:
             if not ok:
@@ -111,11 +161,11 @@ class Soil:
                 f"soil {self.name!r}: fields 'k_c' = {self.k_c!r} and 'k_phi' = {self.k_phi!r}: "
                 "at least one must be > 0 (the soil would carry no load)"
             )
-        unknown = set(self.assumed) - set(PARAMS) - {"g"}
+        unknown = set(self.assumed) - set(PARAMS) - set(WR_PARAMS) - {"g", "side_wall"}
         if unknown:
             raise SoilError(
                 f"soil {self.name!r}: field 'assumed' names unknown parameters {sorted(unknown)}; "
-                f"allowed: {list(PARAMS)}"
+                f"allowed: {list(PARAMS) + list(WR_PARAMS) + ['side_wall']}"
             )
 
     @property
@@ -142,6 +192,10 @@ class Soil:
         """The physical parameters as a plain dict (the keys of a soil file)."""
         return {p: getattr(self, p) for p in PARAMS}
 
+    def law_params(self) -> dict[str, Any]:
+        """The Wong-Reece law's fields (and ``law``, ``side_wall``) as a plain dict."""
+        return {"law": self.law, **{p: getattr(self, p) for p in WR_PARAMS}, "side_wall": self.side_wall}
+
     def replace(self, **changes: Any) -> Soil:
         """A validated copy with some fields changed (e.g. for domain randomisation)."""
         kw = {f.name: getattr(self, f.name) for f in fields(self)}
@@ -154,7 +208,7 @@ class Soil:
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], name: str = "custom") -> Soil:
         """Build a soil from a mapping with the keys of a soil file (see ``configs/soils``)."""
-        allowed = set(PARAMS) | {"name", "source", "assumed", "notes", "body"}
+        allowed = set(PARAMS) | set(WR_PARAMS) | {"law", "side_wall", "name", "source", "assumed", "notes", "body"}
         unknown = set(data) - allowed
         if unknown:
             raise SoilError(
@@ -177,11 +231,15 @@ class SoilBatch:
     gathers per-wheel soils from an integer label array of any shape.
     """
 
-    __slots__ = ("c", "phi_deg", "rho", "n", "k_c", "k_phi", "K", "phi", "tan_phi", "K_p")
+    __slots__ = PARAMS + tuple(WR_PARAMS) + ("side_wall", "phi", "tan_phi", "K_p")
 
     def __init__(self, **arrays: Any) -> None:
         for p in PARAMS:
             object.__setattr__(self, p, np.asarray(arrays[p], dtype=float))
+        # Wong-Reece fields: default where not given (a batch built for the first-order law)
+        for p, default in WR_PARAMS.items():
+            object.__setattr__(self, p, np.asarray(arrays.get(p, default), dtype=float))
+        object.__setattr__(self, "side_wall", np.asarray(arrays.get("side_wall", True), dtype=bool))
         phi = np.radians(self.phi_deg)
         object.__setattr__(self, "phi", phi)
         object.__setattr__(self, "tan_phi", np.tan(phi))
@@ -192,16 +250,18 @@ class SoilBatch:
         raise AttributeError("SoilBatch is immutable")
 
     def __reduce__(self):
-        return (_soil_batch_from_arrays, ({p: getattr(self, p) for p in PARAMS},))
+        return (_soil_batch_from_arrays, ({p: getattr(self, p) for p in _BATCH_FIELDS},))
 
     @classmethod
     def stack(cls, soils: Iterable[Soil]) -> SoilBatch:
         soils = list(soils)
-        return cls(**{p: np.array([getattr(s, p) for s in soils]) for p in PARAMS})
+        return cls(**{p: np.array([getattr(s, p) for s in soils]) for p in _BATCH_FIELDS})
 
     def take(self, labels: np.ndarray) -> SoilBatch:
         labels = np.asarray(labels)
-        return SoilBatch(**{p: getattr(self, p)[labels] for p in PARAMS})
+        return SoilBatch(
+            **{p: np.broadcast_to(getattr(self, p), self.shape)[labels] for p in _BATCH_FIELDS}
+        )
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -209,6 +269,9 @@ class SoilBatch:
 
     def __repr__(self) -> str:
         return f"SoilBatch(shape={self.shape})"
+
+
+_BATCH_FIELDS = PARAMS + tuple(WR_PARAMS) + ("side_wall",)
 
 
 def _soil_batch_from_arrays(arrays: dict) -> SoilBatch:
