@@ -126,7 +126,9 @@ class Soil:
         if self.law not in LAWS:
             raise SoilError(f"soil {self.name!r}: field 'law' = {self.law!r} is not one of {list(LAWS)}")
         if not isinstance(self.side_wall, (bool, np.bool_)):
-            raise SoilError(f"soil {self.name!r}: field 'side_wall' = {self.side_wall!r} must be true or false")
+            raise SoilError(
+                f"soil {self.name!r}: field 'side_wall' = {self.side_wall!r} must be true or false"
+            )
         object.__setattr__(self, "side_wall", bool(self.side_wall))
         for p in PARAMS + tuple(WR_PARAMS):
             v = getattr(self, p)
@@ -208,7 +210,8 @@ class Soil:
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], name: str = "custom") -> Soil:
         """Build a soil from a mapping with the keys of a soil file (see ``configs/soils``)."""
-        allowed = set(PARAMS) | set(WR_PARAMS) | {"law", "side_wall", "name", "source", "assumed", "notes", "body"}
+        meta = {"law", "side_wall", "name", "source", "assumed", "notes", "body"}
+        allowed = set(PARAMS) | set(WR_PARAMS) | meta
         unknown = set(data) - allowed
         if unknown:
             raise SoilError(

@@ -138,7 +138,7 @@ class SingleWheelResult:
     contact_length: np.ndarray  # m
 
 
-def single_wheel(soil, radius, width, load, slip, slip_angle_deg=0.0, g=9.81) -> SingleWheelResult:
+def single_wheel(soil, radius, width, load, slip, slip_angle_deg=0.0, g=9.81, law=None) -> SingleWheelResult:
     """Virtual single-wheel test bed: a wheel of ``radius`` x ``width`` [m] under ``load`` [N]
     at longitudinal ``slip`` in [-1, 1] with the hub velocity at ``slip_angle_deg`` to the
     heading (positive: the hub moves to the left, so the lateral force is negative).
@@ -148,7 +148,16 @@ def single_wheel(soil, radius, width, load, slip, slip_angle_deg=0.0, g=9.81) ->
     ``v_l = v_t tan(beta)``, whose angle is xi and whose size over ``max(R omega, v_t)`` is
     the resultant slip sigma. The soil gives ``F_m h(sigma l_c / K)`` along xi; R_r opposes
     the rolling and R_b the lateral motion.
+
+    ``law``: ``"bekker_janosi"`` (this first-order law) or ``"wong_reece"`` (the stress law,
+    :func:`~.wong_reece.wong_reece_single_wheel`, same rig kinematics); default ``soil.law``
+    (``"bekker_janosi"`` for a ``SoilBatch``).
     """
+    law = getattr(soil, "law", "bekker_janosi") if law is None else law
+    if law == "wong_reece":
+        return _single_wheel_wong_reece(soil, radius, width, load, slip, slip_angle_deg, g)
+    if law != "bekker_janosi":
+        raise ValueError(f"law = {law!r} is not one of ['bekker_janosi', 'wong_reece']")
     s, beta, W, R, b = np.broadcast_arrays(
         np.clip(np.asarray(slip, dtype=float), -1.0, 1.0),
         np.radians(np.asarray(slip_angle_deg, dtype=float)),
@@ -186,4 +195,26 @@ def single_wheel(soil, radius, width, load, slip, slip_angle_deg=0.0, g=9.81) ->
         compaction_resistance=Rr,
         bulldozing_resistance=Rb,
         contact_length=lc,
+    )
+
+
+def _single_wheel_wong_reece(soil, radius, width, load, slip, slip_angle_deg, g) -> SingleWheelResult:
+    """:func:`single_wheel` on the Wong-Reece stress law (the rig's outputs from its stresses)."""
+    from .wong_reece import rig_kinematics, wong_reece_single_wheel
+
+    r = wong_reece_single_wheel(soil, radius, width, load, slip, slip_angle_deg, g)
+    vt, vl, rw = rig_kinematics(slip, slip_angle_deg)
+    dx, dy = rw - vt, -vl
+    shape = r.Ft.shape
+    return SingleWheelResult(
+        drawbar_pull=r.Ft,
+        lateral_force=r.Fl,
+        sinkage=r.sinkage,
+        torque=r.torque,
+        shear=np.hypot(r.Ft + r.compaction_resistance, r.Fl - r.side_wall),
+        xi=np.broadcast_to(np.arctan2(dy, dx), shape).copy(),
+        sigma=np.broadcast_to(np.hypot(dx, dy) / np.maximum(rw, vt), shape).copy(),
+        compaction_resistance=r.compaction_resistance,
+        bulldozing_resistance=np.abs(r.side_wall),
+        contact_length=np.asarray(radius, dtype=float) * (r.theta_f - r.theta_r),
     )

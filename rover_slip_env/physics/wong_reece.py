@@ -117,11 +117,26 @@ def _nodes(order: int) -> tuple[np.ndarray, np.ndarray]:
         _NODES[order] = (u**_Q, wu * _Q * u ** (_Q - 1.0))
     return _NODES[order]
 
+
 _DIRECTIONS = {"displacement": 0, "velocity": 1}
 
 # output columns of the kernel
-_OUT = ("Fz", "Ft", "Fl", "torque", "sinkage", "theta_f", "theta_r", "theta_m", "slip", "side_wall",
-        "n", "converged", "iterations", "resistance")
+_OUT = (
+    "Fz",
+    "Ft",
+    "Fl",
+    "torque",
+    "sinkage",
+    "theta_f",
+    "theta_r",
+    "theta_m",
+    "slip",
+    "side_wall",
+    "n",
+    "converged",
+    "iterations",
+    "resistance",
+)
 _NOUT = len(_OUT)
 
 
@@ -218,8 +233,36 @@ def _integrate(thf, R, b, Vr, vt, vl, ref, c, tphi, rho_g, kRn, K, am, n, lam, D
 
 
 @nb.njit(cache=True)
-def _kernel(R, b, W, zin, Vr0, vt0, vl, veps, g, c, tphi, rho, kk, K, a0, a1d, a1b, n0, n1d, n1b,
-            lam, D1, D2, given_z, mode, U, WU, out):
+def _kernel(
+    R,
+    b,
+    W,
+    zin,
+    Vr0,
+    vt0,
+    vl,
+    veps,
+    g,
+    c,
+    tphi,
+    rho,
+    kk,
+    K,
+    a0,
+    a1d,
+    a1b,
+    n0,
+    n1d,
+    n1b,
+    lam,
+    D1,
+    D2,
+    given_z,
+    mode,
+    U,
+    WU,
+    out,
+):
     """Per-wheel Wong-Reece law over flat arrays (all length N); writes ``out`` (N, _NOUT)."""
     N = R.shape[0]
     for i in range(N):
@@ -245,7 +288,27 @@ def _kernel(R, b, W, zin, Vr0, vt0, vl, veps, g, c, tphi, rho, kk, K, a0, a1d, a
         Ri = R[i]
         kRn = kk[i] * Ri**n
         rho_g = rho[i] * g[i]
-        args = (Ri, b[i], Vr, vt, vl[i], ref, c[i], tphi[i], rho_g, kRn, K[i], am, n, lam[i], D1[i], D2[i], mode, U, WU)
+        args = (
+            Ri,
+            b[i],
+            Vr,
+            vt,
+            vl[i],
+            ref,
+            c[i],
+            tphi[i],
+            rho_g,
+            kRn,
+            K[i],
+            am,
+            n,
+            lam[i],
+            D1[i],
+            D2[i],
+            mode,
+            U,
+            WU,
+        )
         conv = 1.0
         it = 0
         Wi = W[i]
@@ -374,24 +437,41 @@ def _soil_arrays(soil):
     D1 = np.where(on, D1, 0.0)
     f = lambda name: np.asarray(getattr(soil, name), dtype=float)  # noqa: E731
     return {
-        "c": f("c"), "tphi": np.tan(phi), "rho": f("rho"), "k_c": f("k_c"), "k_phi": f("k_phi"),
-        "K": f("K"), "a0": f("a0"), "a1d": f("a1"), "a1b": f("a1_brake"), "n0": f("n"),
-        "n1d": f("n1"), "n1b": f("n1_brake"), "lam": f("exit_ratio"), "D1": D1, "D2": D2,
+        "c": f("c"),
+        "tphi": np.tan(phi),
+        "rho": f("rho"),
+        "k_c": f("k_c"),
+        "k_phi": f("k_phi"),
+        "K": f("K"),
+        "a0": f("a0"),
+        "a1d": f("a1"),
+        "a1b": f("a1_brake"),
+        "n0": f("n"),
+        "n1d": f("n1"),
+        "n1b": f("n1_brake"),
+        "lam": f("exit_ratio"),
+        "D1": D1,
+        "D2": D2,
     }
 
 
 def _run(soil, radius, width, Fn, zin, v_t, v_l, rim_speed, g, v_eps, given_z, shear_direction, order=ORDER):
     if shear_direction not in _DIRECTIONS:
-        raise ValueError(
-            f"shear_direction = {shear_direction!r} is not one of {list(_DIRECTIONS)}"
-        )
+        raise ValueError(f"shear_direction = {shear_direction!r} is not one of {list(_DIRECTIONS)}")
     sa = _soil_arrays(soil)
     R = np.asarray(radius, dtype=float)
     b = np.asarray(width, dtype=float)
-    base = dict(R=R, b=b, W=np.asarray(Fn, dtype=float), zin=np.asarray(zin, dtype=float),
-                Vr=np.asarray(rim_speed, dtype=float), vt=np.asarray(v_t, dtype=float),
-                vl=np.asarray(v_l, dtype=float), veps=np.asarray(v_eps, dtype=float),
-                g=np.asarray(g, dtype=float))
+    base = dict(
+        R=R,
+        b=b,
+        W=np.asarray(Fn, dtype=float),
+        zin=np.asarray(zin, dtype=float),
+        Vr=np.asarray(rim_speed, dtype=float),
+        vt=np.asarray(v_t, dtype=float),
+        vl=np.asarray(v_l, dtype=float),
+        veps=np.asarray(v_eps, dtype=float),
+        g=np.asarray(g, dtype=float),
+    )
     allv = {**base, **sa}
     shape = np.broadcast_shapes(*(a.shape for a in allv.values()))
     flat = {k: np.ascontiguousarray(np.broadcast_to(a, shape).ravel()) for k, a in allv.items()}
@@ -402,24 +482,60 @@ def _run(soil, radius, width, Fn, zin, v_t, v_l, rim_speed, g, v_eps, given_z, s
     kk = flat["k_c"] / flat["b"] + flat["k_phi"]
     n_el = flat["R"].size
     out = np.empty((n_el, _NOUT))
-    _kernel(flat["R"], flat["b"], flat["W"], flat["zin"], flat["Vr"], flat["vt"], flat["vl"], flat["veps"],
-            flat["g"], flat["c"], flat["tphi"], flat["rho"], kk, flat["K"], flat["a0"], flat["a1d"],
-            flat["a1b"], flat["n0"], flat["n1d"], flat["n1b"], flat["lam"], flat["D1"], flat["D2"],
-            bool(given_z), _DIRECTIONS[shear_direction], *_nodes(order), out)
+    _kernel(
+        flat["R"],
+        flat["b"],
+        flat["W"],
+        flat["zin"],
+        flat["Vr"],
+        flat["vt"],
+        flat["vl"],
+        flat["veps"],
+        flat["g"],
+        flat["c"],
+        flat["tphi"],
+        flat["rho"],
+        kk,
+        flat["K"],
+        flat["a0"],
+        flat["a1d"],
+        flat["a1b"],
+        flat["n0"],
+        flat["n1d"],
+        flat["n1b"],
+        flat["lam"],
+        flat["D1"],
+        flat["D2"],
+        bool(given_z),
+        _DIRECTIONS[shear_direction],
+        *_nodes(order),
+        out,
+    )
     col = {name: out[:, i].reshape(shape) for i, name in enumerate(_OUT)}
     vt_b = np.broadcast_to(base["vt"], shape)
     vl_b = np.broadcast_to(base["vl"], shape)
     return WongReeceWheelForces(
-        Ft=col["Ft"], Fl=col["Fl"], torque=col["torque"], sinkage=col["sinkage"], slip=col["slip"],
-        slip_angle=np.arctan2(vl_b, np.abs(vt_b)), Fn=col["Fz"], theta_f=col["theta_f"],
-        theta_r=col["theta_r"], theta_m=col["theta_m"], side_wall=col["side_wall"],
-        compaction_resistance=col["resistance"], n=col["n"], converged=col["converged"] > 0.5,
+        Ft=col["Ft"],
+        Fl=col["Fl"],
+        torque=col["torque"],
+        sinkage=col["sinkage"],
+        slip=col["slip"],
+        slip_angle=np.arctan2(vl_b, np.abs(vt_b)),
+        Fn=col["Fz"],
+        theta_f=col["theta_f"],
+        theta_r=col["theta_r"],
+        theta_m=col["theta_m"],
+        side_wall=col["side_wall"],
+        compaction_resistance=col["resistance"],
+        n=col["n"],
+        converged=col["converged"] > 0.5,
         iterations=col["iterations"].astype(int),
     )
 
 
-def wong_reece_wheel_forces(soil, radius, width, Fn, v_t, v_l, rim_speed, g=9.81, v_eps=1e-3, *,
-                            shear_direction="displacement"):
+def wong_reece_wheel_forces(
+    soil, radius, width, Fn, v_t, v_l, rim_speed, g=9.81, v_eps=1e-3, *, shear_direction="displacement"
+):
     """Soil forces on wheels under normal load ``Fn`` [N] moving at hub velocity ``(v_t, v_l)``
     [m/s] (along the wheel's heading / axle) with rim speed ``rim_speed = R omega`` [m/s].
 
@@ -431,8 +547,9 @@ def wong_reece_wheel_forces(soil, radius, width, Fn, v_t, v_l, rim_speed, g=9.81
     return _run(soil, radius, width, Fn, 0.0, v_t, v_l, rim_speed, g, v_eps, False, shear_direction)
 
 
-def wong_reece_forces_at_sinkage(soil, radius, width, z, v_t, v_l, rim_speed, g=9.81, v_eps=1e-3, *,
-                                 shear_direction="displacement"):
+def wong_reece_forces_at_sinkage(
+    soil, radius, width, z, v_t, v_l, rim_speed, g=9.81, v_eps=1e-3, *, shear_direction="displacement"
+):
     """As :func:`wong_reece_wheel_forces` but at an imposed sinkage ``z`` [m] (0..R): the
     ``Fn`` field is then the load that sinkage carries (the forward half of the inverse)."""
     return _run(soil, radius, width, 0.0, z, v_t, v_l, rim_speed, g, v_eps, True, shear_direction)
@@ -449,11 +566,13 @@ def rig_kinematics(slip, slip_angle_deg):
     return vt, vt * np.tan(beta), rw
 
 
-def wong_reece_single_wheel(soil, radius, width, load, slip, slip_angle_deg=0.0, g=9.81, *,
-                            shear_direction="displacement"):
+def wong_reece_single_wheel(
+    soil, radius, width, load, slip, slip_angle_deg=0.0, g=9.81, *, shear_direction="displacement"
+):
     """Single-wheel rig on the stress law: ``load`` [N], longitudinal ``slip`` in [-1, 1] and
     slip angle [deg] imposed (:func:`rig_kinematics`). Returns :class:`WongReeceWheelForces`;
     ``Ft`` is the drawbar pull, ``Fl`` the lateral force (negative for a positive slip angle)."""
     vt, vl, rw = rig_kinematics(slip, slip_angle_deg)
-    return wong_reece_wheel_forces(soil, radius, width, load, vt, vl, rw, g, 1e-9,
-                                   shear_direction=shear_direction)
+    return wong_reece_wheel_forces(
+        soil, radius, width, load, vt, vl, rw, g, 1e-9, shear_direction=shear_direction
+    )
