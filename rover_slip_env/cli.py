@@ -11,7 +11,8 @@ def _validate(args: argparse.Namespace) -> int:
     from .validate import write_report
 
     try:
-        path = write_report(args.out, data=args.data, quick=args.quick)
+        laws = ("bekker_janosi", "wong_reece") if args.law == "both" else (args.law,)
+        path = write_report(args.out, data=args.data, quick=args.quick, laws=laws)
     except (FileNotFoundError, ValueError) as e:
         print(f"rover-slip validate: error: {e}", file=sys.stderr)
         return 2
@@ -48,6 +49,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="measured single-wheel CSV (default: the K10 smooth-wheel data shipped in the package)",
     )
     v.add_argument("--quick", action="store_true", help="coarser sweeps (for tests)")
+    v.add_argument(
+        "--law",
+        choices=("both", "bekker_janosi", "wong_reece"),
+        default="both",
+        help="wheel-soil law(s) fitted jointly in section 4 (default: both)",
+    )
     v.set_defaults(func=_validate)
     lim = sub.add_parser(
         "limits", help="critical slope and blocking step height per soil (rover-slip limits --help)"

@@ -52,6 +52,7 @@ from . import __version__
 from ._resources import config_dir
 from .physics import (
     DEFAULT_SOIL,
+    LAWS,
     Soil,
     available_soils,
     bekker_k,
@@ -64,8 +65,18 @@ from .physics import (
     single_wheel,
     sinkage,
 )
+from .physics.fit import FitResult, check_wheel_table, fit_soil
 
-__all__ = ["write_report", "default_data_path", "load_wheel_data", "fit_soil", "REQUIRED_COLUMNS"]
+__all__ = [
+    "write_report",
+    "default_data_path",
+    "load_wheel_data",
+    "fit_first_order",
+    "law_fits",
+    "fitted_soil_toml",
+    "lateral_plausibility",
+    "REQUIRED_COLUMNS",
+]
 
 # reference wheel of DESIGN.md section 5
 REF_RADIUS = 0.1  # m
@@ -316,51 +327,16 @@ def default_data_path() -> Path:
 
 
 def load_wheel_data(path: str | Path | None = None) -> dict[str, np.ndarray]:
-    """Read a single-wheel CSV (columns of :data:`REQUIRED_COLUMNS`, optional
-    ``slip_angle_deg`` (default 0), ``lateral_force_N``, ...) into float arrays.
+    """Read and check a single-wheel CSV (:func:`rover_slip_env.physics.fit.check_wheel_table`:
+    columns of :data:`REQUIRED_COLUMNS`, optional ``slip_angle_deg`` (default 0),
+    ``lateral_force_N``, ...) into float arrays.
 
     Raises ``FileNotFoundError`` naming the path if it does not exist and ``ValueError``
-    naming the column and row of a missing column or a value that is not a finite number.
+    naming the column and row of a missing column, a value that is not a finite number, a
+    slip outside [-1, 1] or a load <= 0.
     """
     p = Path(default_data_path() if path is None else path)
-    if not p.is_file():
-        raise FileNotFoundError(f"measured single-wheel data file not found: {str(p)!r}")
-    with open(p, newline="") as fh:
-        reader = csv.DictReader(fh)
-        header = [h.strip() for h in (reader.fieldnames or [])]
-        missing = [c for c in REQUIRED_COLUMNS if c not in header]
-        if missing:
-            raise ValueError(
-                f"{str(p)!r}: missing column(s) {missing}; required: {list(REQUIRED_COLUMNS)}, "
-                f"optional: {list(OPTIONAL_COLUMNS)}"
-            )
-        cols = [c for c in REQUIRED_COLUMNS + OPTIONAL_COLUMNS if c in header]
-        out: dict[str, list[float]] = {c: [] for c in cols}
-        for lineno, row in enumerate(reader, start=2):
-            row = {(k or "").strip(): v for k, v in row.items()}
-            for c in cols:
-                try:
-                    v = float(row[c])
-                except (TypeError, ValueError):
-                    v = math.nan
-                if not math.isfinite(v):
-                    raise ValueError(
-                        f"{str(p)!r} line {lineno}: column {c!r} = {row[c]!r} is not a finite number"
-                    )
-                out[c].append(v)
-    data = {c: np.array(v, dtype=float) for c, v in out.items()}
-    if data["slip"].size == 0:
-        raise ValueError(f"{str(p)!r}: no data rows")
-    data.setdefault("slip_angle_deg", np.zeros_like(data["slip"]))
-    bad = np.abs(data["slip"]) > 1.0 + 1e-9
-    if bad.any():
-        raise ValueError(f"{str(p)!r}: column 'slip' has values outside [-1, 1]: {data['slip'][bad][:5]}")
-    bad = data["normal_load_N"] <= 0
-    if bad.any():
-        raise ValueError(
-            f"{str(p)!r}: column 'normal_load_N' must be > 0, got {data['normal_load_N'][bad][:5]}"
-        )
-    return data
+    return check_wheel_table(p, source=str(p))
 
 
 def _to_x(soil: Soil, names: list[str]) -> np.ndarray:
@@ -388,7 +364,7 @@ def _model_sinkage(soil: Soil, data: dict[str, np.ndarray]) -> np.ndarray:
     return np.asarray(sinkage(data["normal_load_N"], soil, K10_RADIUS, K10_WIDTH), dtype=float)
 
 
-def fit_soil(
+def fit_first_order(
     data: dict[str, np.ndarray],
     base: Soil,
     names: list[str] | None = None,
@@ -468,11 +444,11 @@ def k10_comparison(data_path: str | Path | None = None) -> dict[str, Any]:
     base = load_soil(DEFAULT_SOIL)
     names = [s[0] for s in FIT_SPEC]
 
-    fitted, res = fit_soil(data, base, names)
+    fitted, res = fit_first_order(data, base, names)
     drive_mask = data["slip"] >= -0.01
     drive_fit, drive_res = (None, None)
     if drive_mask.sum() > len(names):
-        drive_fit, drive_res = fit_soil(data, base, names, drive_mask, label="k10_driving_only_fit")
+        drive_fit, drive_res = fit_first_order(data, base, names, drive_mask, label="k10_driving_only_fit")
 
     # parameter correlations from the Jacobian at the solution (in the fitted variables)
     jac = np.asarray(res.jac, dtype=float)
@@ -583,6 +559,192 @@ def _fit_json(k10: dict[str, Any]) -> dict[str, Any]:
             **k10["stats"]["driving_only"],
         }
     return out
+
+
+# -------------------------------------------------- 4. both laws fitted by fit_soil (joint)
+
+LAW_LABEL = {"bekker_janosi": "first-order (Bekker/Janosi, EDRES)", "wong_reece": "Wong-Reece stress law"}
+#: the first-order law's force-only joint fit of issue 2 (section 3 recomputes it): the bar
+ISSUE2_JOINT_RMSE = {"driving_N": 5.69, "braking_N": 11.07}
+LATERAL_CHECK = {"load_N": 20.0, "slip_angle_deg": 30.0, "slip": 0.0}
+
+
+def law_fits(data_path: str | Path | None = None, laws: tuple[str, ...] = LAWS) -> dict[str, FitResult]:
+    """One joint fit per law (:func:`rover_slip_env.physics.fit_soil` with its defaults: every
+    row, force + depth with a datum offset + the documented priors) on the K10 wheel."""
+    path = Path(default_data_path() if data_path is None else data_path)
+    table = load_wheel_data(path)
+    return {law: fit_soil(table, law=law, name=f"k10_sand_{law}") for law in laws}
+
+
+def lateral_plausibility(soil: Soil, law: str, radius: float = K10_RADIUS, width: float = K10_WIDTH,
+                         g: float = G_EARTH) -> dict[str, float]:
+    """Lateral force of the rig at 30 deg slip angle, zero slip, 20 N against the Mohr-Coulomb
+    limit over the contact ``c A + tan(phi) int sigma dA`` plus the side-wall (or lateral
+    bulldozing) term of the law."""
+    W, beta, s = LATERAL_CHECK["load_N"], LATERAL_CHECK["slip_angle_deg"], LATERAL_CHECK["slip"]
+    if law == "wong_reece":
+        from .physics import wong_reece_single_wheel
+
+        r = wong_reece_single_wheel(soil, radius, width, W, s, beta, g)
+        area, sig = float(r.contact_area), float(r.normal_stress_integral)
+        side = abs(float(r.side_wall))
+        fl = float(r.Fl)
+    else:
+        r = single_wheel(soil, radius, width, W, s, beta, g, law="bekker_janosi")
+        lc = float(r.contact_length)
+        area, sig = lc * width, W  # first order: the patch carries the load as pressure
+        side = float(r.bulldozing_resistance)
+        fl = float(r.lateral_force)
+    limit = soil.c * area + soil.tan_phi * sig + side
+    return {"lateral_force_N": fl, "limit_N": limit, "cA_N": soil.c * area, "tan_phi_sigma_N": soil.tan_phi * sig,
+            "side_N": side, "ratio": abs(fl) / limit if limit > 0 else float("nan"), "load_N": W,
+            "slip_angle_deg": beta}
+
+
+def fitted_soil_toml(fit: FitResult, data_path: str | Path, command: str) -> str:
+    """A soil file (configs/soils format) for a fitted soil, with its source and command."""
+    soil = fit.soil
+    fixed_assumed = [p for p in ("k_c", "exit_ratio") if p not in fit.names]
+    L = [
+        f"# Soil table: {soil.name}",
+        f"# Fitted by rover_slip_env.physics.fit_soil (law = {fit.law!r}) to {Path(data_path).name}.",
+        f"# Reproduce: {command}",
+        f'name = "{soil.name}"',
+        f'source = "fit_soil to the K10 smooth-wheel slip sweep (C. Pavlov, CMU 2022, MIT licence); '
+        f'rho 1330 kg/m^3 and the phi prior 29 deg: the K10 rig sand (Pavlov & Johnson)"',
+        f'notes = "Joint fit (driving and braking rows, force and depth with a datum offset of '
+        f'{fit.datum_offset_mm:.2f} mm, priors in fit.py). RMSE: driving {fit.rmse["longitudinal_driving_N"]:.2f} N, '
+        f'braking {fit.rmse["longitudinal_braking_N"]:.2f} N, depth {fit.rmse["sinkage_mm"]:.2f} mm. Effective '
+        f'parameters for one 20 N wheel: see the standard errors in docs/stress-law.md."',
+        f"assumed = {json.dumps(fixed_assumed)}",
+        f'law = "{fit.law}"',
+        "",
+    ]
+    units = {"c": "Pa", "phi_deg": "deg", "rho": "kg/m^3", "n": "-", "k_c": "N/m^(n+1)", "k_phi": "N/m^(n+2)",
+             "K": "m", "a0": "-", "a1": "-", "a1_brake": "-", "n1": "-", "n1_brake": "-", "exit_ratio": "-"}
+    for p, v in {**soil.params(), **{k: v for k, v in soil.law_params().items() if k not in ("law", "side_wall")}}.items():
+        if p in fit.names:
+            how = f"fitted, +- {fit.stderr[p]:.3g}"
+        elif p in fixed_assumed:
+            how = "fixed in the fit"
+        elif p == "rho":
+            how = "fixed: K10 rig sand"
+        else:
+            how = "fixed in the fit"
+        L.append(f"{p} = {float(v)!r}  # {units[p]}, {how}" + ("  # ASSUMED" if p in fixed_assumed else ""))
+    L.append(f"side_wall = {'true' if soil.side_wall else 'false'}  # side-wall bulldozing on")
+    return "\n".join(L) + "\n"
+
+
+def _plot_law_fits(fits: dict[str, FitResult], table: dict[str, np.ndarray], out: Path) -> list[str]:
+    plt = _pyplot()
+    s = table["slip"]
+    beta = table["slip_angle_deg"]
+    sweep = np.abs(beta) < 1e-9
+    names = []
+    fig, axs = plt.subplots(1, 2, figsize=(13, 5), constrained_layout=True)
+    axs[0].errorbar(s[sweep], table["longitudinal_force_N"][sweep], yerr=table["longitudinal_force_std_N"][sweep],
+                    fmt="ko", ms=4, capsize=3, label="data (mean +- std)")
+    axs[1].errorbar(s[sweep], table["wheel_depth_mm"][sweep], yerr=table.get("wheel_depth_std_mm", None)[sweep]
+                    if "wheel_depth_std_mm" in table else None, fmt="ko", ms=4, capsize=3, label="data")
+    order = np.argsort(s[sweep])
+    for i, (law, f) in enumerate(fits.items()):
+        st = dict(color=f"C{i}", lw=2, label=f"{LAW_LABEL[law]}: RMSE driving "
+                  f"{f.rmse['longitudinal_driving_N']:.2f} N / braking {f.rmse['longitudinal_braking_N']:.2f} N")
+        axs[0].plot(s[sweep][order], f.model["longitudinal_force_N"][sweep][order], marker="s", mfc="none", **st)
+        axs[1].plot(s[sweep][order], 1e3 * f.model["sinkage_m"][sweep][order] + f.datum_offset_mm, marker="s",
+                    mfc="none", color=f"C{i}", lw=2,
+                    label=f"{LAW_LABEL[law]} sinkage + datum {f.datum_offset_mm:.1f} mm "
+                    f"(RMSE {f.rmse['sinkage_mm']:.2f} mm)")
+    axs[0].set_xlabel("longitudinal slip s [-]")
+    axs[0].set_ylabel("longitudinal force (drawbar pull) [N]")
+    axs[0].set_title("joint fits (fit_soil), force at the measured load, slip angle 0")
+    axs[1].set_xlabel("longitudinal slip s [-]")
+    axs[1].set_ylabel("wheel depth [mm] (datum of the rig)")
+    axs[1].set_title("depth: model sinkage + fitted datum offset")
+    for a in axs:
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7, loc="upper left")
+    names.append("laws_force_depth.png")
+    fig.savefig(out / names[-1], dpi=110)
+    plt.close(fig)
+    if (~sweep).any():
+        fig, ax = plt.subplots(figsize=(7.5, 5), constrained_layout=True)
+        b = beta[~sweep]
+        ax.plot(b, table["lateral_force_N"][~sweep], "ko", label="data") if "lateral_force_N" in table else None
+        for i, (law, f) in enumerate(fits.items()):
+            ax.plot(b, f.model["lateral_force_N"][~sweep], "s", mfc="none", color=f"C{i}", label=LAW_LABEL[law])
+        ax.set_xlabel("slip angle [deg]")
+        ax.set_ylabel("lateral force [N]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        names.append("laws_lateral_vs_slip_angle.png")
+        fig.savefig(out / names[-1], dpi=110)
+        plt.close(fig)
+    return names
+
+
+def _laws_markdown(fits: dict[str, FitResult], lat: dict[str, dict[str, float]], figs: list[str],
+                   tomls: dict[str, str]) -> list[str]:
+    L: list[str] = []
+    a = L.append
+    a("## 4. Both wheel-soil laws, one joint fit each (`rover_slip_env.physics.fit_soil`)")
+    a("")
+    a(
+        "Each law fitted once to every row (driving and braking together): longitudinal force "
+        "weighted by the data std, depth with a fitted datum offset (1 mm weight), priors phi 29 +- 3 deg, "
+        "c 0 +- 500 Pa, n 1.0 +- 0.3, a0 0.4 +- 0.15, log10 k_phi 6.18 +- 0.5; rho 1330 kg/m^3 and k_c = 0 fixed "
+        "(see `rover_slip_env/physics/fit.py`). The first-order fit here includes the depth and the priors, so "
+        "it differs from section 3's force-only fit (driving 5.69 N / braking 11.07 N in issue 2)."
+    )
+    a("")
+    a("| law | RMSE driving [N] | RMSE braking [N] | RMSE all [N] | NRMSE force | RMSE lateral [N] | "
+      "NRMSE lateral | RMSE depth [mm] | NRMSE depth | datum offset [mm] | on a bound |")
+    a("|---|---|---|---|---|---|---|---|---|---|---|")
+    for law, f in fits.items():
+        r = f.rmse
+        a(f"| {LAW_LABEL[law]} | {r['longitudinal_driving_N']:.2f} | {r['longitudinal_braking_N']:.2f} | "
+          f"{r['longitudinal_all_N']:.2f} | {r['nrmse_longitudinal']:.3f} | {_fmt(r.get('lateral_N'))} | "
+          f"{_fmt(r.get('nrmse_lateral'), '.3f')} | {r['sinkage_mm']:.2f} | {r['nrmse_sinkage']:.3f} | "
+          f"{f.datum_offset_mm:.2f} | {', '.join(f.at_bounds) or 'none'} |")
+    a("")
+    a("NRMSE: RMSE divided by the range of the data column. The lateral force is not fitted at slip angle 0 "
+      "(the laws give 0 there; the data's ~1 N is the rig's offset).")
+    a("")
+    if "wong_reece" in fits:
+        f = fits["wong_reece"]
+        ok = (f.rmse["longitudinal_driving_N"] < ISSUE2_JOINT_RMSE["driving_N"]
+              and f.rmse["longitudinal_braking_N"] < ISSUE2_JOINT_RMSE["braking_N"])
+        a(f"Against the first-order joint fit of issue 2 (driving {ISSUE2_JOINT_RMSE['driving_N']} N, braking "
+          f"{ISSUE2_JOINT_RMSE['braking_N']} N): the stress law's joint fit "
+          + ("beats it on both sides at once." if ok else "does NOT beat it on both sides."))
+        a("")
+    for law, f in fits.items():
+        a(f"### {LAW_LABEL[law]}: fitted parameters")
+        a("")
+        a("| parameter | value | std error | unit |")
+        a("|---|---|---|---|")
+        from .physics.fit import UNITS as FU
+
+        for p in f.names:
+            a(f"| {p} | {f.values[p]:.4g} | {f.stderr[p]:.2g} | {FU.get(p, '')} |")
+        a("")
+        pairs = sorted(((abs(f.correlation[i, j]), f.names[i], f.names[j], f.correlation[i, j])
+                        for i in range(len(f.names)) for j in range(i)), reverse=True)[:4]
+        a("Largest correlations: " + "; ".join(f"{x}-{y} {c:+.3f}" for _, x, y, c in pairs) + ". "
+          f"Optimizer: {f.optimizer['nfev']} evaluations, \"{f.optimizer['message']}\". Soil file: `{tomls[law]}`.")
+        a("")
+        lt = lat[law]
+        a(f"Lateral plausibility ({lt['load_N']:g} N, slip angle {lt['slip_angle_deg']:g} deg, s = 0): "
+          f"|F_l| = {abs(lt['lateral_force_N']):.2f} N <= c A + tan(phi) int sigma dA + side = "
+          f"{lt['cA_N']:.2f} + {lt['tan_phi_sigma_N']:.2f} + {lt['side_N']:.2f} = {lt['limit_N']:.2f} N "
+          f"({'holds' if lt['ratio'] <= 1 + 1e-9 else 'VIOLATED'}, ratio {lt['ratio']:.3f}).")
+        a("")
+    for name in figs:
+        a(f"![both laws fitted]({name})")
+        a("")
+    return L
 
 
 # --------------------------------------------------------------------------------- plotting
@@ -1198,13 +1360,21 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
-def write_report(out: str | Path, data: str | Path | None = None, quick: bool = False) -> Path:
+def write_report(
+    out: str | Path, data: str | Path | None = None, quick: bool = False, laws: tuple[str, ...] | str = LAWS
+) -> Path:
     """Write the validation report to ``out/report.md`` (PNGs and JSON beside it); return its path.
 
     ``data``: a single-wheel CSV to use instead of the shipped K10 data (same columns);
-    ``quick``: coarser sweeps and fewer quadratures (same fit). A missing ``data`` file raises
+    ``quick``: coarser sweeps and fewer quadratures (same fit); ``laws``: the wheel-soil laws of
+    section 4 (one joint :func:`~rover_slip_env.physics.fit_soil` each; their soils are written
+    as ``fitted_<law>.toml`` beside the report). A missing ``data`` file raises
     ``FileNotFoundError`` before anything is written.
     """
+    laws = (laws,) if isinstance(laws, str) else tuple(laws)
+    bad = [x for x in laws if x not in LAWS]
+    if bad or not laws:
+        raise ValueError(f"laws = {list(laws)!r}: each must be one of {list(LAWS)}")
     t0 = time.perf_counter()
     data_path = Path(default_data_path() if data is None else data)
     if not data_path.is_file():
@@ -1212,6 +1382,9 @@ def write_report(out: str | Path, data: str | Path | None = None, quick: bool = 
     _pyplot()  # fail early, with the install hint, if matplotlib is missing
     out = Path(out)
     k10 = k10_comparison(data_path)
+    table = load_wheel_data(data_path)
+    fits = {law: fit_soil(table, law=law, name=f"k10_sand_{law}") for law in laws}
+    lat = {law: lateral_plausibility(f.soil, law) for law, f in fits.items()}
     sw = soil_sweeps(quick)
     cf = closed_form_checks(quick)
 
@@ -1222,6 +1395,12 @@ def write_report(out: str | Path, data: str | Path | None = None, quick: bool = 
         "closed": _plot_closed_forms(cf, out),
     }
     figs["k10_force"], figs["k10_depth"] = _plot_k10(k10, out)
+    law_figs = _plot_law_fits(fits, table, out)
+    tomls = {}
+    for law, f in fits.items():
+        tomls[law] = f"fitted_{law}.toml"
+        cmd = f"python -m rover_slip_env.cli validate --law {law} --out DIR (then DIR/{tomls[law]})"
+        _atomic_write(out / tomls[law], fitted_soil_toml(f, data_path, cmd))
 
     fit = _fit_json(k10)
     (out / "k10_fit.json").write_text(json.dumps(_jsonable(fit), indent=2) + "\n")
@@ -1248,10 +1427,33 @@ def write_report(out: str | Path, data: str | Path | None = None, quick: bool = 
         },
         "k10": {**fit, "levels": k10["levels"]},
         "figures": figs,
+        "laws": {
+            law: {
+                "rmse": f.rmse,
+                "values": f.values,
+                "stderr": f.stderr,
+                "names": list(f.names),
+                "correlation": f.correlation,
+                "at_bounds": list(f.at_bounds),
+                "datum_offset_mm": f.datum_offset_mm,
+                "soil": {**f.soil.params(), **f.soil.law_params()},
+                "lateral_plausibility": lat[law],
+                "optimizer": f.optimizer,
+                "soil_file": tomls[law],
+            }
+            for law, f in fits.items()
+        },
     }
     runtime = time.perf_counter() - t0
     summary["runtime_s"] = runtime
     (out / "validation.json").write_text(json.dumps(_jsonable(summary), indent=2) + "\n")
     path = out / "report.md"
-    path.write_text(_markdown(sw, cf, k10, figs, quick, runtime))
+    md = _markdown(sw, cf, k10, figs, quick, runtime) + "\n" + "\n".join(_laws_markdown(fits, lat, law_figs, tomls))
+    _atomic_write(path, md + "\n")
     return path
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)

@@ -3,7 +3,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from rover_slip_env.physics import Soil, SoilBatch, SoilError, available_soils, load_soil
+from rover_slip_env.physics import WR_PARAMS, Soil, SoilBatch, SoilError, available_soils, load_soil
 
 PAPER = dict(c=1150.0, phi_deg=28.0, rho=1600.0, n=0.9, k_c=6940.0, k_phi=505800.0, K=0.012)
 
@@ -22,7 +22,7 @@ def test_every_shipped_soil_loads_with_source_and_assumptions():
         s = load_soil(name)
         assert s.name == name
         assert s.source, name
-        assert set(s.assumed) <= set(PAPER)
+        assert set(s.assumed) <= set(PAPER) | set(WR_PARAMS) | {"side_wall"}
     # the Wong soils give no K or rho: both must be marked assumed
     for name in names:
         if name.startswith("wong_"):

@@ -4,13 +4,26 @@ Public names (``shared/DESIGN.md`` section 7): :class:`Soil`, :func:`load_soil`,
 :func:`available_soils`, :func:`normal_force`, :func:`sinkage`,
 :func:`compaction_resistance`, :func:`bulldozing_resistance`, :func:`shear_force`,
 :func:`slip_from_shear`, :func:`slip_ratio`, :func:`hub_speed`, :func:`contact_forces`,
-:func:`single_wheel`.
+:func:`single_wheel`; the Wong-Reece stress law (:mod:`.wong_reece`,
+:func:`wong_reece_wheel_forces`, :func:`wong_reece_single_wheel`, ``single_wheel(law=...)``)
+and the soil fit :func:`fit_soil` (:mod:`.fit`).
 """
 
 from . import terrain
 from .kinematics import SLIDE_SPEED, hub_speed, slip_ratio
 from .rover import DEFAULT_ROVER, WHEEL_NAMES, Rover, RoverBatch, RoverError, available_rovers, load_rover
-from .soil import DEFAULT_SOIL, GRAVITY, Soil, SoilBatch, SoilError, available_soils, load_soil
+from .fit import FitResult, check_wheel_table, fit_soil
+from .soil import (
+    DEFAULT_SOIL,
+    GRAVITY,
+    LAWS,
+    WR_PARAMS,
+    Soil,
+    SoilBatch,
+    SoilError,
+    available_soils,
+    load_soil,
+)
 from .statics import ContactForces, contact_forces, equilibrium_matrix, solve_contact_forces
 from .stepper import Evaluation, Placement, RoverSim, RoverState, StepInfo
 from .terrain import Terrain, TerrainError, available_terrains, load_terrain
@@ -30,6 +43,12 @@ from .wheel_soil import (
     sinkage,
     slip_from_shear,
 )
+from .wong_reece import (
+    WongReeceWheelForces,
+    wong_reece_forces_at_sinkage,
+    wong_reece_single_wheel,
+    wong_reece_wheel_forces,
+)
 
 __all__ = [
     "available_rovers",
@@ -45,6 +64,15 @@ __all__ = [
     "DEFAULT_SOIL",
     "equilibrium_matrix",
     "Evaluation",
+    "fit_soil",
+    "FitResult",
+    "check_wheel_table",
+    "LAWS",
+    "WR_PARAMS",
+    "WongReeceWheelForces",
+    "wong_reece_forces_at_sinkage",
+    "wong_reece_single_wheel",
+    "wong_reece_wheel_forces",
     "GRAVITY",
     "hub_speed",
     "load_rover",

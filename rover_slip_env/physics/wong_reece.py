@@ -93,6 +93,8 @@ __all__ = [
     "WongReeceWheelForces",
     "wong_reece_wheel_forces",
     "wong_reece_single_wheel",
+    "wong_reece_forces_at_sinkage",
+    "rig_kinematics",
     "side_wall_coefficients",
 ]
 
@@ -136,6 +138,7 @@ _OUT = (
     "converged",
     "iterations",
     "resistance",
+    "sigma_int",
 )
 _NOUT = len(_OUT)
 
@@ -166,9 +169,9 @@ def _sigma(th, thf, thr, thm, kRn, n):
 @nb.njit(cache=True, fastmath=True)
 def _integrate(thf, R, b, Vr, vt, vl, ref, c, tphi, rho_g, kRn, K, am, n, lam, D1, D2, mode, U, WU):
     """Forces at entry angle thf (mirrored frame). Returns (Fz, Ft, Fl_shear, torque, F_side,
-    theta_r, theta_m, resistance)."""
+    theta_r, theta_m, resistance, int sigma)."""
     if thf <= 0.0:
-        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     cf = math.cos(thf)
     sf = math.sin(thf)
     thr = 0.0
@@ -184,6 +187,7 @@ def _integrate(thf, R, b, Vr, vt, vl, ref, c, tphi, rho_g, kRn, K, am, n, lam, D
     tq = 0.0
     fs = 0.0
     rr = 0.0
+    ss = 0.0
     for seg in range(2):
         if seg == 0:  # front: theta = thf - L u^2
             L = thf - thm
@@ -222,6 +226,7 @@ def _integrate(thf, R, b, Vr, vt, vl, ref, c, tphi, rho_g, kRn, K, am, n, lam, D
             fz += w * (sig * ct + tt * st)
             fx += w * (tt * ct - sig * st)
             rr += w * sig * st
+            ss += w * sig
             fl += w * tl
             tq += w * tt
             if D1 > 0.0:
@@ -229,7 +234,7 @@ def _integrate(thf, R, b, Vr, vt, vl, ref, c, tphi, rho_g, kRn, K, am, n, lam, D
                 if h > 0.0:
                     fs += w * D1 * (c * h + 0.5 * D2 * rho_g * h * h) * (R - h * ct)
     s = R * b
-    return fz * s, fx * s, fl * s, tq * s * R, fs, thr, thm, rr * s
+    return fz * s, fx * s, fl * s, tq * s * R, fs, thr, thm, rr * s, ss * s
 
 
 @nb.njit(cache=True)
@@ -313,7 +318,7 @@ def _kernel(
         it = 0
         Wi = W[i]
         th = -1.0
-        res = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        res = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         if given_z:
             z = min(max(zin[i], 0.0), Ri)
             thf = math.acos(1.0 - z / Ri)
@@ -384,7 +389,7 @@ def _kernel(
                     x = xn
         if given_z or Wi <= 0.0 or thf != th:
             res = _integrate(thf, *args)
-        fz, fx, fl, tq, fs, thr, thm, rr = res
+        fz, fx, fl, tq, fs, thr, thm, rr, ss = res
         fside = 0.0
         if D1[i] > 0.0 and vl[i] != 0.0:
             fside = -vl[i] / max(abs(vl[i]), veps[i]) * fs
@@ -402,6 +407,7 @@ def _kernel(
         out[i, 11] = conv
         out[i, 12] = it
         out[i, 13] = rr
+        out[i, 14] = ss
 
 
 @dataclass(frozen=True)
@@ -427,6 +433,8 @@ class WongReeceWheelForces:
     n: np.ndarray  # -, sinkage exponent at this slip
     converged: np.ndarray  # bool, sinkage solve met its tolerance
     iterations: np.ndarray  # int, evaluations of the load integral
+    normal_stress_integral: np.ndarray  # N, R b int sigma dtheta (the integral of sigma dA)
+    contact_area: np.ndarray  # m^2, R b (theta_f - theta_r)
 
 
 def _soil_arrays(soil):
@@ -530,6 +538,8 @@ def _run(soil, radius, width, Fn, zin, v_t, v_l, rim_speed, g, v_eps, given_z, s
         n=col["n"],
         converged=col["converged"] > 0.5,
         iterations=col["iterations"].astype(int),
+        normal_stress_integral=col["sigma_int"],
+        contact_area=np.broadcast_to(R * b, shape) * (col["theta_f"] - col["theta_r"]),
     )
 
 
