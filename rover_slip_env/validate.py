@@ -38,7 +38,6 @@ matplotlib is imported lazily (``Agg`` backend); without it, :func:`write_report
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import time
@@ -168,12 +167,14 @@ def soil_sweeps(quick: bool = False) -> dict[str, Any]:
     soils = {name: load_soil(name) for name in available_soils()}
     curves, table = {}, []
     for name, soil in soils.items():
-        r = single_wheel(soil, REF_RADIUS, REF_WIDTH, REF_LOAD, slips, 0.0, G_EARTH)
+        r = single_wheel(soil, REF_RADIUS, REF_WIDTH, REF_LOAD, slips, 0.0, G_EARTH, law="bekker_janosi")
         curves[name] = {
             "dp_w": np.asarray(r.drawbar_pull) / REF_LOAD,
             "sinkage": np.broadcast_to(r.sinkage, slips.shape).copy(),
         }
-        t = single_wheel(soil, REF_RADIUS, REF_WIDTH, REF_LOAD, np.array(TABLE_SLIPS), 0.0, G_EARTH)
+        t = single_wheel(
+            soil, REF_RADIUS, REF_WIDTH, REF_LOAD, np.array(TABLE_SLIPS), 0.0, G_EARTH, law="bekker_janosi"
+        )
         z = float(np.asarray(t.sinkage).ravel()[0])
         lc = float(np.asarray(t.contact_length).ravel()[0])
         table.append(
@@ -577,8 +578,9 @@ def law_fits(data_path: str | Path | None = None, laws: tuple[str, ...] = LAWS) 
     return {law: fit_soil(table, law=law, name=f"k10_sand_{law}") for law in laws}
 
 
-def lateral_plausibility(soil: Soil, law: str, radius: float = K10_RADIUS, width: float = K10_WIDTH,
-                         g: float = G_EARTH) -> dict[str, float]:
+def lateral_plausibility(
+    soil: Soil, law: str, radius: float = K10_RADIUS, width: float = K10_WIDTH, g: float = G_EARTH
+) -> dict[str, float]:
     """Lateral force of the rig at 30 deg slip angle, zero slip, 20 N against the Mohr-Coulomb
     limit over the contact ``c A + tan(phi) int sigma dA`` plus the side-wall (or lateral
     bulldozing) term of the law."""
@@ -597,9 +599,16 @@ def lateral_plausibility(soil: Soil, law: str, radius: float = K10_RADIUS, width
         side = float(r.bulldozing_resistance)
         fl = float(r.lateral_force)
     limit = soil.c * area + soil.tan_phi * sig + side
-    return {"lateral_force_N": fl, "limit_N": limit, "cA_N": soil.c * area, "tan_phi_sigma_N": soil.tan_phi * sig,
-            "side_N": side, "ratio": abs(fl) / limit if limit > 0 else float("nan"), "load_N": W,
-            "slip_angle_deg": beta}
+    return {
+        "lateral_force_N": fl,
+        "limit_N": limit,
+        "cA_N": soil.c * area,
+        "tan_phi_sigma_N": soil.tan_phi * sig,
+        "side_N": side,
+        "ratio": abs(fl) / limit if limit > 0 else float("nan"),
+        "load_N": W,
+        "slip_angle_deg": beta,
+    }
 
 
 def fitted_soil_toml(fit: FitResult, data_path: str | Path, command: str) -> str:
@@ -611,19 +620,37 @@ def fitted_soil_toml(fit: FitResult, data_path: str | Path, command: str) -> str
         f"# Fitted by rover_slip_env.physics.fit_soil (law = {fit.law!r}) to {Path(data_path).name}.",
         f"# Reproduce: {command}",
         f'name = "{soil.name}"',
-        f'source = "fit_soil to the K10 smooth-wheel slip sweep (C. Pavlov, CMU 2022, MIT licence); '
-        f'rho 1330 kg/m^3 and the phi prior 29 deg: the K10 rig sand (Pavlov & Johnson)"',
+        'source = "fit_soil to the K10 smooth-wheel slip sweep (C. Pavlov, CMU 2022, MIT licence); '
+        'rho 1330 kg/m^3 and the phi prior 29 deg: the K10 rig sand (Pavlov & Johnson)"',
         f'notes = "Joint fit (driving and braking rows, force and depth with a datum offset of '
-        f'{fit.datum_offset_mm:.2f} mm, priors in fit.py). RMSE: driving {fit.rmse["longitudinal_driving_N"]:.2f} N, '
-        f'braking {fit.rmse["longitudinal_braking_N"]:.2f} N, depth {fit.rmse["sinkage_mm"]:.2f} mm. Effective '
+        f"{fit.datum_offset_mm:.2f} mm, priors in fit.py). "
+        f"RMSE: driving {fit.rmse['longitudinal_driving_N']:.2f} N, "
+        f"braking {fit.rmse['longitudinal_braking_N']:.2f} N, "
+        f"depth {fit.rmse['sinkage_mm']:.2f} mm. Effective "
         f'parameters for one 20 N wheel: see the standard errors in docs/stress-law.md."',
         f"assumed = {json.dumps(fixed_assumed)}",
         f'law = "{fit.law}"',
         "",
     ]
-    units = {"c": "Pa", "phi_deg": "deg", "rho": "kg/m^3", "n": "-", "k_c": "N/m^(n+1)", "k_phi": "N/m^(n+2)",
-             "K": "m", "a0": "-", "a1": "-", "a1_brake": "-", "n1": "-", "n1_brake": "-", "exit_ratio": "-"}
-    for p, v in {**soil.params(), **{k: v for k, v in soil.law_params().items() if k not in ("law", "side_wall")}}.items():
+    units = {
+        "c": "Pa",
+        "phi_deg": "deg",
+        "rho": "kg/m^3",
+        "n": "-",
+        "k_c": "N/m^(n+1)",
+        "k_phi": "N/m^(n+2)",
+        "K": "m",
+        "a0": "-",
+        "a1": "-",
+        "a1_brake": "-",
+        "n1": "-",
+        "n1_brake": "-",
+        "exit_ratio": "-",
+    }
+    for p, v in {
+        **soil.params(),
+        **{k: v for k, v in soil.law_params().items() if k not in ("law", "side_wall")},
+    }.items():
         if p in fit.names:
             how = f"fitted, +- {fit.stderr[p]:.3g}"
         elif p in fixed_assumed:
@@ -644,19 +671,45 @@ def _plot_law_fits(fits: dict[str, FitResult], table: dict[str, np.ndarray], out
     sweep = np.abs(beta) < 1e-9
     names = []
     fig, axs = plt.subplots(1, 2, figsize=(13, 5), constrained_layout=True)
-    axs[0].errorbar(s[sweep], table["longitudinal_force_N"][sweep], yerr=table["longitudinal_force_std_N"][sweep],
-                    fmt="ko", ms=4, capsize=3, label="data (mean +- std)")
-    axs[1].errorbar(s[sweep], table["wheel_depth_mm"][sweep], yerr=table.get("wheel_depth_std_mm", None)[sweep]
-                    if "wheel_depth_std_mm" in table else None, fmt="ko", ms=4, capsize=3, label="data")
+    axs[0].errorbar(
+        s[sweep],
+        table["longitudinal_force_N"][sweep],
+        yerr=table["longitudinal_force_std_N"][sweep],
+        fmt="ko",
+        ms=4,
+        capsize=3,
+        label="data (mean +- std)",
+    )
+    axs[1].errorbar(
+        s[sweep],
+        table["wheel_depth_mm"][sweep],
+        yerr=table.get("wheel_depth_std_mm", None)[sweep] if "wheel_depth_std_mm" in table else None,
+        fmt="ko",
+        ms=4,
+        capsize=3,
+        label="data",
+    )
     order = np.argsort(s[sweep])
     for i, (law, f) in enumerate(fits.items()):
-        st = dict(color=f"C{i}", lw=2, label=f"{LAW_LABEL[law]}: RMSE driving "
-                  f"{f.rmse['longitudinal_driving_N']:.2f} N / braking {f.rmse['longitudinal_braking_N']:.2f} N")
-        axs[0].plot(s[sweep][order], f.model["longitudinal_force_N"][sweep][order], marker="s", mfc="none", **st)
-        axs[1].plot(s[sweep][order], 1e3 * f.model["sinkage_m"][sweep][order] + f.datum_offset_mm, marker="s",
-                    mfc="none", color=f"C{i}", lw=2,
-                    label=f"{LAW_LABEL[law]} sinkage + datum {f.datum_offset_mm:.1f} mm "
-                    f"(RMSE {f.rmse['sinkage_mm']:.2f} mm)")
+        st = dict(
+            color=f"C{i}",
+            lw=2,
+            label=f"{LAW_LABEL[law]}: RMSE driving "
+            f"{f.rmse['longitudinal_driving_N']:.2f} N / braking {f.rmse['longitudinal_braking_N']:.2f} N",
+        )
+        axs[0].plot(
+            s[sweep][order], f.model["longitudinal_force_N"][sweep][order], marker="s", mfc="none", **st
+        )
+        axs[1].plot(
+            s[sweep][order],
+            1e3 * f.model["sinkage_m"][sweep][order] + f.datum_offset_mm,
+            marker="s",
+            mfc="none",
+            color=f"C{i}",
+            lw=2,
+            label=f"{LAW_LABEL[law]} sinkage + datum {f.datum_offset_mm:.1f} mm "
+            f"(RMSE {f.rmse['sinkage_mm']:.2f} mm)",
+        )
     axs[0].set_xlabel("longitudinal slip s [-]")
     axs[0].set_ylabel("longitudinal force (drawbar pull) [N]")
     axs[0].set_title("joint fits (fit_soil), force at the measured load, slip angle 0")
@@ -672,9 +725,13 @@ def _plot_law_fits(fits: dict[str, FitResult], table: dict[str, np.ndarray], out
     if (~sweep).any():
         fig, ax = plt.subplots(figsize=(7.5, 5), constrained_layout=True)
         b = beta[~sweep]
-        ax.plot(b, table["lateral_force_N"][~sweep], "ko", label="data") if "lateral_force_N" in table else None
+        ax.plot(
+            b, table["lateral_force_N"][~sweep], "ko", label="data"
+        ) if "lateral_force_N" in table else None
         for i, (law, f) in enumerate(fits.items()):
-            ax.plot(b, f.model["lateral_force_N"][~sweep], "s", mfc="none", color=f"C{i}", label=LAW_LABEL[law])
+            ax.plot(
+                b, f.model["lateral_force_N"][~sweep], "s", mfc="none", color=f"C{i}", label=LAW_LABEL[law]
+            )
         ax.set_xlabel("slip angle [deg]")
         ax.set_ylabel("lateral force [N]")
         ax.grid(alpha=0.3)
@@ -685,8 +742,9 @@ def _plot_law_fits(fits: dict[str, FitResult], table: dict[str, np.ndarray], out
     return names
 
 
-def _laws_markdown(fits: dict[str, FitResult], lat: dict[str, dict[str, float]], figs: list[str],
-                   tomls: dict[str, str]) -> list[str]:
+def _laws_markdown(
+    fits: dict[str, FitResult], lat: dict[str, dict[str, float]], figs: list[str], tomls: dict[str, str]
+) -> list[str]:
     L: list[str] = []
     a = L.append
     a("## 4. Both wheel-soil laws, one joint fit each (`rover_slip_env.physics.fit_soil`)")
@@ -694,31 +752,45 @@ def _laws_markdown(fits: dict[str, FitResult], lat: dict[str, dict[str, float]],
     a(
         "Each law fitted once to every row (driving and braking together): longitudinal force "
         "weighted by the data std, depth with a fitted datum offset (1 mm weight), priors phi 29 +- 3 deg, "
-        "c 0 +- 500 Pa, n 1.0 +- 0.3, a0 0.4 +- 0.15, log10 k_phi 6.18 +- 0.5; rho 1330 kg/m^3 and k_c = 0 fixed "
-        "(see `rover_slip_env/physics/fit.py`). The first-order fit here includes the depth and the priors, so "
+        "c 0 +- 500 Pa, n 1.0 +- 0.3, a0 0.4 +- 0.15, log10 k_phi 6.18 +- 0.5; "
+        "rho 1330 kg/m^3 and k_c = 0 fixed "
+        "(see `rover_slip_env/physics/fit.py`). "
+        "The first-order fit here includes the depth and the priors, so "
         "it differs from section 3's force-only fit (driving 5.69 N / braking 11.07 N in issue 2)."
     )
     a("")
-    a("| law | RMSE driving [N] | RMSE braking [N] | RMSE all [N] | NRMSE force | RMSE lateral [N] | "
-      "NRMSE lateral | RMSE depth [mm] | NRMSE depth | datum offset [mm] | on a bound |")
+    a(
+        "| law | RMSE driving [N] | RMSE braking [N] | RMSE all [N] | NRMSE force | RMSE lateral [N] | "
+        "NRMSE lateral | RMSE depth [mm] | NRMSE depth | datum offset [mm] | on a bound |"
+    )
     a("|---|---|---|---|---|---|---|---|---|---|---|")
     for law, f in fits.items():
         r = f.rmse
-        a(f"| {LAW_LABEL[law]} | {r['longitudinal_driving_N']:.2f} | {r['longitudinal_braking_N']:.2f} | "
-          f"{r['longitudinal_all_N']:.2f} | {r['nrmse_longitudinal']:.3f} | {_fmt(r.get('lateral_N'))} | "
-          f"{_fmt(r.get('nrmse_lateral'), '.3f')} | {r['sinkage_mm']:.2f} | {r['nrmse_sinkage']:.3f} | "
-          f"{f.datum_offset_mm:.2f} | {', '.join(f.at_bounds) or 'none'} |")
+        a(
+            f"| {LAW_LABEL[law]} | {r['longitudinal_driving_N']:.2f} | {r['longitudinal_braking_N']:.2f} | "
+            f"{r['longitudinal_all_N']:.2f} | {r['nrmse_longitudinal']:.3f} | {_fmt(r.get('lateral_N'))} | "
+            f"{_fmt(r.get('nrmse_lateral'), '.3f')} | {r['sinkage_mm']:.2f} | {r['nrmse_sinkage']:.3f} | "
+            f"{f.datum_offset_mm:.2f} | {', '.join(f.at_bounds) or 'none'} |"
+        )
     a("")
-    a("NRMSE: RMSE divided by the range of the data column. The lateral force is not fitted at slip angle 0 "
-      "(the laws give 0 there; the data's ~1 N is the rig's offset).")
+    a(
+        "NRMSE: RMSE divided by the range of the data column. "
+        "The lateral force is not fitted at slip angle 0 "
+        "(the laws give 0 there; the data's ~1 N is the rig's offset)."
+    )
     a("")
     if "wong_reece" in fits:
         f = fits["wong_reece"]
-        ok = (f.rmse["longitudinal_driving_N"] < ISSUE2_JOINT_RMSE["driving_N"]
-              and f.rmse["longitudinal_braking_N"] < ISSUE2_JOINT_RMSE["braking_N"])
-        a(f"Against the first-order joint fit of issue 2 (driving {ISSUE2_JOINT_RMSE['driving_N']} N, braking "
-          f"{ISSUE2_JOINT_RMSE['braking_N']} N): the stress law's joint fit "
-          + ("beats it on both sides at once." if ok else "does NOT beat it on both sides."))
+        ok = (
+            f.rmse["longitudinal_driving_N"] < ISSUE2_JOINT_RMSE["driving_N"]
+            and f.rmse["longitudinal_braking_N"] < ISSUE2_JOINT_RMSE["braking_N"]
+        )
+        a(
+            "Against the first-order joint fit of issue 2 "
+            f"(driving {ISSUE2_JOINT_RMSE['driving_N']} N, braking "
+            f"{ISSUE2_JOINT_RMSE['braking_N']} N): the stress law's joint fit "
+            + ("beats it on both sides at once." if ok else "does NOT beat it on both sides.")
+        )
         a("")
     for law, f in fits.items():
         a(f"### {LAW_LABEL[law]}: fitted parameters")
@@ -730,16 +802,27 @@ def _laws_markdown(fits: dict[str, FitResult], lat: dict[str, dict[str, float]],
         for p in f.names:
             a(f"| {p} | {f.values[p]:.4g} | {f.stderr[p]:.2g} | {FU.get(p, '')} |")
         a("")
-        pairs = sorted(((abs(f.correlation[i, j]), f.names[i], f.names[j], f.correlation[i, j])
-                        for i in range(len(f.names)) for j in range(i)), reverse=True)[:4]
-        a("Largest correlations: " + "; ".join(f"{x}-{y} {c:+.3f}" for _, x, y, c in pairs) + ". "
-          f"Optimizer: {f.optimizer['nfev']} evaluations, \"{f.optimizer['message']}\". Soil file: `{tomls[law]}`.")
+        pairs = sorted(
+            (
+                (abs(f.correlation[i, j]), f.names[i], f.names[j], f.correlation[i, j])
+                for i in range(len(f.names))
+                for j in range(i)
+            ),
+            reverse=True,
+        )[:4]
+        a(
+            "Largest correlations: " + "; ".join(f"{x}-{y} {c:+.3f}" for _, x, y, c in pairs) + ". "
+            f'Optimizer: {f.optimizer["nfev"]} evaluations, "{f.optimizer["message"]}". '
+            f"Soil file: `{tomls[law]}`."
+        )
         a("")
         lt = lat[law]
-        a(f"Lateral plausibility ({lt['load_N']:g} N, slip angle {lt['slip_angle_deg']:g} deg, s = 0): "
-          f"|F_l| = {abs(lt['lateral_force_N']):.2f} N <= c A + tan(phi) int sigma dA + side = "
-          f"{lt['cA_N']:.2f} + {lt['tan_phi_sigma_N']:.2f} + {lt['side_N']:.2f} = {lt['limit_N']:.2f} N "
-          f"({'holds' if lt['ratio'] <= 1 + 1e-9 else 'VIOLATED'}, ratio {lt['ratio']:.3f}).")
+        a(
+            f"Lateral plausibility ({lt['load_N']:g} N, slip angle {lt['slip_angle_deg']:g} deg, s = 0): "
+            f"|F_l| = {abs(lt['lateral_force_N']):.2f} N <= c A + tan(phi) int sigma dA + side = "
+            f"{lt['cA_N']:.2f} + {lt['tan_phi_sigma_N']:.2f} + {lt['side_N']:.2f} = {lt['limit_N']:.2f} N "
+            f"({'holds' if lt['ratio'] <= 1 + 1e-9 else 'VIOLATED'}, ratio {lt['ratio']:.3f})."
+        )
         a("")
     for name in figs:
         a(f"![both laws fitted]({name})")
@@ -1448,7 +1531,11 @@ def write_report(
     summary["runtime_s"] = runtime
     (out / "validation.json").write_text(json.dumps(_jsonable(summary), indent=2) + "\n")
     path = out / "report.md"
-    md = _markdown(sw, cf, k10, figs, quick, runtime) + "\n" + "\n".join(_laws_markdown(fits, lat, law_figs, tomls))
+    md = (
+        _markdown(sw, cf, k10, figs, quick, runtime)
+        + "\n"
+        + "\n".join(_laws_markdown(fits, lat, law_figs, tomls))
+    )
     _atomic_write(path, md + "\n")
     return path
 

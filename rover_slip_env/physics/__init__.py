@@ -10,9 +10,9 @@ and the soil fit :func:`fit_soil` (:mod:`.fit`).
 """
 
 from . import terrain
+from .fit import FitResult, check_wheel_table, fit_soil
 from .kinematics import SLIDE_SPEED, hub_speed, slip_ratio
 from .rover import DEFAULT_ROVER, WHEEL_NAMES, Rover, RoverBatch, RoverError, available_rovers, load_rover
-from .fit import FitResult, check_wheel_table, fit_soil
 from .soil import (
     DEFAULT_SOIL,
     GRAVITY,
