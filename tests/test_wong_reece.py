@@ -90,7 +90,9 @@ def _reference(soil, R, b, z, vt, vl, Vr, g=9.81, veps=1e-3, direction="displace
         def h(t):
             return R * (math.cos(t) - math.cos(thf))
 
-        Fs = q(lambda t: D1 * (soil.c * h(t) + 0.5 * D2 * soil.rho * g * h(t) ** 2) * (R - h(t) * math.cos(t)))
+        Fs = q(
+            lambda t: D1 * (soil.c * h(t) + 0.5 * D2 * soil.rho * g * h(t) ** 2) * (R - h(t) * math.cos(t))
+        )
         Fl += -vl / max(abs(vl), veps) * Fs
     sig_int = R * b * q(sigma)
     return np.array([Fz, d * Ft, Fl, d * T]), sig_int, R * b * (thf - thr)
@@ -174,7 +176,9 @@ def test_batched_equals_looped_and_any_leading_shape():
     soil = SOILS["k10_fitted"]
     rng = np.random.default_rng(1)
     shape = (2, 3, 6)
-    W, vt, vl, vr = (rng.uniform(lo, hi, shape) for lo, hi in ((5, 30), (-0.1, 0.1), (-0.05, 0.05), (-0.1, 0.1)))
+    W, vt, vl, vr = (
+        rng.uniform(lo, hi, shape) for lo, hi in ((5, 30), (-0.1, 0.1), (-0.05, 0.05), (-0.1, 0.1))
+    )
     r = wong_reece_wheel_forces(soil, R10, B10, W, vt, vl, vr)
     assert r.Ft.shape == shape and r.slip_angle.shape == shape
     for idx in np.ndindex(shape):
@@ -191,7 +195,9 @@ def test_standstill_reversal_and_side_wall_signs():
     np.testing.assert_allclose(st.Ft, -st.compaction_resistance, rtol=1e-12)  # no shear at rest
     fwd = wong_reece_wheel_forces(soil, R10, B10, 20.0, 0.07, 0.02, 0.1)
     back = wong_reece_wheel_forces(soil, R10, B10, 20.0, -0.07, 0.02, -0.1)
-    np.testing.assert_allclose([back.Ft, back.torque, back.slip], [-fwd.Ft, -fwd.torque, -fwd.slip], rtol=1e-12)
+    np.testing.assert_allclose(
+        [back.Ft, back.torque, back.slip], [-fwd.Ft, -fwd.torque, -fwd.slip], rtol=1e-12
+    )
     np.testing.assert_allclose([back.Fl, back.sinkage], [fwd.Fl, fwd.sinkage], rtol=1e-12)
     # the side wall pushes against the lateral motion, and switches off with the soil field
     left = wong_reece_wheel_forces(soil, R10, B10, 20.0, 0.07, 0.02, 0.1)
@@ -330,7 +336,9 @@ def test_fitted_soil_is_physical_and_lateral_force_below_mohr_coulomb():
     assert abs(float(r.Fl)) <= limit
     assert abs(float(r.Fl)) > 0.1 * 20.0  # and not negligible: the wheel does resist side slip
     # the same bound holds over slip angles and slips
-    rr = wong_reece_single_wheel(soil, R10, B10, 20.0, np.array([[-0.5], [0.0], [0.5]]), np.array([15, 45, 90]))
+    rr = wong_reece_single_wheel(
+        soil, R10, B10, 20.0, np.array([[-0.5], [0.0], [0.5]]), np.array([15, 45, 90])
+    )
     bound = soil.c * rr.contact_area + soil.tan_phi * rr.normal_stress_integral + np.abs(rr.side_wall)
     assert np.all(np.abs(rr.Fl) <= bound * (1 + 1e-9))
 
@@ -381,8 +389,13 @@ def test_fit_recovers_a_known_soil_from_synthetic_data(k10):
     r = wong_reece_single_wheel(true, R10, B10, d["normal_load_N"], d["slip"], 0.0)
     d["longitudinal_force_N"] = np.asarray(r.Ft)
     d["wheel_depth_mm"] = 1e3 * np.asarray(r.sinkage) + 7.0
-    f = fit_soil(d, law="wong_reece", free=["k_phi", "n1", "n1_brake", "a1", "phi_deg"], priors=False,
-                 base=true.replace(k_phi=3e6, n1=0.2, n1_brake=0.5, a1=0.0, phi_deg=30.0))
+    f = fit_soil(
+        d,
+        law="wong_reece",
+        free=["k_phi", "n1", "n1_brake", "a1", "phi_deg"],
+        priors=False,
+        base=true.replace(k_phi=3e6, n1=0.2, n1_brake=0.5, a1=0.0, phi_deg=30.0),
+    )
     assert f.rmse["longitudinal_all_N"] < 1e-4
     assert f.datum_offset_mm == pytest.approx(7.0, abs=1e-3)
     for p in ("n1", "n1_brake", "a1", "phi_deg"):

@@ -103,7 +103,7 @@ ORDER = 12
 #: Power of the node-clustering substitution theta = end + L u^Q on each segment.
 _Q = 3.0
 #: Relative tolerance on the load balance of the sinkage solve.
-LOAD_RTOL = 1e-12
+LOAD_RTOL = 1e-10
 #: Largest entry angle: sinkage up to the wheel radius.
 THETA_MAX = 0.5 * math.pi
 
@@ -326,9 +326,13 @@ def _kernel(
             if Wi <= 0.0:
                 thf = 0.0
             else:
-                # first guess: the first-order (Bekker) sinkage with k = k_c / b + k_phi
-                C = math.sqrt(math.pi / 2.0) * math.exp(math.lgamma(n + 1.0) - math.lgamma(n + 1.5))
-                z0 = (Wi / (C * b[i] * math.sqrt(Ri) * kk[i])) ** (1.0 / (n + 0.5))
+                # first guess: the caller's (e.g. last step's sinkage), else the first-order
+                # (Bekker) sinkage with k = k_c / b + k_phi
+                if zin[i] > 0.0:
+                    z0 = zin[i]
+                else:
+                    C = math.sqrt(math.pi / 2.0) * math.exp(math.lgamma(n + 1.0) - math.lgamma(n + 1.5))
+                    z0 = (Wi / (C * b[i] * math.sqrt(Ri) * kk[i])) ** (1.0 / (n + 0.5))
                 t0 = math.acos(max(1.0 - min(z0, Ri) / Ri, 0.0))
                 t0 = min(max(t0, 1e-6), THETA_MAX)
                 # secant in (log theta_f, log Fz), first step the power law Fz ~ theta_f^(2n+1),
@@ -544,7 +548,18 @@ def _run(soil, radius, width, Fn, zin, v_t, v_l, rim_speed, g, v_eps, given_z, s
 
 
 def wong_reece_wheel_forces(
-    soil, radius, width, Fn, v_t, v_l, rim_speed, g=9.81, v_eps=1e-3, *, shear_direction="displacement"
+    soil,
+    radius,
+    width,
+    Fn,
+    v_t,
+    v_l,
+    rim_speed,
+    g=9.81,
+    v_eps=1e-3,
+    *,
+    shear_direction="displacement",
+    sinkage_guess=None,
 ):
     """Soil forces on wheels under normal load ``Fn`` [N] moving at hub velocity ``(v_t, v_l)``
     [m/s] (along the wheel's heading / axle) with rim speed ``rim_speed = R omega`` [m/s].
@@ -552,9 +567,24 @@ def wong_reece_wheel_forces(
     All array arguments broadcast (any leading shape); ``soil`` is a ``Soil`` or ``SoilBatch``
     (its Wong-Reece fields are used whatever its ``law``). Regular at standstill: slips use the
     denominator ``max(|R omega|, |v_t|, v_eps)``. Returns :class:`WongReeceWheelForces`;
-    see the module docstring for the model.
+    see the module docstring for the model. ``sinkage_guess`` [m] (optional, broadcast): a
+    start for the sinkage solve, e.g. the previous step's sinkage (it changes the iteration
+    count, not the result beyond the tolerance).
     """
-    return _run(soil, radius, width, Fn, 0.0, v_t, v_l, rim_speed, g, v_eps, False, shear_direction)
+    return _run(
+        soil,
+        radius,
+        width,
+        Fn,
+        0.0 if sinkage_guess is None else sinkage_guess,
+        v_t,
+        v_l,
+        rim_speed,
+        g,
+        v_eps,
+        False,
+        shear_direction,
+    )
 
 
 def wong_reece_forces_at_sinkage(
