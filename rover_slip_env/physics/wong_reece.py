@@ -51,16 +51,17 @@ Forces on the wheel (``Fz`` up, ``Ft`` along the heading, ``Fl`` along the axle)
 sin theta)`` (net: the drawbar pull), ``Fl = R b int tau_l + F_s``, axle torque
 ``T = R^2 b int tau_t`` (positive driving). The sinkage is solved from ``Fz(theta_f) = Fn``.
 
-Numerics. Fixed-order Gauss-Legendre (``ORDER`` = 16 nodes per segment) on ``[theta_r,
+Numerics. Fixed-order Gauss-Legendre (``ORDER`` = 12 nodes per segment) on ``[theta_r,
 theta_m]`` and ``[theta_m, theta_f]`` (the normal stress has a kink at theta_m), each with
-the substitution ``theta = end + L u^2`` that clusters nodes at the zero-stress end, where
+the substitution ``theta = end + L u^3`` that clusters nodes at the zero-stress end, where
 ``sigma ~ (distance)^n`` has an endpoint singularity for non-integer n (it becomes
-``u^(2n+1)``). Relative error against adaptive quadrature (scipy ``quad``, 1e-13) is below
-1e-8 on the cases of ``tests/test_wong_reece.py``; see ``docs/stress-law.md`` for the table.
-The load-to-sinkage inverse is a bracketed secant (Anderson-Bjorck) in theta_f on
-``[0, pi/2]`` (sinkage up to R) with bisection as the safeguard, stopped at ``|Fz - Fn| <=
-1e-13 Fn`` or a bracket of 1e-15 rad; loads above ``Fz(pi/2)`` give ``theta_f = pi/2`` and
-``converged = False``.
+``u^(3n+2)``). Error against adaptive quadrature (scipy ``quad``, epsrel 1e-12), relative to
+the largest force component: 1.7e-8 at 12 nodes (worst: heavy clay, n = 0.13), 5.7e-8 at 10,
+2.1e-6 at 8 (``docs/stress_law_quadrature.py``). The load-to-sinkage inverse is a secant
+method in ``(log theta_f, log Fz)`` (first step: the power law ``Fz ~ theta_f^(2n+1)``)
+safeguarded by the bracket it builds (bisection when a step leaves it), on ``(0, pi/2]``
+(sinkage up to R), stopped at ``|Fz - Fn| <= 1e-10 Fn`` (``LOAD_RTOL``); 5 evaluations per
+wheel on average. Loads above ``Fz(pi/2)`` give ``theta_f = pi/2`` and ``converged = False``.
 
 Motion direction. The contact's front is on the side the wheel travels: the sign of the
 larger of ``R omega`` and ``v_t`` (positive at standstill). The law is evaluated in that
