@@ -133,3 +133,29 @@ def test_missing_matplotlib_says_how_to_install(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # makes `import matplotlib` fail
     with pytest.raises(ImportError, match=r"pip install rover-slip-env\[plots\]"):
         write_report(tmp_path / "out", quick=True)
+
+
+def test_section_4_fits_both_laws_and_writes_loadable_soils(report):
+    from rover_slip_env.physics import load_soil as _load
+
+    out = report.parent
+    text = report.read_text()
+    assert "## 4. Both wheel-soil laws" in text
+    summary = json.loads((out / "validation.json").read_text())
+    laws = summary["laws"]
+    assert set(laws) == {"bekker_janosi", "wong_reece"}
+    wr = laws["wong_reece"]["rmse"]
+    assert wr["longitudinal_driving_N"] < 5.69 and wr["longitudinal_braking_N"] < 11.07
+    assert f"{wr['longitudinal_driving_N']:.2f}" in text and f"{wr['sinkage_mm']:.2f}" in text
+    for law, entry in laws.items():
+        soil = _load(out / entry["soil_file"])  # the written soil file is a valid soil of that law
+        assert soil.law == law
+        lp = entry["lateral_plausibility"]
+        assert abs(lp["lateral_force_N"]) <= lp["limit_N"]
+    assert (out / "laws_force_depth.png").is_file()
+
+
+def test_unknown_law_is_refused_before_writing(tmp_path):
+    with pytest.raises(ValueError, match="wong"):
+        write_report(tmp_path / "out", quick=True, laws=("wong",))
+    assert not (tmp_path / "out").exists()

@@ -405,3 +405,16 @@ def test_fit_recovers_a_known_soil_from_synthetic_data(k10):
 def test_soil_type_is_unchanged_for_first_order_files():
     s = load_soil("dry_sand")
     assert isinstance(s, Soil) and s.law == "bekker_janosi" and s.side_wall
+
+
+def test_soil_batch_per_wheel_soils_match_single_soils():
+    from rover_slip_env.physics import SoilBatch
+
+    a, b = SOILS["k10_fitted"], SOILS["dry_sand_slip_sinkage_rebound"].replace(side_wall=False)
+    labels = np.array([[0, 1, 1], [1, 0, 0]])
+    batch = SoilBatch.stack([a, b]).take(labels)
+    W = np.full(labels.shape, 15.0)
+    r = wong_reece_wheel_forces(batch, R10, B10, W, 0.05, 0.01, 0.07)
+    for idx in np.ndindex(labels.shape):
+        one = wong_reece_wheel_forces((a, b)[labels[idx]], R10, B10, 15.0, 0.05, 0.01, 0.07)
+        assert one.Fl == r.Fl[idx] and one.Ft == r.Ft[idx] and one.sinkage == r.sinkage[idx]
