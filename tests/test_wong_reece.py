@@ -20,6 +20,7 @@ from rover_slip_env.physics import (
     load_soil,
     normal_force,
     single_wheel,
+    slip_ratio,
     wong_reece_forces_at_sinkage,
     wong_reece_single_wheel,
     wong_reece_wheel_forces,
@@ -195,10 +196,13 @@ def test_standstill_reversal_and_side_wall_signs():
     np.testing.assert_allclose(st.Ft, -st.compaction_resistance, rtol=1e-12)  # no shear at rest
     fwd = wong_reece_wheel_forces(soil, R10, B10, 20.0, 0.07, 0.02, 0.1)
     back = wong_reece_wheel_forces(soil, R10, B10, 20.0, -0.07, 0.02, -0.1)
+    np.testing.assert_allclose([back.Ft, back.torque], [-fwd.Ft, -fwd.torque], rtol=1e-12)
     np.testing.assert_allclose(
-        [back.Ft, back.torque, back.slip], [-fwd.Ft, -fwd.torque, -fwd.slip], rtol=1e-12
+        [back.Fl, back.sinkage, back.slip], [fwd.Fl, fwd.sinkage, fwd.slip], rtol=1e-12
     )
-    np.testing.assert_allclose([back.Fl, back.sinkage], [fwd.Fl, fwd.sinkage], rtol=1e-12)
+    # the slip follows the project's convention (slip_ratio): positive when driving, either way
+    np.testing.assert_allclose(fwd.slip, slip_ratio(0.07, 0.1, 1.0), rtol=1e-12)
+    np.testing.assert_allclose(back.slip, slip_ratio(-0.07, -0.1, 1.0), rtol=1e-12)
     # the side wall pushes against the lateral motion, and switches off with the soil field
     left = wong_reece_wheel_forces(soil, R10, B10, 20.0, 0.07, 0.02, 0.1)
     assert left.side_wall < 0 and left.Fl < 0

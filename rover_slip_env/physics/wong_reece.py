@@ -406,7 +406,7 @@ def _kernel(
         out[i, 5] = thf
         out[i, 6] = thr
         out[i, 7] = thm
-        out[i, 8] = d * s
+        out[i, 8] = s
         out[i, 9] = fside
         out[i, 10] = n
         out[i, 11] = conv
@@ -427,7 +427,9 @@ class WongReeceWheelForces:
     Fl: np.ndarray  # N, soil force along l (shear + side wall)
     torque: np.ndarray  # N m, axle torque (positive driving)
     sinkage: np.ndarray  # m, z = R (1 - cos theta_f)
-    slip: np.ndarray  # -, (R omega - v_t) / max(|R omega|, |v_t|, v_eps), in [-1, 1]
+    # -, d (R omega - v_t) / max(|R omega|, |v_t|, v_eps) in [-1, 1], d = the travel direction:
+    # positive when the rim outruns the hub (driving) either way round, as ``slip_ratio``
+    slip: np.ndarray
     slip_angle: np.ndarray  # rad, atan2(v_l, |v_t|)
     Fn: np.ndarray  # N, normal force the stresses carry (= the load when converged)
     theta_f: np.ndarray  # rad, entry angle
