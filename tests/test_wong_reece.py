@@ -422,3 +422,29 @@ def test_soil_batch_per_wheel_soils_match_single_soils():
     for idx in np.ndindex(labels.shape):
         one = wong_reece_wheel_forces((a, b)[labels[idx]], R10, B10, 15.0, 0.05, 0.01, 0.07)
         assert one.Fl == r.Fl[idx] and one.Ft == r.Ft[idx] and one.sinkage == r.sinkage[idx]
+
+
+def test_fit_uses_lateral_rows_when_the_table_has_slip_angles(k10, tmp_path):
+    """A table with slip angles: its lateral forces enter the fit (K is recovered from them
+    alone when the longitudinal force carries no information), and the report draws them."""
+    true = load_soil("k10_sand_wong_reece")
+    n = 12
+    beta = np.linspace(5.0, 60.0, n)
+    d = {
+        "slip": np.zeros(n),
+        "slip_angle_deg": beta,
+        "normal_load_N": np.full(n, 20.0),
+        "longitudinal_force_std_N": np.ones(n),
+        "lateral_force_std_N": np.full(n, 0.1),
+    }
+    r = wong_reece_single_wheel(true, R10, B10, 20.0, 0.0, beta)
+    d["lateral_force_N"] = np.asarray(r.Fl)
+    d["longitudinal_force_N"] = np.asarray(r.Ft)
+    d["wheel_depth_mm"] = 1e3 * np.asarray(r.sinkage)
+    f = fit_soil(d, law="wong_reece", free=["K"], priors=False, base=true.replace(K=0.02))
+    assert f.values["K"] == pytest.approx(true.K, rel=1e-4)
+    assert f.rmse["lateral_N"] < 1e-4
+    from rover_slip_env.validate import _plot_law_fits
+
+    names = _plot_law_fits({"wong_reece": f}, check_wheel_table(d), tmp_path)
+    assert "laws_lateral_vs_slip_angle.png" in names and (tmp_path / names[-1]).stat().st_size > 10_000
