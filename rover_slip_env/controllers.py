@@ -123,7 +123,8 @@ def _efficiency_slip(rover_name: str, R: float, b: float, mass: float, soil_name
     soil = load_soil(soil_name)
     g = soil.g if g is None else g
     s = np.linspace(0.01, 0.95, 189)
-    rig = single_wheel(soil, R, b, mass * g / 6.0, s, g=g)
+    # the rover model (RoverSim) runs every soil on the first-order law: its rig, whatever soil.law says
+    rig = single_wheel(soil, R, b, mass * g / 6.0, s, g=g, law="bekker_janosi")
     ft = rig.torque / R
     eta = np.where(ft > 0, rig.drawbar_pull * (1.0 - s) / np.where(ft > 0, ft, 1.0), -np.inf)
     return float(s[int(np.argmax(eta))])
