@@ -147,6 +147,12 @@ def build_validate_parser(prog: str = "rover-slip validate") -> argparse.Argumen
     )
     p.add_argument("--quick", action="store_true", help="coarser sweeps (seconds; for tests)")
     p.add_argument("--no-progress", action="store_true", help="no elapsed-time line while it works")
+    p.add_argument(
+        "--law",
+        choices=("both", "bekker_janosi", "wong_reece"),
+        default="both",
+        help="wheel-soil law(s) fitted jointly to the data in section 4 of the report",
+    )
     return p
 
 
@@ -166,7 +172,8 @@ def validate_main(argv: Sequence[str] | None = None, prog: str = "rover-slip val
             raise UserError(f"--data {a.data!r}: no such file (expected a measured single-wheel CSV)")
 
         with busy(f"{prog}: sweeping every soil, fitting the measured data", disable=a.no_progress):
-            path = write_report(a.out, data=a.data, quick=a.quick)
+            laws = ("bekker_janosi", "wong_reece") if a.law == "both" else (a.law,)
+            path = write_report(a.out, data=a.data, quick=a.quick, laws=laws)
         print(f"validation report written to {path}")
 
     # the report's own input checks raise ValueError naming the file and the field
