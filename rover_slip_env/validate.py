@@ -1233,13 +1233,14 @@ def _markdown(sw, cf, k10, figs, quick, runtime) -> str:
         )
         if row["soil"] == DEFAULT_SOIL:
             chk = " | ".join(f"{v:.3f}" for v in DESIGN_CHECK_DP_W)
-            a(f"| *{DEFAULT_SOIL}: DESIGN.md check* | | 23.93 | | 0.265 | {chk} |")
+            a(f"| *{DEFAULT_SOIL}: published check values* | | 23.93 | | 0.265 | {chk} |")
     a("")
     if sw["check_max_abs_diff"] is not None:
         ok = sw["check_max_abs_diff"] <= 5e-4
         a(
             f"Largest |computed - check| for {DEFAULT_SOIL}: {sw['check_max_abs_diff']:.1e} "
-            f"({'agrees to the 3 decimals of DESIGN.md' if ok else 'DISAGREES with DESIGN.md'})."
+            + ("(agrees to the 3 printed decimals of the check values)." if ok
+               else "(DISAGREES with the check values).")
         )
         a("")
     a(

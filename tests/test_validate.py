@@ -57,7 +57,7 @@ def test_report_mentions_every_soil_and_the_design_check(report):
     text = report.read_text()
     for name in available_soils():
         assert name in text, f"soil {name} missing from the report"
-    assert "DESIGN.md check" in text
+    assert "published check values" in text
     assert "-0.119 | -0.017 | 0.107 | 0.175 | 0.240" in text
     assert "What the model gets wrong" in text
     summary = json.loads((report.parent / "validation.json").read_text())
