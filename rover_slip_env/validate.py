@@ -1482,7 +1482,10 @@ def write_report(
     tomls = {}
     for law, f in fits.items():
         tomls[law] = f"fitted_{law}.toml"
-        cmd = f"python -m rover_slip_env.cli validate --law {law} --out DIR (then DIR/{tomls[law]})"
+        cmd = (
+            f"python -m rover_slip_env.cli validate --law {law} --out report && "
+            f"cp report/{tomls[law]} configs/soils/k10_sand_{law}.toml"
+        )
         _atomic_write(out / tomls[law], fitted_soil_toml(f, data_path, cmd))
 
     fit = _fit_json(k10)
