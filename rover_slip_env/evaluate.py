@@ -17,7 +17,9 @@ obs_mode and action_mode the controller declares. **Seeds**: episode ``k`` of a 
 with seed ``S`` resets its env with ``episode_seed(S, k) =
 int(numpy.random.SeedSequence([S, k]).generate_state(1)[0])`` (a 32-bit integer), the same
 for every controller (paired comparisons), so a run is reproducible from the scenario
-seeds alone.
+seeds alone. ``--backend ray [--address ADDR]`` runs the jobs as Ray tasks instead, on a
+local Ray instance or a running cluster (:mod:`rover_slip_env.evaluate_ray`: the same rows,
+the same CSV, written by the driver alone).
 
 Outputs under ``--out``: ``episodes.csv`` (one row per episode, appended and flushed as each
 episode finishes; a run started again with the same ``--out`` skips the episodes already
@@ -78,6 +80,8 @@ __all__ = [
 ]
 
 CSV_NAME = "episodes.csv"
+#: where the episodes run: the local process pool, or Ray (rover_slip_env.evaluate_ray)
+BACKENDS = ("local", "ray")
 
 #: CSV columns, in order.
 COLUMNS = (
@@ -635,12 +639,24 @@ def evaluate(
     trace: str | None = None,
     command: str | None = None,
     on_result: Callable[[dict[str, str]], None] | None = None,
+    backend: str = "local",
+    address: str | None = None,
 ) -> EvalResult:
-    """Run every controller on every scenario of ``sets``; see the module docstring."""
+    """Run every controller on every scenario of ``sets``; see the module docstring.
+    ``backend``: ``"local"`` (the process pool) or ``"ray"`` (``address``: a running Ray
+    cluster; None: a local Ray instance of ``workers`` CPUs)."""
     from tqdm.auto import tqdm
 
     from .controllers import make_controller
 
+    if backend not in BACKENDS:
+        raise ValueError(f"backend {backend!r} is not one of {', '.join(BACKENDS)}")
+    if address is not None and backend != "ray":
+        raise ValueError(f"--address {address} needs --backend ray")
+    if backend == "ray":
+        from .evaluate_ray import import_ray
+
+        import_ray()  # the missing extra is reported before anything runs
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / CSV_NAME
@@ -699,7 +715,11 @@ def evaluate(
             total=len(jobs), initial=n_skipped, desc="rover-slip eval", unit="ep", disable=not progress
         )
         try:
-            if workers <= 1 or len(todo) <= 1:
+            if backend == "ray":
+                from .evaluate_ray import run_jobs
+
+                run_jobs(todo, record, bar, address=address, num_cpus=workers)
+            elif workers <= 1 or len(todo) <= 1:
                 for j in todo:
                     record(*_job(j))
                     bar.update()
@@ -1087,6 +1107,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trace", default=None, help="scenario whose episode 0 is traced (default: the sets')")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plots", action="store_true", help="no PNG plots")
+    p.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="local",
+        help="local: a process pool on this machine (default); ray: Ray tasks (the ray extra)",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        help="with --backend ray: a running Ray cluster (HEAD:6379); default: a local Ray instance "
+        "of --workers CPUs bound to 127.0.0.1",
+    )
     return p
 
 
@@ -1121,6 +1153,8 @@ def main(argv: Sequence[str] | None = None, prog: str = "rover-slip eval") -> in
             plots=not a.no_plots,
             trace=a.trace,
             command=cmd,
+            backend=a.backend,
+            address=a.address,
         )
     except (ValueError, FileNotFoundError) as e:
         print(f"rover-slip eval: error: {e}", file=sys.stderr)

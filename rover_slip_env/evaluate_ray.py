@@ -1,0 +1,164 @@
+"""The Ray backend of ``rover-slip eval`` (``--backend ray [--address ADDR]``).
+
+::
+
+    rover-slip eval --scenarios blocking --backend ray                      # a local Ray instance
+    rover-slip eval --scenarios blocking --backend ray --address HEAD:6379  # a running cluster
+
+Each (scenario, controller, episode) job of :func:`rover_slip_env.evaluate.evaluate` becomes
+one Ray task running :func:`rover_slip_env.evaluate.run_episode` (the same function the local
+pool runs, so the rows are the same). The driver keeps a bounded window of tasks in flight,
+takes results as they finish (``ray.wait``) and hands each to the harness's ``record``, so the
+driver alone appends to ``episodes.csv``, row by row and fsync'd, with the local backend's
+columns and resume semantics. Tasks rather than a pool of actors: on this project's 2-core
+machine the actor pool measured no faster (see docs/scaling-out.md), and Ray reuses its
+worker processes for tasks anyway, so per-process caches persist between episodes.
+
+* **Lost workers / nodes**: a task whose worker process or node dies is resubmitted by Ray
+  (``max_retries``, default :data:`MAX_RETRIES`); an exception raised BY the episode is a bug
+  or a bad scenario and is not retried (``retry_exceptions=False``): it stops the run, with
+  every row finished before it kept.
+* **Threads**: every task runs with ``OMP_NUM_THREADS = OPENBLAS_NUM_THREADS =
+  MKL_NUM_THREADS = NUMBA_NUM_THREADS = 1`` (:data:`THREAD_ENV`, a task-level
+  ``runtime_env``; torch reads the first two when it starts) and asks for one CPU, so a node
+  runs as many episodes at once as it has CPUs and no more threads than that.
+* **Local instance** (no ``address``): ``ray.init(address="local", num_cpus=workers,
+  include_dashboard=False)`` with usage statistics off (``RAY_USAGE_STATS_ENABLED=0``) and
+  every Ray server bound to the loopback address (``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``,
+  which makes Ray use 127.0.0.1 as the node address; without it ``ray.init`` listens on all
+  interfaces). Both are set in the environment before ``ray`` is first imported. The
+  instance is shut down when the evaluation ends, however it ends; a driver killed outright
+  takes its local instance with it (Ray's processes share the driver's fate).
+* **Cluster** (``address``): ``ray.init(address=...)`` joins it; the driver disconnects at
+  the end and leaves the cluster running. Every node needs the same Python, the same Ray and
+  this package (with its data) installed; see docs/scaling-out.md.
+* An already initialised Ray session (a caller's own ``ray.init``) is used as it is and left
+  running.
+
+Ray is the optional extra ``rover-slip-env[ray]``; this module imports it only when called.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from ._cli import UserError
+
+__all__ = ["MAX_RETRIES", "THREAD_ENV", "import_ray", "run_jobs", "task_options"]
+
+#: environment of every task: one thread each for OpenMP, OpenBLAS, MKL and numba
+THREAD_ENV = {
+    "OMP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "NUMBA_NUM_THREADS": "1",
+}
+#: resubmissions of a task lost with its worker process or node
+MAX_RETRIES = 3
+#: set before ray is imported when this module starts the local instance (see the docstring)
+LOCAL_ENV = {"RAY_USAGE_STATS_ENABLED": "0", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
+
+MISSING = (
+    "--backend ray needs Ray, which is not installed: pip install 'rover-slip-env[ray]' "
+    "(the ray extra)"
+)
+
+
+def import_ray():
+    """``import ray``; a :class:`UserError` naming the extra when it is not installed."""
+    if "ray" not in sys.modules:
+        for k, v in LOCAL_ENV.items():
+            os.environ.setdefault(k, v)
+    try:
+        import ray
+    except ImportError:
+        raise UserError(MISSING) from None
+    return ray
+
+
+def task_options(max_retries: int = MAX_RETRIES) -> dict[str, Any]:
+    """The ``.options(...)`` of every episode task: one CPU, one thread, retried when lost."""
+    return {
+        "num_cpus": 1,
+        "max_retries": int(max_retries),
+        "retry_exceptions": False,
+        "runtime_env": {"env_vars": dict(THREAD_ENV)},
+    }
+
+
+def _episode(job):
+    from .evaluate import _job
+
+    return _job(job)
+
+
+def _connect(ray, address: str | None, num_cpus: int) -> bool:
+    """Start or join Ray; True if this call owns the session (and must shut it down)."""
+    if ray.is_initialized():
+        return False
+    quiet = {"logging_level": "WARNING", "log_to_driver": True}
+    if address:
+        try:
+            ray.init(address=address, **quiet)
+        except (ConnectionError, ValueError, RuntimeError) as e:
+            raise UserError(f"--address {address}: cannot connect to a Ray cluster there ({e})") from None
+    else:
+        ray.init(address="local", num_cpus=int(num_cpus), include_dashboard=False, **quiet)
+    return True
+
+
+def run_jobs(
+    jobs: Sequence[tuple],
+    record: Callable[[dict[str, str], Any], None],
+    bar=None,
+    address: str | None = None,
+    num_cpus: int = 2,
+    max_retries: int = MAX_RETRIES,
+    window: int | None = None,
+) -> int:
+    """Run ``jobs`` (``evaluate._job`` argument tuples) as Ray tasks; call ``record(row,
+    records)`` in the driver for each as it finishes (and ``bar.update()``). ``num_cpus``: CPUs
+    of the local instance (ignored with ``address``); ``window``: tasks in flight (default
+    twice the cluster's CPUs, at least 4). Returns the number of episodes recorded."""
+    if not jobs:
+        return 0
+    ray = import_ray()
+    owned = _connect(ray, address, num_cpus)
+    pending: dict[Any, tuple] = {}
+    done = 0
+    try:
+        fn = ray.remote(_episode).options(**task_options(max_retries))
+        if window is None:
+            window = max(4, 2 * int(ray.cluster_resources().get("CPU", 1)))
+        todo = iter(jobs)
+
+        def submit(n):
+            for _ in range(n):
+                j = next(todo, None)
+                if j is None:
+                    return
+                pending[fn.remote(j)] = j
+
+        submit(window)
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            for ref in ready:
+                pending.pop(ref)
+                row, recs = ray.get(ref)
+                record(row, recs)
+                done += 1
+                if bar is not None:
+                    bar.update()
+            submit(len(ready))
+    finally:
+        for ref in pending:
+            try:
+                ray.cancel(ref, force=True)
+            except Exception:  # noqa: BLE001 - best effort: the session is going away
+                pass
+        if owned:
+            ray.shutdown()
+    return done
