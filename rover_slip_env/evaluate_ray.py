@@ -95,19 +95,70 @@ def _episode(job):
     return _job(job)
 
 
-def _connect(ray, address: str | None, num_cpus: int) -> bool:
-    """Start or join Ray; True if this call owns the session (and must shut it down)."""
+class _Reaper:
+    """The :mod:`rover_slip_env._reaper` process watching a local instance this driver owns."""
+
+    def __init__(self):
+        import subprocess
+
+        from . import _reaper
+
+        self.mod = _reaper
+        self.proc = None
+        self.sent: set[int] = set()
+        self.t_last = 0.0
+        if sys.platform.startswith("linux"):
+            self.proc = subprocess.Popen(
+                [sys.executable, _reaper.__file__],
+                stdin=subprocess.PIPE,
+                text=True,
+                start_new_session=True,
+            )
+
+    def update(self, force: bool = False) -> None:
+        """Send this driver's Ray descendants not sent yet (at most once a second)."""
+        import time
+
+        if self.proc is None or (not force and time.monotonic() - self.t_last < 1.0):
+            return
+        self.t_last = time.monotonic()
+        new = {p: st for p, st in self.mod.descendants(os.getpid()).items() if p != self.proc.pid}
+        lines = [f"{p} {st}\n" for p, st in new.items() if p not in self.sent]
+        if lines:
+            self.proc.stdin.write("".join(lines))
+            self.proc.stdin.flush()
+            self.sent.update(new)
+
+    def close(self) -> None:
+        """After ray.shutdown(): let it stop whatever outlived the shutdown, and wait for it."""
+        if self.proc is None:
+            return
+        self.proc.stdin.close()
+        try:
+            self.proc.wait(timeout=15)
+        except Exception:  # noqa: BLE001 - it goes on alone; nothing of ours is lost
+            pass
+
+
+def _connect(ray, address: str | None, num_cpus: int):
+    """Start or join Ray. Returns ``(owned, reaper)``: ``owned`` False if a session was
+    already up (it is left as it is); ``reaper`` (a local instance, on Linux) stops the
+    instance's processes should this driver die."""
     if ray.is_initialized():
-        return False
+        return False, None
     quiet = {"logging_level": "WARNING", "log_to_driver": True}
     if address:
         try:
             ray.init(address=address, **quiet)
         except (ConnectionError, ValueError, RuntimeError) as e:
             raise UserError(f"--address {address}: cannot connect to a Ray cluster there ({e})") from None
-    else:
+        return True, None
+    reaper = _Reaper()
+    try:
         ray.init(address="local", num_cpus=int(num_cpus), include_dashboard=False, **quiet)
-    return True
+    finally:
+        reaper.update(force=True)
+    return True, reaper
 
 
 def run_jobs(
@@ -126,7 +177,7 @@ def run_jobs(
     if not jobs:
         return 0
     ray = import_ray()
-    owned = _connect(ray, address, num_cpus)
+    owned, reaper = _connect(ray, address, num_cpus)
     pending: dict[Any, tuple] = {}
     done = 0
     try:
@@ -152,6 +203,8 @@ def run_jobs(
                 done += 1
                 if bar is not None:
                     bar.update()
+                if reaper is not None:
+                    reaper.update()
             submit(len(ready))
     finally:
         for ref in pending:
@@ -161,4 +214,6 @@ def run_jobs(
                 pass
         if owned:
             ray.shutdown()
+        if reaper is not None:
+            reaper.close()
     return done
