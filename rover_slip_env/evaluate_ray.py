@@ -61,10 +61,7 @@ MAX_RETRIES = 3
 #: set before ray is imported when this module starts the local instance (see the docstring)
 LOCAL_ENV = {"RAY_USAGE_STATS_ENABLED": "0", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
 
-MISSING = (
-    "--backend ray needs Ray, which is not installed: pip install 'rover-slip-env[ray]' "
-    "(the ray extra)"
-)
+MISSING = "--backend ray needs Ray, which is not installed: pip install 'rover-slip-env[ray]' (the ray extra)"
 
 
 def import_ray():

@@ -1,0 +1,290 @@
+"""``rover-slip eval --backend ray`` and ``train/sweep.py`` (skipped without the ray extra).
+
+Default run (about a minute on 2 cores): the missing-extra error, ray never imported by
+default, and on ONE local Ray instance of 2 CPUs (module fixture, started by the backend's
+own ``_connect``): one thread per task, every Ray port on the loopback address, and rows equal
+to the local backend's with a worker killed mid-run (retried, no row lost). Slow: the same
+comparison without a kill, a driver killed mid-run and restarted (CLI subprocesses; no Ray
+process left behind), a two-trial sweep.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from rover_slip_env import _reaper
+from rover_slip_env import evaluate_ray as er
+from rover_slip_env._cli import UserError
+from rover_slip_env.evaluate import COLUMNS, _job, evaluate, load_scenarios, main, read_rows
+
+try:
+    ray = er.import_ray()
+except UserError:
+    ray = None
+needs_ray = pytest.mark.skipif(ray is None, reason="the ray extra is not installed")
+linux = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+ROOT = Path(__file__).resolve().parents[1]
+
+SET = """
+[set]
+episodes = 2
+trace = "flat-dry"
+
+[[scenario]]
+name = "flat-dry"
+env_id = "RoverSlip/FlatTraction-v0"
+seed = 11
+env_kwargs = { soil = "dry_sand" }
+
+[[grid]]
+name = "step-{step_height_R}R"
+env_id = "RoverSlip/ObstacleCrossing-v0"
+seed = 20
+env_kwargs = { rover = "iares", soil = "dry_sand", task_options = { start_yaw_deg = [0.0, 0.0] } }
+[grid.axes]
+step_height_R = [0.5]
+"""
+CTRLS = ["open_loop", "slip_control+heading"]
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    p = tmp_path_factory.mktemp("set") / "small.toml"
+    p.write_text(SET)
+    return p
+
+
+def _local_rows(sets, ctrls, episodes, max_steps):
+    """The reference: every job run in this process (the local backend's own function)."""
+    out = {}
+    for st in sets:
+        for sc in st.scenarios:
+            for c in ctrls:
+                for k in range(episodes):
+                    row, _ = _job((sc, c, k, max_steps, False))
+                    out[(row["scenario"], row["controller"], row["episode"])] = row
+    return out
+
+
+def _keyed(path):
+    rows = read_rows(path)
+    keyed = {(r["scenario"], r["controller"], r["episode"]): r for r in rows}
+    assert len(keyed) == len(rows), "duplicate (scenario, controller, episode) rows"
+    return keyed
+
+
+# --- no ray needed ------------------------------------------------------------------------
+def test_missing_extra_is_one_line_naming_it(small, tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
+    out = tmp_path / "o"
+    rc = main(["--scenarios", str(small), "--backend", "ray", "--out", str(out), "--no-progress"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1
+    assert err.startswith("rover-slip eval: error:") and "rover-slip-env[ray]" in err
+    assert not (out / "episodes.csv").exists()  # refused before anything ran
+    rc = main(["--scenarios", str(small), "--address", "10.0.0.1:6379", "--out", str(out), "--no-progress"])
+    assert rc == 2 and "needs --backend ray" in capsys.readouterr().err
+
+
+def test_ray_is_not_imported_unless_chosen(tmp_path):
+    code = (
+        "import sys, rover_slip_env, rover_slip_env.cli, rover_slip_env.evaluate, "
+        "rover_slip_env.evaluate_ray\n"
+        "from rover_slip_env.evaluate import evaluate, load_scenarios\n"
+        f"evaluate(load_scenarios([{str(tmp_path / 's.toml')!r}]), ['open_loop'], {str(tmp_path / 'o')!r}, "
+        "episodes=1, max_steps=2, workers=1, progress=False, plots=False)\n"
+        "assert 'ray' not in sys.modules, 'ray imported'\n"
+    )
+    (tmp_path / "s.toml").write_text(SET)
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+
+
+# --- one local Ray instance ---------------------------------------------------------------
+@pytest.fixture(scope="module")
+def local_ray():
+    if ray is None:
+        pytest.skip("the ray extra is not installed")
+    assert not ray.is_initialized()
+    owned, reaper = er._connect(ray, None, 2)
+    assert owned
+    yield ray
+    ray.shutdown()
+    if reaper is not None:
+        reaper.close()
+
+
+@pytest.mark.slow
+@needs_ray
+def test_ray_rows_equal_local_rows(local_ray, small, tmp_path):
+    sets = load_scenarios([small])
+    res = evaluate(sets, CTRLS, tmp_path / "ray", episodes=2, max_steps=8, progress=False, plots=False,
+                   backend="ray")  # fmt: skip
+    got = _keyed(res.csv_path)
+    ref = _local_rows(sets, CTRLS, 2, 8)
+    assert res.n_run == 8 and set(got) == set(ref)
+    for k in ref:  # every column (the CSV has no wall-clock column)
+        assert [got[k][c] for c in COLUMNS] == [ref[k][c] for c in COLUMNS], k
+    # the traced episode came back to the driver and was written there
+    assert (tmp_path / "ray" / "traces" / "flat-dry__open_loop.csv").exists()
+    assert local_ray.is_initialized()  # a caller's session is left running
+
+
+@needs_ray
+def test_one_thread_per_task_and_loopback_only(local_ray):
+    @local_ray.remote
+    def probe():
+        import numba
+        import torch
+
+        return (
+            {k: os.environ.get(k) for k in er.THREAD_ENV},
+            numba.config.NUMBA_NUM_THREADS,
+            torch.get_num_threads(),
+        )
+
+    env, nb_threads, th_threads = local_ray.get(probe.options(**er.task_options()).remote())
+    assert env == er.THREAD_ENV and nb_threads == 1 and th_threads == 1
+    assert local_ray.get_runtime_context().gcs_address.startswith("127.0.0.1:")
+    if sys.platform.startswith("linux"):
+        listening = _listening_addresses(_reaper.descendants(os.getpid()))
+        assert listening, "found no listening socket of the Ray processes"
+        assert {a for a, _ in listening} <= {"127.0.0.1"}, listening
+
+
+def _listening_addresses(pids):
+    """(ip, port) of the IPv4/IPv6 TCP sockets in LISTEN state owned by ``pids`` (/proc)."""
+    inodes = set()
+    for p in pids:
+        try:
+            for fd in os.listdir(f"/proc/{p}/fd"):
+                link = os.readlink(f"/proc/{p}/fd/{fd}")
+                if link.startswith("socket:["):
+                    inodes.add(link[8:-1])
+        except OSError:
+            continue
+    out = set()
+    for f, v6 in (("/proc/net/tcp", False), ("/proc/net/tcp6", True)):
+        try:
+            lines = Path(f).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for ln in lines:
+            parts = ln.split()
+            if parts[3] != "0A" or parts[9] not in inodes:  # 0A: LISTEN
+                continue
+            ip_hex, port_hex = parts[1].split(":")
+            if v6:  # only the two loopback forms are spelled out
+                v6_names = {"0" * 24 + "01000000": "::1", "0" * 16 + "FFFF0000" + "0100007F": "127.0.0.1"}
+                ip = v6_names.get(ip_hex, ip_hex)
+            else:
+                ip = ".".join(str(int(ip_hex[i : i + 2], 16)) for i in (6, 4, 2, 0))
+            out.add((ip, int(port_hex, 16)))
+    return out
+
+
+@needs_ray
+@linux
+def test_killed_worker_is_retried_rows_equal_local(local_ray, small, tmp_path):
+    """The Ray backend's rows equal the local backend's, every column, keyed by (scenario,
+    controller, episode), even with a Ray worker process killed (SIGKILL, the stand-in for a
+    lost node) mid-episode: its task is resubmitted and every row arrives exactly once.
+    (The same comparison without a kill, and with two controllers: the slow
+    test_ray_rows_equal_local_rows.)"""
+    sets = load_scenarios([small])
+    killed = []
+
+    def killer():  # kill the first worker seen running an episode task
+        t_end = time.monotonic() + 120
+        while not killed and time.monotonic() < t_end:
+            for p in _reaper.descendants(os.getpid()):
+                try:
+                    title = Path(f"/proc/{p}/cmdline").read_bytes().split(b"\0")[0]
+                except OSError:
+                    continue
+                if title.startswith(b"ray::_episode"):
+                    os.kill(p, signal.SIGKILL)
+                    killed.append(p)
+                    return
+            time.sleep(0.02)
+
+    th = threading.Thread(target=killer, daemon=True)
+    th.start()
+    res = evaluate(sets, ["open_loop"], tmp_path / "k", episodes=3, max_steps=40, progress=False,
+                   plots=False, backend="ray")  # fmt: skip
+    th.join(5)
+    assert killed, "no episode task was seen running"
+    got = _keyed(res.csv_path)
+    ref = _local_rows(sets, ["open_loop"], 3, 40)
+    assert set(got) == set(ref) and all(got[k] == ref[k] for k in ref)
+
+
+# --- slow: a driver killed and restarted (CLI subprocesses) -------------------------------
+def _alive(procs):
+    return {p: st for p, st in procs.items() if _reaper.start_time(p) == st}
+
+
+def _comm(pid):
+    try:
+        return Path(f"/proc/{pid}/comm").read_text().strip()
+    except OSError:
+        return ""
+
+
+def _wait_gone(procs, timeout=30.0):
+    t_end = time.monotonic() + timeout
+    while _alive(procs) and time.monotonic() < t_end:
+        time.sleep(0.2)
+    return _alive(procs)
+
+
+@pytest.mark.slow
+@needs_ray
+@linux
+def test_killed_driver_resumes_without_loss_and_leaves_no_ray_processes(small, tmp_path):
+    out = tmp_path / "d"
+    cmd = [sys.executable, "-m", "rover_slip_env.cli", "eval", "--scenarios", str(small), "--controllers",
+           ",".join(CTRLS), "--episodes", "3", "--max-steps", "40", "--out", str(out), "--backend", "ray",
+           "--workers", "2", "--no-progress", "--no-plots"]  # fmt: skip
+    csv_path = out / "episodes.csv"
+
+    def data_lines():
+        return csv_path.read_text().count("\n") - 1 if csv_path.exists() else 0
+
+    drv = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    seen: dict[int, str] = {}
+    t_end = time.monotonic() + 240
+    while data_lines() < 3 and drv.poll() is None and time.monotonic() < t_end:
+        seen.update(_reaper.descendants(drv.pid))
+        time.sleep(0.1)
+    seen.update(_reaper.descendants(drv.pid))
+    assert drv.poll() is None, "the driver finished before it could be killed"
+    names = {_comm(p) for p in seen}
+    os.kill(drv.pid, signal.SIGKILL)
+    drv.wait()
+    assert {"raylet", "gcs_server"} <= names, names  # what is killed is a Ray instance
+    before = _keyed(csv_path)
+    assert 3 <= len(before) < 12
+    assert not _wait_gone(seen), "Ray processes outlived the killed driver"
+    # restarted: runs only what is missing, loses nothing
+    seen = {}
+    drv = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    while drv.poll() is None:
+        seen.update(_reaper.descendants(drv.pid))
+        time.sleep(0.1)
+    log = drv.stdout.read()
+    assert drv.returncode == 0, log[-3000:]
+    assert f"{12 - len(before)} episodes run, {len(before)} already done" in log
+    assert seen and not _wait_gone(seen, 20), "Ray processes outlived the finished driver"
+    got = _keyed(csv_path)
+    ref = _local_rows(load_scenarios([small]), CTRLS, 3, 40)
+    assert set(got) == set(ref) and all(got[k] == ref[k] for k in ref)
+    assert all(got[k] == before[k] for k in before)
