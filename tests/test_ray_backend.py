@@ -288,3 +288,83 @@ def test_killed_driver_resumes_without_loss_and_leaves_no_ray_processes(small, t
     ref = _local_rows(load_scenarios([small]), CTRLS, 3, 40)
     assert set(got) == set(ref) and all(got[k] == ref[k] for k in ref)
     assert all(got[k] == before[k] for k in before)
+
+
+# --- train/sweep.py -----------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def sweep_mod():
+    pytest.importorskip("yaml")
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("rover_slip_sweep", ROOT / "train" / "sweep.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_sweep_plan_and_its_errors(sweep_mod, tmp_path):
+    sw = sweep_mod
+    assert (
+        sw.parse_seeds("0..3") == [0, 1, 2, 3]
+        and sw.parse_seeds("5,1") == [5, 1]
+        and sw.parse_seeds("7") == [7]
+    )
+    for bad in ("3..1", "a..b", "1,1", ""):
+        with pytest.raises(UserError, match="--seeds"):
+            sw.parse_seeds(bad)
+    grid = tmp_path / "grid.yml"
+    grid.write_text("learning_rate: [3.0e-4, lin_1e-4]\nn_epochs: [2, 4, 8]\n")
+    args = sw.build_parser().parse_args(
+        ["--env", "RoverSlip/FlatTraction-v0", "--seeds", "0..1", "--hyperparams-grid", str(grid), "-f", "L"]
+        + ["--hyperparams", "n_envs=4"]
+    )
+    trials = sw.plan(args)
+    assert len(trials) == 2 * 3 * 2 and len({t["name"] for t in trials}) == 12
+    t = trials[3]  # grid point 1 (lr 3e-4, n_epochs 4), seed 1; every override reaches train.py
+    assert t["point"] == {"learning_rate": 3.0e-4, "n_epochs": 4} and t["seed"] == 1
+    hp = t["argv"][t["argv"].index("--hyperparams") + 1 :]
+    assert hp == ["n_envs=4", "learning_rate=0.0003", "n_epochs=4"]
+    assert t["argv"][t["argv"].index("--run-name") + 1] == "RoverSlip-FlatTraction-v0_g1_s1"
+    grid.write_text("learning_rat: [3.0e-4]\n")  # train.py's own validation, before anything runs
+    with pytest.raises(UserError, match="learning_rat"):
+        sw.plan(args)
+    grid.write_text("n_epochs: 4\n")
+    with pytest.raises(UserError, match=r"grid.yml: 'n_epochs' must be a non-empty list"):
+        sw.plan(args)
+    args.hyperparams_grid, args.train_args = None, "--seed 3"
+    with pytest.raises(UserError, match="--seed is set by the sweep"):
+        sw.plan(args)
+
+
+@pytest.mark.slow
+@needs_ray
+def test_two_trial_sweep_writes_two_complete_run_folders(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    import yaml
+
+    logs = tmp_path / "logs"
+    cmd = [sys.executable, "train/sweep.py", "--algo", "ppo", "--env", "RoverSlip/FlatTraction-v0", "--seeds",
+           "0..1", "-n", "2048", "-f", str(logs), "--workers", "2", "--no-progress", "--hyperparams",
+           "n_envs=4", "n_steps=128", "batch_size=256", "n_epochs=2", "--train-args",
+           "--eval-freq 1024 --eval-episodes 2 --n-eval-envs 2 --save-freq 1024 -v 0 "
+           "--env-kwargs max_episode_steps=40"]  # fmt: skip
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    runs = sorted((logs / "ppo").iterdir())
+    assert [p.name for p in runs] == ["RoverSlip-FlatTraction-v0_s0", "RoverSlip-FlatTraction-v0_s1"]
+    for seed, run in enumerate(runs):  # what a local train.py run writes
+        for f in ("model.zip", "vecnormalize.pkl", "config.yml", "evaluations.npz", "monitor.csv"):
+            assert (run / f).exists(), (run, f)
+        for f in ("best/best_model.zip", "best/vecnormalize.pkl", "checkpoints/rl_model_2048_steps.zip"):
+            assert (run / f).exists(), (run, f)
+        cfg = yaml.safe_load((run / "config.yml").read_text())
+        assert cfg["status"] == "finished" and cfg["num_timesteps"] == 2048 and cfg["seed"] == seed
+        assert cfg["hyperparams"]["n_envs"] == 4 and cfg["env_kwargs"]["max_episode_steps"] == 40
+    summary = (logs / "sweep" / "summary.md").read_text()
+    assert summary.count("| finished | 2048 |") == 2 and "| 0 | - | 2/2 |" in summary
+    assert (logs / "sweep" / "learning_curve.png").stat().st_size > 0
+    # the same command again: both finished, nothing retrained, folders untouched
+    stamp = {run / "model.zip": (run / "model.zip").stat().st_mtime_ns for run in runs}
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0 and r.stdout.count("skipped (finished)") == 2, r.stdout[-2000:]
+    assert all(p.stat().st_mtime_ns == t for p, t in stamp.items())
