@@ -656,7 +656,7 @@ def evaluate(
     if backend == "ray":
         from .evaluate_ray import import_ray
 
-        import_ray()  # the missing extra is reported before anything runs
+        import_ray(local=address is None)  # the missing extra is reported before anything runs
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / CSV_NAME

@@ -58,16 +58,20 @@ THREAD_ENV = {
 }
 #: resubmissions of a task lost with its worker process or node
 MAX_RETRIES = 3
-#: set before ray is imported when this module starts the local instance (see the docstring)
-LOCAL_ENV = {"RAY_USAGE_STATS_ENABLED": "0", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
+#: set (unless set) before ray is imported: no usage statistics, and, for a local instance
+#: only, 127.0.0.1 as the node address (a driver joining a cluster keeps its real address)
+DRIVER_ENV = {"RAY_USAGE_STATS_ENABLED": "0"}
+LOCAL_ENV = {**DRIVER_ENV, "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
 
 MISSING = "--backend ray needs Ray, which is not installed: pip install 'rover-slip-env[ray]' (the ray extra)"
 
 
-def import_ray():
-    """``import ray``; a :class:`UserError` naming the extra when it is not installed."""
+def import_ray(local: bool = True):
+    """``import ray``; a :class:`UserError` naming the extra when it is not installed.
+    Sets :data:`LOCAL_ENV` (``local``: a local instance will be started) or :data:`DRIVER_ENV`
+    first, unless already set or ray already imported."""
     if "ray" not in sys.modules:
-        for k, v in LOCAL_ENV.items():
+        for k, v in (LOCAL_ENV if local else DRIVER_ENV).items():
             os.environ.setdefault(k, v)
     try:
         import ray
@@ -173,7 +177,7 @@ def run_jobs(
     twice the cluster's CPUs, at least 4). Returns the number of episodes recorded."""
     if not jobs:
         return 0
-    ray = import_ray()
+    ray = import_ray(local=address is None)
     owned, reaper = _connect(ray, address, num_cpus)
     pending: dict[Any, tuple] = {}
     done = 0

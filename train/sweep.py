@@ -377,7 +377,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from rover_slip_env import evaluate_ray as er
 
-    ray = er.import_ray()
+    ray = er.import_ray(local=args.address is None)
     owned, reaper = er._connect(ray, args.address, args.workers or os.cpu_count() or 1)
     results = {}
     try:
