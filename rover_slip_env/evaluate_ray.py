@@ -27,8 +27,9 @@ worker processes for tasks anyway, so per-process caches persist between episode
   every Ray server bound to the loopback address (``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``,
   which makes Ray use 127.0.0.1 as the node address; without it ``ray.init`` listens on all
   interfaces). Both are set in the environment before ``ray`` is first imported. The
-  instance is shut down when the evaluation ends, however it ends; a driver killed outright
-  takes its local instance with it (Ray's processes share the driver's fate).
+  instance is shut down when the evaluation ends; should the driver be killed outright, Ray
+  stops the instance's gcs_server, raylet and workers, and :mod:`rover_slip_env._reaper`
+  (Linux) the two agents Ray 2.61 leaves running.
 * **Cluster** (``address``): ``ray.init(address=...)`` joins it; the driver disconnects at
   the end and leaves the cluster running. Every node needs the same Python, the same Ray and
   this package (with its data) installed; see docs/scaling-out.md.
@@ -159,6 +160,16 @@ def _connect(ray, address: str | None, num_cpus: int):
         ray.init(address="local", num_cpus=int(num_cpus), include_dashboard=False, **quiet)
     finally:
         reaper.update(force=True)
+    gcs = ray.get_runtime_context().gcs_address
+    if not gcs.startswith("127.0.0.1:"):
+        import warnings
+
+        warnings.warn(
+            f"the local Ray instance listens on {gcs}, not on the loopback address: ray was imported "
+            "before rover_slip_env.evaluate_ray could set RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0",
+            RuntimeWarning,
+            stacklevel=3,
+        )
     return True, reaper
 
 
