@@ -654,9 +654,9 @@ def evaluate(
     if address is not None and backend != "ray":
         raise ValueError(f"--address {address} needs --backend ray")
     if backend == "ray":
-        from .evaluate_ray import import_ray
+        from .evaluate_ray import check_backend
 
-        import_ray(local=address is None)  # the missing extra is reported before anything runs
+        check_backend(address)  # a missing extra or an unreachable cluster, before anything runs
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / CSV_NAME

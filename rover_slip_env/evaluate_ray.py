@@ -48,7 +48,7 @@ from typing import Any
 
 from ._cli import UserError
 
-__all__ = ["MAX_RETRIES", "THREAD_ENV", "import_ray", "run_jobs", "task_options"]
+__all__ = ["MAX_RETRIES", "THREAD_ENV", "check_backend", "import_ray", "run_jobs", "task_options"]
 
 #: environment of every task: one thread each for OpenMP, OpenBLAS, MKL and numba
 THREAD_ENV = {
@@ -78,6 +78,15 @@ def import_ray(local: bool = True):
         import ray
     except ImportError:
         raise UserError(MISSING) from None
+    return ray
+
+
+def check_backend(address: str | None = None):
+    """What evaluate() checks before anything runs: ray importable (:func:`import_ray`) and,
+    with ``address``, a cluster reachable there. Returns the ray module."""
+    ray = import_ray(local=address is None)
+    if address:
+        _probe(address)
     return ray
 
 
@@ -142,6 +151,24 @@ class _Reaper:
             pass
 
 
+def _probe(address: str, timeout: float = 10.0) -> None:
+    """A ``HOST:PORT`` address must accept a TCP connection (``ray.init`` would otherwise retry
+    for minutes); other forms (``auto``, ``ray://...``) are left to Ray."""
+    import re
+    import socket
+
+    m = re.fullmatch(r"\[?([^\[\]/]+?)\]?:(\d+)", address.strip())
+    if not m:
+        return
+    try:
+        socket.create_connection((m.group(1), int(m.group(2))), timeout=timeout).close()
+    except OSError as e:
+        raise UserError(
+            f"--address {address}: no Ray cluster reachable there ({e.strerror or e}); start one with "
+            "`ray start --head` (see docs/scaling-out.md) or leave --address out for a local instance"
+        ) from None
+
+
 def _connect(ray, address: str | None, num_cpus: int):
     """Start or join Ray. Returns ``(owned, reaper)``: ``owned`` False if a session was
     already up (it is left as it is); ``reaper`` (a local instance, on Linux) stops the
@@ -150,6 +177,7 @@ def _connect(ray, address: str | None, num_cpus: int):
         return False, None
     quiet = {"logging_level": "WARNING", "log_to_driver": True}
     if address:
+        _probe(address)
         try:
             ray.init(address=address, **quiet)
         except (ConnectionError, ValueError, RuntimeError) as e:

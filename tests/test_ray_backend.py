@@ -108,6 +108,30 @@ def test_ray_is_not_imported_unless_chosen(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
 
 
+@needs_ray
+def test_unreachable_address_is_one_line(small, tmp_path, capsys):
+    import socket
+
+    with socket.socket() as s:  # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    out = tmp_path / "o"
+    argv = [
+        "--scenarios",
+        str(small),
+        "--backend",
+        "ray",
+        "--address",
+        f"127.0.0.1:{port}",
+        "--out",
+        str(out),
+    ]
+    assert main([*argv, "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"127.0.0.1:{port}: no Ray cluster reachable" in err
+    assert not (out / "episodes.csv").exists() and not ray.is_initialized()
+
+
 # --- one local Ray instance ---------------------------------------------------------------
 @pytest.fixture(scope="module")
 def local_ray():
