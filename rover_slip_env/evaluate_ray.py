@@ -20,8 +20,8 @@ worker processes for tasks anyway, so per-process caches persist between episode
   every row finished before it kept.
 * **Threads**: every task runs with ``OMP_NUM_THREADS = OPENBLAS_NUM_THREADS =
   MKL_NUM_THREADS = NUMBA_NUM_THREADS = 1`` (:data:`THREAD_ENV`, a task-level
-  ``runtime_env``; torch reads the first two when it starts) and asks for one CPU, so a node
-  runs as many episodes at once as it has CPUs and no more threads than that.
+  ``runtime_env``; torch reads OMP_NUM_THREADS and MKL_NUM_THREADS when it starts) and asks
+  for one CPU, so a node runs as many episodes at once as it has CPUs and no more threads.
 * **Local instance** (no ``address``): ``ray.init(address="local", num_cpus=workers,
   include_dashboard=False)`` with usage statistics off (``RAY_USAGE_STATS_ENABLED=0``) and
   every Ray server bound to the loopback address (``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``,
