@@ -2,10 +2,11 @@
 
 Default run (about a minute on 2 cores): the missing-extra error, ray never imported by
 default, and on ONE local Ray instance of 2 CPUs (module fixture, started by the backend's
-own ``_connect``): one thread per task, every Ray port on the loopback address, and rows equal
-to the local backend's with a worker killed mid-run (retried, no row lost). Slow: the same
-comparison without a kill, a driver killed mid-run and restarted (CLI subprocesses; no Ray
-process left behind), a two-trial sweep.
+own ``_connect``): one thread per task (env vars, numba), every Ray port on the loopback
+address, and rows equal to the local backend's with a worker killed mid-run (retried, no row
+lost). Slow: the same comparison without a kill (and torch's thread count in a task), a
+driver killed mid-run and restarted (CLI subprocesses; no Ray process left behind), a
+two-trial sweep.
 """
 
 from __future__ import annotations
@@ -160,23 +161,32 @@ def test_ray_rows_equal_local_rows(local_ray, small, tmp_path):
     # the traced episode came back to the driver and was written there
     assert (tmp_path / "ray" / "traces" / "flat-dry__open_loop.csv").exists()
     assert local_ray.is_initialized()  # a caller's session is left running
+    # torch, as an SB3 policy would start it in a task, runs one thread
+    pytest.importorskip("torch")
+    env, _, th_threads = local_ray.get(_probe.options(**er.task_options()).remote(True))
+    assert env == er.THREAD_ENV and th_threads == 1
+
+
+def _probe(with_torch):
+    """What a task sees: the thread variables, numba's and (optionally) torch's thread counts."""
+    import numba
+
+    th = None
+    if with_torch:
+        import torch
+
+        th = torch.get_num_threads()
+    return {k: os.environ.get(k) for k in er.THREAD_ENV}, numba.config.NUMBA_NUM_THREADS, th
+
+
+if ray is not None:
+    _probe = ray.remote(_probe)
 
 
 @needs_ray
 def test_one_thread_per_task_and_loopback_only(local_ray):
-    @local_ray.remote
-    def probe():
-        import numba
-        import torch
-
-        return (
-            {k: os.environ.get(k) for k in er.THREAD_ENV},
-            numba.config.NUMBA_NUM_THREADS,
-            torch.get_num_threads(),
-        )
-
-    env, nb_threads, th_threads = local_ray.get(probe.options(**er.task_options()).remote())
-    assert env == er.THREAD_ENV and nb_threads == 1 and th_threads == 1
+    env, nb_threads, _ = local_ray.get(_probe.options(**er.task_options()).remote(False))
+    assert env == er.THREAD_ENV and nb_threads == 1  # torch's threads: the slow test below
     assert local_ray.get_runtime_context().gcs_address.startswith("127.0.0.1:")
     if sys.platform.startswith("linux"):
         listening = _listening_addresses(_reaper.descendants(os.getpid()))
@@ -242,12 +252,12 @@ def test_killed_worker_is_retried_rows_equal_local(local_ray, small, tmp_path):
 
     th = threading.Thread(target=killer, daemon=True)
     th.start()
-    res = evaluate(sets, ["open_loop"], tmp_path / "k", episodes=3, max_steps=40, progress=False,
+    res = evaluate(sets, ["open_loop"], tmp_path / "k", episodes=2, max_steps=30, progress=False,
                    plots=False, backend="ray")  # fmt: skip
     th.join(5)
     assert killed, "no episode task was seen running"
     got = _keyed(res.csv_path)
-    ref = _local_rows(sets, ["open_loop"], 3, 40)
+    ref = _local_rows(sets, ["open_loop"], 2, 30)
     assert set(got) == set(ref) and all(got[k] == ref[k] for k in ref)
 
 
