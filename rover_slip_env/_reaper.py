@@ -2,7 +2,8 @@
 
 Run as a script (``python _reaper.py``, no package import) by
 :mod:`rover_slip_env.evaluate_ray` with a pipe on its stdin: the driver writes ``pid
-starttime`` lines (its Ray descendants, from ``/proc``); when the pipe closes (the driver
+starttime`` lines (its Ray descendants, from ``/proc``: only processes started after
+``ray.init`` began and recognised by :func:`is_ray`); when the pipe closes (the driver
 ended: normally, after ``ray.shutdown()``, or killed outright) every listed process still
 alive with the same start time gets SIGTERM, and SIGKILL 3 s later.
 
@@ -54,6 +55,19 @@ def descendants(root: int) -> dict[int, str]:
             out[p] = st
         todo.extend(children.get(p, []))
     return out
+
+
+def is_ray(pid: int) -> bool:
+    """A Ray process: gcs_server, raylet, a ``ray::`` titled worker or agent, or a Python
+    process running a file of the ray package (log monitor, ...)."""
+    try:
+        with open(f"/proc/{pid}/comm") as fh:
+            comm = fh.read().strip()
+        with open(f"/proc/{pid}/cmdline", "rb") as fh:
+            cmd = fh.read().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return False
+    return comm in ("gcs_server", "raylet") or cmd.startswith("ray::") or "/ray/" in cmd
 
 
 def _reap(procs: dict[int, str], grace: float = 3.0) -> None:

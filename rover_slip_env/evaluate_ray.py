@@ -119,6 +119,8 @@ class _Reaper:
         self.sent: set[int] = set()
         self.t_last = 0.0
         if sys.platform.startswith("linux"):
+            # children this driver had before Ray started are never its business
+            self.before = set(_reaper.descendants(os.getpid()))
             self.proc = subprocess.Popen(
                 [sys.executable, _reaper.__file__],
                 stdin=subprocess.PIPE,
@@ -133,7 +135,11 @@ class _Reaper:
         if self.proc is None or (not force and time.monotonic() - self.t_last < 1.0):
             return
         self.t_last = time.monotonic()
-        new = {p: st for p, st in self.mod.descendants(os.getpid()).items() if p != self.proc.pid}
+        new = {
+            p: st
+            for p, st in self.mod.descendants(os.getpid()).items()
+            if p != self.proc.pid and p not in self.before and self.mod.is_ray(p)
+        }
         lines = [f"{p} {st}\n" for p, st in new.items() if p not in self.sent]
         if lines:
             self.proc.stdin.write("".join(lines))
