@@ -46,9 +46,11 @@ Specs (``--controllers`` of ``rover-slip eval``):
   (``slip_control+heading``, ``oracle+heading``; it reads the true velocity in state mode).
 * ``ppo:path/to/model.zip``, ``sac:...`` (also ``a2c``, ``td3``, ``ddpg``): a saved
   SB3 model, run deterministically; ``obs_mode`` and ``action_mode`` follow from its
-  observation and action spaces. A ``vecnormalize.pkl`` (or ``<stem>_vecnormalize.pkl``)
-  beside the zip is loaded and its observation statistics applied
-  (``VecNormalize.normalize_obs``, no VecEnv needed).
+  observation and action spaces. The model is loaded without unpickling anything; a
+  ``vecnormalize.npz`` (or ``<stem>_vecnormalize.npz``, pickle-free) beside the zip is loaded
+  and its observation statistics applied (VecNormalize's formula, no VecEnv needed). A
+  ``vecnormalize.pkl`` (or a zip with entries only a pickle can rebuild) is refused unless
+  ``trust_pickle=True`` / ``--trust-pickle``: unpickling a file runs code from it.
 
 Parameters: ``name[key=value;key=value]``, e.g. ``open_loop[fraction=0.5]``,
 ``slip_control[target=0.25;min_fraction=0.3]+heading[k_e=2]``. Values are parsed as
@@ -59,7 +61,6 @@ them and listing the allowed ones.
 from __future__ import annotations
 
 import math
-import pickle
 import re
 from functools import lru_cache
 from pathlib import Path
@@ -459,12 +460,30 @@ class Steered:
 
 
 class SB3Policy:
-    """A saved Stable-Baselines3 model (deterministic actions), optionally with VecNormalize stats."""
+    """A saved Stable-Baselines3 model (deterministic actions), optionally with VecNormalize stats.
+
+    Loaded without unpickling (:func:`rover_slip_env.serialization.load_sb3`); the statistics
+    come from a pickle-free ``vecnormalize.npz`` (or ``<stem>_vecnormalize.npz``) beside the
+    zip. A ``vecnormalize.pkl`` or a model whose zip holds entries that can only be unpickled
+    is refused unless ``trust_pickle=True`` (``--trust-pickle``): unpickling runs code."""
 
     ALGOS = ("ppo", "sac", "a2c", "td3", "ddpg")
 
-    def __init__(self, algo: str, path: str | Path, vecnormalize: str | Path | None = None):
+    def __init__(
+        self,
+        algo: str,
+        path: str | Path,
+        vecnormalize: str | Path | None = None,
+        trust_pickle: bool = False,
+    ):
         import stable_baselines3 as sb3
+
+        from .serialization import (
+            find_vecnormalize,
+            load_pickled_vecnormalize,
+            load_sb3,
+            load_vecnormalize_stats,
+        )
 
         algo = algo.lower()
         if algo not in self.ALGOS:
@@ -472,24 +491,34 @@ class SB3Policy:
         p = Path(path)
         if not p.exists() and p.with_suffix(".zip").exists():
             p = p.with_suffix(".zip")
-        if not p.exists():
+        if not p.exists() or p.is_dir():
             raise FileNotFoundError(f"controller {algo}:{path}: no such model file")
         self.path = p
         self.name = f"{algo}:{path}"
-        self.model = getattr(sb3, algo.upper()).load(str(p), device="cpu")
+        self.trust_pickle = bool(trust_pickle)
+        self.model = load_sb3(
+            getattr(sb3, algo.upper()),
+            p,
+            trust_pickle=self.trust_pickle,
+            policy_kwargs=_config_policy_kwargs(p),
+            device="cpu",
+        )
         self.vecnormalize_path = None
         self.obs_rms = None
-        cands = (
-            [vecnormalize]
-            if vecnormalize
-            else [p.parent / "vecnormalize.pkl", p.with_name(f"{p.stem}_vecnormalize.pkl")]
-        )
-        for c in cands:
-            if c is not None and Path(c).exists():
-                with open(c, "rb") as fh:
-                    self.obs_rms = pickle.load(fh)  # a VecNormalize (its venv is not pickled)
-                self.vecnormalize_path = Path(c)
-                break
+        if vecnormalize:
+            npz, pkl = (
+                (Path(vecnormalize), None)
+                if str(vecnormalize).endswith(".npz")
+                else (None, Path(vecnormalize))
+            )
+        else:
+            npz, pkl = find_vecnormalize(p)
+        if npz is not None:
+            self.obs_rms = load_vecnormalize_stats(npz)
+            self.vecnormalize_path = npz
+        elif pkl is not None:
+            self.obs_rms = load_pickled_vecnormalize(pkl, self.trust_pickle)
+            self.vecnormalize_path = pkl
         from gymnasium import spaces
 
         osp, asp = self.model.observation_space, self.model.action_space
@@ -608,13 +637,74 @@ def split_specs(text: str | list[str]) -> list[str]:
     return [s for s in out if s]
 
 
-def make_controller(spec: str, env=None):
+def _config_policy_kwargs(model: Path) -> dict[str, Any] | None:
+    """``policy_kwargs`` from the ``config.yml`` of train/train.py beside a model (names only:
+    activation and optimizer classes looked up in a whitelist), for a zip whose own
+    policy_kwargs are pickled. None if there is no such config."""
+    cfg_path = Path(model).parent / "config.yml"
+    if not cfg_path.exists():
+        return None
+    import yaml
+
+    try:
+        with open(cfg_path, encoding="utf-8") as fh:
+            cfg = yaml.safe_load(fh) or {}
+    except (yaml.YAMLError, OSError, UnicodeDecodeError):
+        return None
+    pk = ((cfg.get("hyperparams") or {}) if isinstance(cfg, dict) else {}).get("policy_kwargs")
+    if not isinstance(pk, dict):
+        return None
+    import torch as th
+
+    acts = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU", "gelu": "GELU",
+            "silu": "SiLU", "selu": "SELU"}  # fmt: skip
+    opts = {"adam": "Adam", "adamw": "AdamW", "rmsprop": "RMSprop", "sgd": "SGD"}
+    out = dict(pk)
+    if "activation_fn" in out:
+        if out["activation_fn"] not in acts:
+            return None
+        out["activation_fn"] = getattr(th.nn, acts[out["activation_fn"]])
+    if "optimizer_class" in out:
+        if out["optimizer_class"] not in opts:
+            return None
+        out["optimizer_class"] = getattr(th.optim, opts[out["optimizer_class"]])
+    return out
+
+
+#: SB3 policies built in this process, by (algo, path, trust_pickle, file stamps): a worker
+#: that runs many episodes of one model loads it once
+_POLICY_CACHE: dict[tuple, SB3Policy] = {}
+
+
+def _cached_policy(algo: str, path: str, trust_pickle: bool) -> SB3Policy:
+    p = Path(path)
+    try:
+        stamp = (p.stat().st_mtime_ns, p.stat().st_size)
+    except OSError:
+        stamp = None
+    key = (algo.lower(), str(path), bool(trust_pickle), stamp)
+    pol = _POLICY_CACHE.get(key)
+    if pol is None:
+        pol = SB3Policy(algo, path, trust_pickle=trust_pickle)
+        if len(_POLICY_CACHE) >= 8:
+            _POLICY_CACHE.pop(next(iter(_POLICY_CACHE)))
+        _POLICY_CACHE[key] = pol
+    return pol
+
+
+def make_controller(spec: str, env=None, trust_pickle: bool = False, cache: bool = False):
     """Build the controller named by ``spec`` (see the module docstring); bind it to ``env``
-    if given. Unknown names raise ``ValueError`` listing the available ones."""
+    if given. Unknown names raise ``ValueError`` listing the available ones. ``trust_pickle``
+    allows pickled files of an SB3 model (runs code from them); ``cache`` reuses an SB3 model
+    already loaded in this process (SB3 policies hold no per-episode state)."""
     spec = spec.strip()
     head, sep, rest = spec.partition(":")
     if sep and head.lower() in SB3Policy.ALGOS:
-        ctrl: Any = SB3Policy(head, rest)
+        ctrl: Any = (
+            _cached_policy(head, rest, trust_pickle)
+            if cache
+            else SB3Policy(head, rest, trust_pickle=trust_pickle)
+        )
     else:
         parts = parse_spec(spec)
         for name, _ in parts:

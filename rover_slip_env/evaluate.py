@@ -178,6 +178,29 @@ def _err(where: str, msg: str) -> ValueError:
     return ValueError(f"{where}: {msg}")
 
 
+_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f]")
+
+
+def check_name(value: Any, what: str, where: str) -> None:
+    """Refuse a name (scenario, group, soil, rover, terrain, controller) holding a control
+    character (newline, tab, NUL, ...): it would end up in a CSV field and a file name."""
+    if isinstance(value, str) and _CONTROL.search(value):
+        bad = _CONTROL.search(value).group(0)
+        raise _err(where, f"{what} = {value!r} holds the control character {bad!r}; names must be printable")
+
+
+def _check_strings(x: Any, what: str, where: str) -> None:
+    if isinstance(x, str):
+        check_name(x, what, where)
+    elif isinstance(x, Mapping):
+        for k, v in x.items():
+            check_name(k, f"{what} key", where)
+            _check_strings(v, f"{what}.{k}", where)
+    elif isinstance(x, (list, tuple)):
+        for i, v in enumerate(x):
+            _check_strings(v, f"{what}[{i}]", where)
+
+
 def _check_keys(d: Mapping[str, Any], allowed: Sequence[str], where: str) -> None:
     if not isinstance(d, Mapping):
         raise _err(where, f"expected a table, got {type(d).__name__}")
@@ -195,12 +218,28 @@ def _check_env(env_id: str, where: str) -> None:
 
 def _check_kwargs(kw: Mapping[str, Any], where: str) -> dict[str, Any]:
     _check_keys(kw, ENV_KWARGS, f"{where}.env_kwargs")
+    _check_strings(dict(kw), "env_kwargs", where)
     return dict(kw)
+
+
+def _check_params(params: Any, where: str) -> dict[str, Any]:
+    if not isinstance(params, Mapping):
+        raise _err(where, f"params = {params!r} must be a table (free values copied to the CSV)")
+    _check_strings(dict(params), "params", where)
+    return dict(params)
 
 
 def _int(v: Any, what: str, where: str) -> int:
     if isinstance(v, bool) or not isinstance(v, int):
         raise _err(where, f"{what} = {v!r} must be an integer")
+    return v
+
+
+def _seed(v: Any, where: str) -> int:
+    """A scenario seed: an integer in [0, 2**32 - 1] (numpy's SeedSequence entropy range)."""
+    v = _int(v, "seed", where)
+    if not 0 <= v <= 2**32 - 1:
+        raise _err(where, f"seed = {v!r} is outside the allowed range [0, 2**32 - 1]")
     return v
 
 
@@ -248,6 +287,8 @@ def _apply_axes(env_id: str, kwargs: dict[str, Any], point: Mapping[str, Any], w
 def resolve_set_path(spec: str | Path) -> Path:
     """A path, or the bare name of a shipped set (``blocking`` -> configs/scenarios/blocking.toml)."""
     p = Path(spec)
+    if p.is_dir():
+        raise FileNotFoundError(f"scenario set {str(spec)!r} is a folder; give a scenario-set .toml file")
     if p.exists():
         return p
     from ._resources import config_dir
@@ -295,6 +336,8 @@ def load_scenario_set(path: str | Path) -> ScenarioSet:
             data = tomllib.load(fh)
     except tomllib.TOMLDecodeError as e:
         raise _err(where, f"not valid TOML: {e}") from None
+    except UnicodeDecodeError as e:
+        raise _err(where, f"not a text (UTF-8 TOML) file: {e}") from None
     _check_keys(data, TOP_KEYS, where)
     st = data.get("set", {})
     _check_keys(st, SET_KEYS, f"{where} [set]")
@@ -312,13 +355,17 @@ def load_scenario_set(path: str | Path) -> ScenarioSet:
             if req not in sc:
                 raise _err(w, f"missing key {req!r}")
         _check_env(sc["env_id"], w)
-        params = dict(sc.get("params", {}))
+        params = _check_params(sc.get("params", {}), w)
+        for k in ("name", "group"):
+            if k in sc and not isinstance(sc[k], str):
+                raise _err(w, f"{k} = {sc[k]!r} must be a string")
+            check_name(sc.get(k), k, w)
         out.append(
             Scenario(
                 name=str(sc["name"]),
                 group=str(sc.get("group", sc["name"])),
                 env_id=sc["env_id"],
-                seed=_int(sc["seed"], "seed", w),
+                seed=_seed(sc["seed"], w),
                 env_kwargs=_check_kwargs(sc.get("env_kwargs", {}), w),
                 params=params,
                 set=path.stem,
@@ -342,8 +389,14 @@ def load_scenario_set(path: str | Path) -> ScenarioSet:
                 raise _err(f"{w}.axes", f"unknown axis {k!r}; allowed: {', '.join(allowed)}")
             if not isinstance(v, list) or not v:
                 raise _err(f"{w}.axes", f"axis {k!r} must be a non-empty list")
+        _check_strings(dict(axes), "axes", w)
+        _check_params(gr.get("params", {}), w)
+        for k in ("name", "group"):
+            if k in gr and not isinstance(gr[k], str):
+                raise _err(w, f"{k} = {gr[k]!r} must be a string")
+            check_name(gr.get(k), k, w)
         names = list(axes)
-        seed0 = _int(gr["seed"], "seed", w)
+        seed0 = _seed(gr["seed"], w)
         for k, combo in enumerate(product(*(axes[n] for n in names))):
             point = dict(zip(names, combo, strict=True))
             kw = _apply_axes(gr["env_id"], base_kw, point, w)
@@ -450,11 +503,14 @@ def run_episode(
     episode: int,
     max_steps: int | None = None,
     trace: bool = False,
+    trust_pickle: bool = False,
 ) -> tuple[dict[str, str], list[dict[str, float]] | None]:
-    """Run one episode; returns its CSV row (strings) and, with ``trace``, per-step records."""
+    """Run one episode; returns its CSV row (strings) and, with ``trace``, per-step records.
+    An SB3 model is loaded once per process (and reused for its next episodes);
+    ``trust_pickle`` allows its pickled files (runs code from them)."""
     from .controllers import make_controller
 
-    ctrl = make_controller(controller)
+    ctrl = make_controller(controller, trust_pickle=trust_pickle, cache=True)
     env = make_env(scenario, ctrl.obs_mode, ctrl.action_mode)
     try:
         core = env.unwrapped.core
@@ -569,8 +625,37 @@ def run_episode(
 
 
 def _job(args):
-    scenario, controller, episode, max_steps, trace = args
-    return run_episode(scenario, controller, episode, max_steps, trace)
+    scenario, controller, episode, max_steps, trace, *rest = args
+    return run_episode(scenario, controller, episode, max_steps, trace, trust_pickle=bool(rest and rest[0]))
+
+
+def _watch_parent(parent_pid: int, period_s: float = 0.5) -> None:
+    """Worker initializer: exit when the parent process dies (killed by SIGKILL or the OOM
+    killer, which leaves no chance to shut the pool down). On Linux the kernel sends SIGKILL
+    (``PR_SET_PDEATHSIG``); everywhere a daemon thread polls ``os.getppid()``."""
+    import threading
+
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+            import signal
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+        except (OSError, AttributeError):  # pragma: no cover
+            pass
+    if os.getppid() != parent_pid:  # the parent died before prctl took effect
+        os._exit(1)
+
+    def watch():
+        import time
+
+        while True:
+            time.sleep(period_s)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
 #: set to 1 (unless set) for the worker processes: numpy's BLAS and torch read them at import
@@ -578,36 +663,129 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 # --- the CSV ----------------------------------------------------------------------------
-def read_rows(path: str | Path) -> list[dict[str, str]]:
-    """Rows of an episodes CSV; a last line cut short by an interruption is dropped (and the
-    file rewritten without it)."""
+_HEADER_LINE = ",".join(COLUMNS) + "\n"
+
+
+def _records(text: str) -> Iterable[tuple[list[str], int]]:
+    """(fields, end offset) of each CSV record of ``text``, by the csv module's own parsing
+    (a quoted field may hold newlines); the offset is where the record ends in ``text``."""
+    pos = [0]
+
+    def lines():
+        for ln in text.splitlines(keepends=True):
+            pos[0] += len(ln)
+            yield ln
+
+    for rec in csv.reader(lines(), strict=True):
+        yield rec, pos[0]
+
+
+def read_rows(path: str | Path, repair: bool = True) -> list[dict[str, str]]:
+    """Rows of an episodes CSV, parsed record by record with the csv module (quoted newlines
+    are data). Only a genuinely truncated LAST record (no final newline, an unterminated quote
+    or too few fields: what a kill during an append leaves) is dropped; with ``repair`` the
+    file is then rewritten without it, atomically. A malformed record anywhere else, or a
+    header that is not this version's, raises ``ValueError`` naming the file and record."""
     path = Path(path)
     if not path.exists():
         return []
-    text = path.read_text()
-    lines = text.splitlines(keepends=True)
-    if not lines:
+    if path.is_dir():
+        raise ValueError(f"{path} is a folder, not an episodes CSV")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise ValueError(f"{path}: not a text CSV file: {e}") from None
+    if not text or _HEADER_LINE.startswith(text):
+        # empty, or a header cut short (a kill while an older version wrote it)
+        if text and repair:
+            from .serialization import atomic_write
+
+            atomic_write(path, "")
         return []
-    header = next(csv.reader([lines[0]]))
-    if tuple(header) != COLUMNS:
+    recs: list[tuple[list[str], int]] = []
+    truncated = False
+    try:
+        for rec, end in _records(text):
+            recs.append((rec, end))
+    except csv.Error:
+        truncated = True  # an unterminated quoted field: only possible in the last record
+    if not recs:
+        raise ValueError(f"{path}: no header row")
+    if tuple(recs[0][0]) != COLUMNS:
         raise ValueError(
             f"{path}: its columns are not those of this version of rover-slip eval; "
             "use another --out (or move the file away)"
         )
-    good, rows, dropped = [lines[0]], [], False
-    for ln in lines[1:]:
-        if not ln.endswith("\n"):
-            dropped = True
-            continue
-        vals = next(csv.reader([ln]), [])
-        if len(vals) != len(COLUMNS):
-            dropped = True
-            continue
-        rows.append(dict(zip(COLUMNS, vals, strict=True)))
-        good.append(ln)
-    if dropped:
-        path.write_text("".join(good))
+    keep_end = len(text)
+    if truncated:
+        keep_end = recs[-1][1]
+    elif not text.endswith("\n") or len(recs[-1][0]) != len(COLUMNS):
+        truncated = True
+        keep_end = recs[-2][1] if len(recs) > 1 else recs[0][1]
+        recs = recs[:-1]
+    rows = []
+    for i, (rec, _end) in enumerate(recs[1:], start=2):
+        if len(rec) != len(COLUMNS):
+            raise ValueError(
+                f"{path}: record {i} has {len(rec)} fields, expected {len(COLUMNS)} "
+                "(the file was edited or corrupted; move it away or fix that record)"
+            )
+        rows.append(dict(zip(COLUMNS, rec, strict=True)))
+    if truncated and repair:
+        from .serialization import atomic_write
+
+        atomic_write(path, text[:keep_end])
     return rows
+
+
+def ensure_header(path: str | Path) -> Path:
+    """Create the episodes CSV with its header, atomically, if it is missing or empty."""
+    path = Path(path)
+    if not path.exists() or path.stat().st_size == 0:
+        from .serialization import atomic_write
+
+        atomic_write(path, _HEADER_LINE)
+    return path
+
+
+def _check_row(row: Mapping[str, str]) -> None:
+    for k, v in row.items():
+        if isinstance(v, str) and _CONTROL.search(v):
+            raise ValueError(
+                f"episode row: column {k!r} = {v!r} holds a control character; names must be printable"
+            )
+
+
+class EpisodeWriter:
+    """Appends rows to an episodes CSV (header written atomically first); each row is
+    flushed and fsync-ed before :meth:`write` returns, so a kill loses at most the row being
+    written (which :func:`read_rows` then drops). Use as a context manager."""
+
+    def __init__(self, path: str | Path):
+        self.path = ensure_header(path)
+        self._fh = open(self.path, "a", newline="", encoding="utf-8")
+        self._w = csv.DictWriter(self._fh, fieldnames=COLUMNS, lineterminator="\n")
+
+    def write(self, row: Mapping[str, str]) -> None:
+        _check_row(row)
+        self._w.writerow(row)
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+
+    def close(self) -> None:
+        self._fh.close()
+
+    def __enter__(self) -> EpisodeWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def append_row(path: str | Path, row: Mapping[str, str]) -> None:
+    """Append one row to an episodes CSV (header first if new), flushed and fsync-ed."""
+    with EpisodeWriter(path) as w:
+        w.write(row)
 
 
 def _sanitize(s: str) -> str:
@@ -635,20 +813,25 @@ def evaluate(
     trace: str | None = None,
     command: str | None = None,
     on_result: Callable[[dict[str, str]], None] | None = None,
+    trust_pickle: bool = False,
 ) -> EvalResult:
-    """Run every controller on every scenario of ``sets``; see the module docstring."""
+    """Run every controller on every scenario of ``sets``; see the module docstring.
+    ``trust_pickle`` lets SB3 controllers load pickled files (which runs code from them)."""
     from tqdm.auto import tqdm
 
     from .controllers import make_controller
 
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    csv_path = out / CSV_NAME
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {str(out)!r} is a file; give a folder (created if missing)")
     # the controllers must exist (and SB3 files load) and every scenario's env must build
     # before anything runs
     for c in controllers:
-        make_controller(c)
+        check_name(c, "controller", "--controllers")
+        make_controller(c, trust_pickle=trust_pickle, cache=True)
     check_scenarios(sets)
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path = out / CSV_NAME
     jobs = []
     traced = {trace} if trace else {s.trace for s in sets if s.trace}
     for st in sets:
@@ -656,7 +839,7 @@ def evaluate(
         for sc in st.scenarios:
             for c in controllers:
                 for k in range(n_ep):
-                    jobs.append((sc, c, k, max_steps, sc.name in traced and k == 0))
+                    jobs.append((sc, c, k, max_steps, sc.name in traced and k == 0, trust_pickle))
     by_name = {sc.name: sc for st in sets for sc in st.scenarios}
     rows = read_rows(csv_path)
     done = set()
@@ -670,28 +853,26 @@ def evaluate(
         done.add((r["scenario"], r["controller"], int(r["episode"])))
     todo = [j for j in jobs if (j[0].name, j[1], j[2]) not in done]
     n_skipped = len(jobs) - len(todo)
-    new_file = not csv_path.exists() or csv_path.stat().st_size == 0
     trace_dir = out / "traces"
     workers = default_workers() if workers is None else int(workers)
-    with open(csv_path, "a", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=COLUMNS, lineterminator="\n")
-        if new_file:
-            w.writeheader()
-            fh.flush()
+    with EpisodeWriter(csv_path) as w:
 
         def record(row, recs):
             if recs is not None:
                 trace_dir.mkdir(exist_ok=True)
                 p = trace_dir / f"{_sanitize(row['scenario'])}__{_sanitize(row['controller'])}.csv"
                 keys = sorted({k for r in recs for k in r}, key=lambda k: (k not in recs[0], k))
-                with open(p, "w", newline="") as tf:
-                    tw = csv.DictWriter(tf, fieldnames=keys, lineterminator="\n")
-                    tw.writeheader()
-                    for r in recs:
-                        tw.writerow({k: _fmt(r.get(k, float("nan"))) for k in keys})
-            w.writerow(row)
-            fh.flush()
-            os.fsync(fh.fileno())
+                import io
+
+                from .serialization import atomic_write
+
+                buf = io.StringIO()
+                tw = csv.DictWriter(buf, fieldnames=keys, lineterminator="\n")
+                tw.writeheader()
+                for r in recs:
+                    tw.writerow({k: _fmt(r.get(k, float("nan"))) for k in keys})
+                atomic_write(p, buf.getvalue())
+            w.write(row)
             if on_result is not None:
                 on_result(row)
 
@@ -712,7 +893,12 @@ def evaluate(
                 for k in _THREAD_VARS:
                     os.environ.setdefault(k, "1")
                 try:
-                    with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx) as ex:
+                    with ProcessPoolExecutor(
+                        max_workers=min(workers, len(todo)),
+                        mp_context=ctx,
+                        initializer=_watch_parent,
+                        initargs=(os.getpid(),),
+                    ) as ex:
                         futs = [ex.submit(_job, j) for j in todo]
                         try:
                             for f in as_completed(futs):
@@ -917,11 +1103,20 @@ def write_summary(rows: list[dict[str, str]], path: str | Path, command: str | N
         "",
         summary_tables(rows),
     ]
-    path.write_text("\n".join(text))
+    from .serialization import atomic_write
+
+    atomic_write(path, "\n".join(text))
     return path
 
 
 # --- plots ------------------------------------------------------------------------------
+def _savefig(fig, path: Path) -> None:
+    from .serialization import atomic_path
+
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=80, format="png")
+
+
 _STYLES = ["-", "--", ":", "-.", (0, (5, 1, 1, 1)), (0, (1, 1))]
 _MARKERS = ["o", "s", "^", "v", "D", "x"]
 
@@ -1013,7 +1208,7 @@ def write_plots(rows: list[dict[str, str]], out: Path, trace_dir: Path | None = 
         )
         fig.tight_layout()
         p = out / "success.png"
-        fig.savefig(p, dpi=80)
+        _savefig(fig, p)
         plt.close(fig)
         made.append(p)
     if trace_dir is not None and trace_dir.is_dir():
@@ -1052,7 +1247,7 @@ def write_plots(rows: list[dict[str, str]], out: Path, trace_dir: Path | None = 
                 ax1.legend(fontsize=7)
             fig.tight_layout()
             p = out / "slip_traces.png"
-            fig.savefig(p, dpi=80)
+            _savefig(fig, p)
             plt.close(fig)
             made.append(p)
     for r in rows:
@@ -1087,6 +1282,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trace", default=None, help="scenario whose episode 0 is traced (default: the sets')")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plots", action="store_true", help="no PNG plots")
+    from .serialization import TRUST_PICKLE_HELP
+
+    p.add_argument("--trust-pickle", action="store_true", help=TRUST_PICKLE_HELP + " (ppo:PATH models)")
     return p
 
 
@@ -1121,8 +1319,9 @@ def main(argv: Sequence[str] | None = None, prog: str = "rover-slip eval") -> in
             plots=not a.no_plots,
             trace=a.trace,
             command=cmd,
+            trust_pickle=a.trust_pickle,
         )
-    except (ValueError, FileNotFoundError) as e:
+    except (ValueError, FileNotFoundError, IsADirectoryError, NotADirectoryError) as e:
         print(f"rover-slip eval: error: {e}", file=sys.stderr)
         return 2
     print(

@@ -203,11 +203,19 @@ def test_sb3_policy_with_vecnormalize(tmp_path):
     model.learn(total_timesteps=256)
     path = tmp_path / "model.zip"
     model.save(path)
+    from rover_slip_env.serialization import PickleRefused, save_vecnormalize_stats
+
     venv.save(tmp_path / "vecnormalize.pkl")
+    # a pickle beside the model is refused without trust_pickle, loaded with it
+    with pytest.raises(PickleRefused, match="vecnormalize.pkl"):
+        make_controller(f"ppo:{path}")
+    trusted = make_controller(f"ppo:{path}", trust_pickle=True)
+    assert trusted.vecnormalize_path == tmp_path / "vecnormalize.pkl"
+    save_vecnormalize_stats(venv, tmp_path / "vecnormalize.npz")
     ctrl = make_controller(f"ppo:{path}")
     assert isinstance(ctrl, SB3Policy)
     assert ctrl.obs_mode == "sensors" and ctrl.action_mode == "wheels"
-    assert ctrl.vecnormalize_path == tmp_path / "vecnormalize.pkl"
+    assert ctrl.vecnormalize_path == tmp_path / "vecnormalize.npz"
     env = gym.make("RoverSlip/FlatTraction-v0", obs_mode="sensors")
     ctrl.bind(env)
     obs, info = env.reset(seed=0)
@@ -215,5 +223,6 @@ def test_sb3_policy_with_vecnormalize(tmp_path):
     a = ctrl.act(obs)
     expect, _ = model.predict(venv.normalize_obs(obs), deterministic=True)
     assert np.allclose(a, np.clip(expect, -1, 1))
+    assert np.allclose(trusted.act(obs), a)  # npz statistics == the pickled VecNormalize's
     with pytest.raises(ValueError, match="needs obs_mode='sensors'"):
         ctrl.bind(gym.make("RoverSlip/FlatTraction-v0"))
