@@ -4,7 +4,7 @@ checkpoints, --resume) and the shipped policy under rover_slip_env/assets/policy
 from __future__ import annotations
 
 import importlib.util
-import pickle
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -100,7 +100,7 @@ def test_loader_never_evaluates_strings(tr, tmp_path):
     # python-object YAML tags are refused by safe_load
     p = tmp_path / "tag.yml"
     p.write_text("default:\n  n_timesteps: !!python/object/apply:os.getcwd []\n")
-    with pytest.raises(yaml.YAMLError):
+    with pytest.raises(tr.HyperparamsError, match="tag.yml.*could not determine a constructor"):
         tr.load_hyperparams("ppo", ENV_ID, p)
     assert not marker.exists()
     # the plain-YAML forms are accepted and mapped through the whitelists
@@ -161,7 +161,7 @@ def _cfg(run):
     return yaml.safe_load((run / "config.yml").read_text())
 
 
-def test_ppo_train_checkpoint_resume(tr, tmp_path):
+def test_ppo_train_checkpoint_resume(tr, tmp_path, capsys):
     from stable_baselines3 import PPO
 
     common = ["--algo", "ppo", "--env", ENV_ID, "-f", str(tmp_path), *QUIET]
@@ -169,25 +169,44 @@ def test_ppo_train_checkpoint_resume(tr, tmp_path):
     run = tr.main(
         [*common, *hp, *SHORT, "-n", "1024", "--save-freq", "512", "--eval-freq", "512", "--seed", "3"]
     )
-    for f in ("model.zip", "vecnormalize.pkl", "config.yml", "evaluations.npz", "monitor.csv"):
+    for f in ("model.zip", "vecnormalize.npz", "config.yml", "evaluations.npz", "monitor.csv"):
         assert (run / f).exists(), f
+    assert not list(run.rglob("*.pkl")) and not list(run.rglob("*.tmp"))  # pickle-free, no leftovers
     assert (run / "checkpoints" / "rl_model_512_steps.zip").exists()
-    assert (run / "checkpoints" / "rl_model_vecnormalize_1024_steps.pkl").exists()
-    assert (run / "best" / "best_model.zip").exists() and (run / "best" / "vecnormalize.pkl").exists()
+    assert (run / "checkpoints" / "rl_model_vecnormalize_1024_steps.npz").exists()
+    assert (run / "best" / "best_model.zip").exists() and (run / "best" / "vecnormalize.npz").exists()
     assert list((run / "tb").glob("PPO_1/events.out.tfevents.*"))
     cfg = _cfg(run)
     assert cfg["algo"] == "ppo" and cfg["env_id"] == ENV_ID and cfg["seed"] == 3
     assert cfg["env_kwargs"] == {"obs_mode": "sensors", "max_episode_steps": 40}
     assert cfg["hyperparams"]["n_envs"] == 4 and cfg["num_timesteps"] == 1024 and cfg["status"] == "finished"
     assert "--save-freq" in cfg["argv"] and cfg["versions"]["stable_baselines3"]
-    with open(run / "vecnormalize.pkl", "rb") as fh:
-        vn = pickle.load(fh)
-    assert vn.obs_rms.mean.shape == (15,) and vn.obs_rms.count > 1000
+    with np.load(run / "vecnormalize.npz", allow_pickle=False) as vn:
+        assert vn["obs_rms.mean"].shape == (15,) and float(vn["obs_rms.count"]) > 1000
 
-    # "interrupted" after the 512-step checkpoint: drop the later state, resume to 2048
-    for p in (*run.glob("model.zip"), *(run / "checkpoints").glob("*1024*")):
-        p.unlink()
+    # killed during later saves: the final model is gone, the 1024-step zip is 0 bytes, a
+    # 1536-step zip is truncated and a 2000-step one has no statistics. --resume skips all
+    # three (naming each and why) and continues from the newest complete set, 512 steps.
+    ck = run / "checkpoints"
+    (run / "model.zip").unlink()
+    (ck / "rl_model_1024_steps.zip").write_bytes(b"")
+    good = (ck / "rl_model_512_steps.zip").read_bytes()
+    (ck / "rl_model_1536_steps.zip").write_bytes(good[: len(good) // 2])
+    (ck / "rl_model_vecnormalize_1536_steps.npz").write_bytes(
+        (ck / "rl_model_vecnormalize_512_steps.npz").read_bytes()
+    )
+    (ck / "rl_model_2000_steps.zip").write_bytes(good)
+    capsys.readouterr()
     run2 = tr.main(["--resume", str(run), "-n", "2048", *QUIET])
+    err = capsys.readouterr().err
+    assert "skipping the checkpoint at 2000 steps" in err and "no VecNormalize statistics" in err
+    # (half a zip: no readable central directory, or only the one of policy.pth inside it)
+    assert (
+        "skipping the checkpoint at 1536 steps" in err and "rl_model_1536_steps.zip: no 'data' inside" in err
+    )
+    assert "skipping the checkpoint at 1024 steps" in err and "empty (0 bytes)" in err
+    (ck / "rl_model_1536_steps.zip").unlink()
+    (ck / "rl_model_2000_steps.zip").unlink()
     assert run2 == run
     model = PPO.load(run / "model.zip")
     assert model.num_timesteps == 2048  # continued from 512, not restarted (a restart ends at 1536)
@@ -205,6 +224,13 @@ def test_ppo_train_checkpoint_resume(tr, tmp_path):
     assert list(ev["timesteps"]) == [512, 1024, 1536, 2048]  # the pre-resume history is kept
     assert (run / "resume_512.monitor.csv").exists()  # the first session's monitor.csv is not overwritten
     assert len((run / "monitor.csv").read_text().splitlines()) > 2
+    # a total that is not a whole number of rollouts (512 steps): the run ends AT it (SB3 alone
+    # would end at 2560), and the bar counts the whole run, from the resumed step
+    capsys.readouterr()
+    tr.main(["--resume", str(run), "-n", "2300", "--eval-freq", "-1", "-v", "0"])
+    assert PPO.load(run / "model.zip").num_timesteps == 2300
+    bar = capsys.readouterr().err.replace("\r", "\n")
+    assert "2300/2300" in bar and "2560" not in bar
 
 
 def test_sac_train_checkpoint_resume(tr, tmp_path):
@@ -216,17 +242,18 @@ def test_sac_train_checkpoint_resume(tr, tmp_path):
     ck = run / "checkpoints"
     for f in (
         "rl_model_512_steps.zip",
-        "rl_model_vecnormalize_512_steps.pkl",
+        "rl_model_vecnormalize_512_steps.npz",
         "rl_model_replay_buffer_512_steps.pkl",
     ):
         assert (ck / f).exists(), f
     assert (
         (run / "model.zip").exists()
-        and (run / "vecnormalize.pkl").exists()
+        and (run / "vecnormalize.npz").exists()
         and (run / "replay_buffer.pkl").exists()
     )
-    # resume from the final model (the most advanced state) up to 1536 steps
-    tr.main(["--resume", str(run), "-n", "1536", *QUIET])
+    # resume from the final model (the most advanced state) up to 1536 steps; the replay
+    # buffer is a pickle: loaded only with trust_pickle
+    tr.main(["--resume", str(run), "-n", "1536", *QUIET], trust_pickle=True)
     model = SAC.load(run / "model.zip")
     assert model.num_timesteps == 1536
     model.load_replay_buffer(run / "replay_buffer.pkl")
@@ -252,13 +279,42 @@ def test_resume_without_run_fails_clearly(tr, tmp_path):
         tr.main(["--resume", "--algo", "ppo", "--env", ENV_ID, "-f", str(tmp_path), *QUIET])
 
 
+def test_failed_start_leaves_no_run_folder(tr, tmp_path, capsys):
+    with pytest.raises(ValueError, match="dt"):
+        tr.main(["--env", ENV_ID, "-f", str(tmp_path), "--env-kwargs", "dt=-1", *QUIET])
+    assert not (tmp_path / "ppo").exists() or not list((tmp_path / "ppo").iterdir())
+    # an empty folder left by an older version is skipped by --resume, with a message
+    (tmp_path / "ppo" / "RoverSlip-SlopeClimb-v0_1").mkdir(parents=True)
+    with pytest.raises(FileNotFoundError, match="no run of ppo"):
+        tr.main(["--resume", "--algo", "ppo", "--env", ENV_ID, "-f", str(tmp_path), *QUIET])
+    assert "skipping" in capsys.readouterr().err
+
+
+def test_algo_choices_are_the_shipped_yamls(tr):
+    shipped = sorted(p.stem for p in (ROOT / "train" / "hyperparams").glob("*.yml"))
+    action = next(a for a in tr.build_parser()._actions if a.dest == "algo")
+    assert sorted(action.choices) == shipped
+
+
+def test_cli_user_error_is_one_line_exit_2(tmp_path):
+    r = subprocess.run(
+        [sys.executable, str(ROOT / "train" / "train.py"), "-f", str(tmp_path), "--env-kwargs", "dt=-1"],
+        capture_output=True, text=True, cwd=tmp_path, timeout=300,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},  # this checkout's package
+    )  # fmt: skip
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("train/train.py: error:") and "dt" in lines[0]
+    assert not (tmp_path / "ppo").exists() or not list((tmp_path / "ppo").iterdir())
+
+
 # --- the shipped policy ---------------------------------------------------------------------
 def test_shipped_policy_loads_and_runs():
     model = POLICY_DIR / "model.zip"
     if not model.exists():
         pytest.skip("no policy shipped under rover_slip_env/assets/policy/")
     cfg = yaml.safe_load((POLICY_DIR / "config.yml").read_text())
-    assert (POLICY_DIR / "vecnormalize.pkl").exists()
+    assert (POLICY_DIR / "vecnormalize.npz").exists() and not (POLICY_DIR / "vecnormalize.pkl").exists()
     from rover_slip_env.controllers import make_controller
 
     ctrl = make_controller(f"{cfg['algo']}:{model}")

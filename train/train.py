@@ -74,8 +74,11 @@ import yaml
 
 HERE = Path(__file__).resolve().parent
 DEFAULT_HYPERPARAMS_DIR = HERE / "hyperparams"
-ALGOS = ("ppo", "sac", "a2c", "td3")
+#: algorithms this script knows; ``--algo`` offers those with a shipped YAML (ALGOS)
+KNOWN_ALGOS = ("ppo", "sac", "a2c", "td3")
+ALGOS = tuple(a for a in KNOWN_ALGOS if (DEFAULT_HYPERPARAMS_DIR / f"{a}.yml").exists())
 CHECKPOINT_PREFIX = "rl_model"
+PROG = "train/train.py"
 
 __all__ = [
     "ACTIVATIONS",
@@ -92,6 +95,92 @@ __all__ = [
 
 class HyperparamsError(ValueError):
     """A hyperparameter file or override is invalid (unknown key, wrong type, code string)."""
+
+
+class _NoAliasLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses anchors / aliases (``&a`` / ``*a``): an alias bomb of a
+    few hundred bytes expands to gigabytes; hyperparameter files never need them."""
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            ev = self.peek_event()
+            raise HyperparamsError(
+                f"{getattr(self, 'name', '<yaml>')}: line {ev.start_mark.line + 1}: YAML aliases "
+                f"(*{ev.anchor}) are not allowed in hyperparameter files; write the value out"
+            )
+        return super().compose_node(parent, index)
+
+
+def safe_yaml_load(stream, name: str = "<yaml>"):
+    """``yaml.safe_load`` without aliases; syntax errors become HyperparamsError naming ``name``."""
+    loader = _NoAliasLoader(stream)
+    loader.name = name
+    try:
+        return loader.get_single_data()
+    except yaml.YAMLError as e:
+        raise HyperparamsError(f"{name}: not valid YAML: {e}") from None
+    finally:
+        loader.dispose()
+
+
+#: allowed ranges of numeric hyperparameters: key -> (low, low inclusive, high, high inclusive)
+#: (the same key in policy_kwargs / normalize uses the entry prefixed ``policy_kwargs.`` /
+#: ``normalize.``). Bounds are SB3's domains (learning rate > 0, ...) plus sizes that keep a run
+#: inside the memory of one machine (n_steps x n_envs <= 1e7 samples, buffer_size <= 1e7).
+RANGES: dict[str, tuple[float, bool, float, bool]] = {
+    "n_envs": (1, True, 1024, True),
+    "n_timesteps": (1, True, 1e11, True),
+    "learning_rate": (0.0, False, 1.0, True),
+    "gamma": (0.0, False, 1.0, True),
+    "gae_lambda": (0.0, True, 1.0, True),
+    "sde_sample_freq": (-1, True, 1e7, True),
+    "stats_window_size": (1, True, 1e6, True),
+    "n_steps": (1, True, 1e7, True),
+    "batch_size": (1, True, 1e7, True),
+    "n_epochs": (1, True, 1e4, True),
+    "clip_range": (0.0, False, 10.0, True),
+    "clip_range_vf": (0.0, False, 1e6, True),
+    "target_kl": (0.0, False, 1e3, True),
+    "ent_coef": (0.0, True, 1e3, True),
+    "vf_coef": (0.0, True, 1e3, True),
+    "max_grad_norm": (0.0, False, 1e6, True),
+    "rms_prop_eps": (0.0, False, 1.0, True),
+    "buffer_size": (1, True, 1e7, True),
+    "learning_starts": (0, True, 1e9, True),
+    "tau": (0.0, False, 1.0, True),
+    "gradient_steps": (-1, True, 1e5, True),
+    "noise_std": (0.0, True, 1e3, True),
+    "target_update_interval": (1, True, 1e9, True),
+    "policy_delay": (1, True, 1e6, True),
+    "target_policy_noise": (0.0, True, 1e3, True),
+    "target_noise_clip": (0.0, True, 1e3, True),
+    "policy_kwargs.net_arch": (1, True, 4096, True),  # units per layer
+    "policy_kwargs.log_std_init": (-20.0, True, 5.0, True),
+    "policy_kwargs.n_critics": (1, True, 16, True),
+    "policy_kwargs.clip_mean": (0.0, False, 1e3, True),
+    "normalize.clip_obs": (0.0, False, 1e6, True),
+    "normalize.clip_reward": (0.0, False, 1e9, True),
+    "normalize.gamma": (0.0, False, 1.0, True),
+    "normalize.epsilon": (0.0, False, 1.0, True),
+}
+MAX_NET_LAYERS = 16
+MAX_ROLLOUT = 10_000_000  # n_steps x n_envs
+
+
+def _range_text(lo, lo_in, hi, hi_in) -> str:
+    return f"{'[' if lo_in else '('}{lo:g}, {hi:g}{']' if hi_in else ')'}"
+
+
+def _check_range(key: str, value: float, where: str, shown: Any = None) -> None:
+    r = RANGES.get(key)
+    if r is None:
+        return
+    lo, lo_in, hi, hi_in = r
+    ok = (value >= lo if lo_in else value > lo) and (value <= hi if hi_in else value < hi)
+    if not ok:
+        _fail(
+            where, f"{shown if shown is not None else value!r} is outside the allowed range {_range_text(*r)}"
+        )
 
 
 # ============================================================================================
@@ -309,7 +398,7 @@ def _check_value(kind: str, v: Any, where: str) -> Any:
             )
         if not isinstance(v, Mapping):
             _fail(where, f"expected true/false or a mapping, got {v!r}")
-        return _check_mapping(v, NORMALIZE_KEYS, where)
+        return _check_mapping(v, NORMALIZE_KEYS, where, "normalize.")
     if kind == "policy_kwargs":
         if isinstance(v, str):
             _fail(
@@ -319,7 +408,7 @@ def _check_value(kind: str, v: Any, where: str) -> Any:
             )
         if not isinstance(v, Mapping):
             _fail(where, f"expected a YAML mapping, got {v!r}")
-        return _check_mapping(v, POLICY_KWARGS, where)
+        return _check_mapping(v, POLICY_KWARGS, where, "policy_kwargs.")
     if kind == "net_arch":
         if isinstance(v, Mapping):
             bad = set(v) - {"pi", "vf", "qf"}
@@ -385,11 +474,35 @@ def _check_plain(v: Any, where: str) -> None:
         _fail(where, f"unsupported value {v!r}")
 
 
-def _check_mapping(m: Mapping, schema: Mapping[str, str], where: str) -> dict[str, Any]:
+def _check_mapping(m: Mapping, schema: Mapping[str, str], where: str, prefix: str = "") -> dict[str, Any]:
     unknown = sorted(set(map(str, m)) - set(schema))
     if unknown:
         _fail(where, f"unknown key(s) {unknown}; allowed: {sorted(schema)}")
-    return {k: _check_value(schema[k], m[k], f"{where}.{k}") for k in m}
+    out = {k: _check_value(schema[k], m[k], f"{where}.{k}") for k in m}
+    for k, v in out.items():
+        _ranges_of(f"{prefix}{k}", v, f"{where}.{k}", m[k])
+    return out
+
+
+def _ranges_of(key: str, v: Any, where: str, shown: Any) -> None:
+    """Range checks of one validated value (numbers, lin_ schedules, net_arch widths)."""
+    if key == "policy_kwargs.net_arch":
+        layers = {"": v} if isinstance(v, list) else v
+        for sub, widths in layers.items():
+            w = f"{where}.{sub}" if sub else where
+            if len(widths) > MAX_NET_LAYERS:
+                _fail(w, f"{len(widths)} layers is outside the allowed range [0, {MAX_NET_LAYERS}]")
+            for x in widths:
+                _check_range(key, x, w, x)
+        return
+    if isinstance(v, str) and _LIN.match(v):
+        _check_range(key, float(_LIN.match(v).group(1)), where, v)
+    elif isinstance(v, str) and v.startswith("auto_"):
+        f = float(v[5:])
+        if not f > 0:
+            _fail(where, f"{v!r}: the initial value after auto_ must be > 0")
+    elif isinstance(v, (int, float)) and not isinstance(v, bool):
+        _check_range(key, v, where, shown)
 
 
 def validate_hyperparams(algo: str, hp: Mapping[str, Any], where: str = "hyperparams") -> dict[str, Any]:
@@ -408,6 +521,14 @@ def validate_hyperparams(algo: str, hp: Mapping[str, Any], where: str = "hyperpa
             f"{where}: unknown hyperparameter(s) for {algo}: {unknown}; allowed: {sorted(schema)}"
         )
     out = {k: _check_value(schema[k], hp[k], f"{where}.{k}") for k in hp}
+    for k, v in out.items():
+        _ranges_of(k, v, f"{where}.{k}", hp[k])
+    if "n_steps" in out and algo in ("ppo", "a2c"):
+        n = int(out["n_steps"]) * int(out.get("n_envs", 1))
+        if n > MAX_ROLLOUT:
+            _fail(
+                f"{where}.n_steps", f"n_steps x n_envs = {n:g} samples is outside the allowed range [1, 1e7]"
+            )
     if "noise_std" in out and "noise_type" not in out:
         raise HyperparamsError(f"{where}: noise_std needs noise_type ({list(NOISE_TYPES)})")
     return out
@@ -429,7 +550,7 @@ def load_hyperparams(
     if not path.exists():
         raise HyperparamsError(f"hyperparameter file {path} does not exist")
     with open(path, encoding="utf-8") as fh:
-        data = yaml.safe_load(fh)  # plain data only: tags that build Python objects are refused
+        data = safe_yaml_load(fh, str(path))  # plain data only: no Python objects, no aliases
     if not isinstance(data, Mapping):
         raise HyperparamsError(f"{path}: expected a mapping of env id -> hyperparameters")
     if env_id in data:
@@ -460,10 +581,7 @@ def parse_key_values(items: Sequence[str] | None, where: str) -> dict[str, Any]:
         k = k.strip()
         if not k.isidentifier():
             raise HyperparamsError(f"{where}: {k!r} is not a valid key")
-        try:
-            out[k] = yaml.safe_load(v) if v.strip() else ""
-        except yaml.YAMLError as e:
-            raise HyperparamsError(f"{where}: cannot parse the value of {k!r}: {e}") from None
+        out[k] = safe_yaml_load(v, f"{where} {k}") if v.strip() else ""
         _check_plain(out[k], f"{where}.{k}")
     return out
 
@@ -685,16 +803,15 @@ def _callbacks():
     from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 
     class SaveVecNormalize(BaseCallback):
-        """On a new best model: its VecNormalize statistics (and config) beside it."""
+        """On a new best model: the model, its VecNormalize statistics (npz) and config, each
+        written atomically."""
 
         def __init__(self, folder: Path, config: Mapping[str, Any]):
             super().__init__()
             self.folder, self.config = Path(folder), config
 
         def _on_step(self) -> bool:
-            vn = self.model.get_vec_normalize_env()
-            if vn is not None:
-                vn.save(str(self.folder / "vecnormalize.pkl"))
+            save_state(self.model, self.folder, "best_model.zip", "vecnormalize.npz", None)
             _write_config(
                 self.folder / "config.yml", {**self.config, "num_timesteps": int(self.model.num_timesteps)}
             )
@@ -704,20 +821,42 @@ def _callbacks():
         """EvalCallback that reseeds its env before every evaluation: the same episodes each
         time, so the learning curve compares like with like."""
 
-        def __init__(self, *args, eval_seed: int, **kwargs):
+        def __init__(self, *args, eval_seed: int, npz_path: Path | None = None, **kwargs):
             super().__init__(*args, **kwargs)
             self.eval_seed = int(eval_seed)
+            # EvalCallback keeps its history only with a log_path and writes it in place: it
+            # gets a scratch file, and npz_path is written here, atomically
+            self.npz_path = npz_path
+            if npz_path is not None:
+                self.log_path = str(Path(npz_path).with_name(".evaluations.scratch.npz"))
 
         def _on_step(self) -> bool:
-            if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+            evaluating = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
+            if evaluating:
                 self.eval_env.seed(self.eval_seed)
-            return super()._on_step()
+            go_on = super()._on_step()
+            if evaluating and self.npz_path is not None:
+                import io
+
+                from rover_slip_env.serialization import atomic_write
+
+                buf = io.BytesIO()
+                extra = {"successes": self.evaluations_successes} if self.evaluations_successes else {}
+                np.savez(
+                    buf,
+                    timesteps=self.evaluations_timesteps,
+                    results=self.evaluations_results,
+                    ep_lengths=self.evaluations_length,
+                    **extra,
+                )
+                atomic_write(self.npz_path, buf.getvalue())
+            return go_on
 
         def restore(self, npz: Path, upto: int) -> None:
             """Reload the history of ``npz`` (evaluations up to ``upto`` steps) after a resume."""
             if not npz.exists():
                 return
-            d = np.load(npz)
+            d = np.load(npz, allow_pickle=False)
             keep = d["timesteps"] <= upto
             self.evaluations_timesteps = [int(t) for t in d["timesteps"][keep]]
             self.evaluations_results = [list(r) for r in d["results"][keep]]
@@ -745,7 +884,41 @@ def _callbacks():
                 return False
             return True
 
-    return SaveVecNormalize, SeededEvalCallback, WallTimeLimit
+    class StopAtTotal(BaseCallback):
+        """Stop when ``num_timesteps`` reaches ``total`` (SB3 itself finishes the rollout it is
+        in, overshooting by up to n_steps x n_envs; the partial rollout is not trained on)."""
+
+        def __init__(self, total: int):
+            super().__init__()
+            self.total = int(total)
+
+        def _on_step(self) -> bool:
+            return self.model.num_timesteps < self.total
+
+    class TotalProgressBar(BaseCallback):
+        """A tqdm bar over the run's whole n_timesteps, starting at the resumed step."""
+
+        def __init__(self, total: int):
+            super().__init__()
+            self.total = int(total)
+            self.bar = None
+
+        def _on_training_start(self) -> None:
+            from tqdm.auto import tqdm
+
+            n = int(self.model.num_timesteps)
+            self.bar = tqdm(total=self.total, initial=min(n, self.total), unit="step", desc=PROG)
+
+        def _on_step(self) -> bool:
+            if self.bar is not None:
+                self.bar.update(max(0, min(int(self.model.num_timesteps), self.total) - self.bar.n))
+            return True
+
+        def _on_training_end(self) -> None:
+            if self.bar is not None:
+                self.bar.close()
+
+    return SaveVecNormalize, SeededEvalCallback, WallTimeLimit, StopAtTotal, TotalProgressBar
 
 
 # ============================================================================================
@@ -788,50 +961,157 @@ def latest_run_dir(log_folder: Path, algo: str, env_id: str) -> Path:
         for p in base.glob(f"{tag}_*")
         if (m := re.fullmatch(re.escape(tag) + r"_(\d+)", p.name))
     ]
-    if not runs:
-        raise FileNotFoundError(f"no run of {algo} on {env_id} under {base} to resume")
-    return max(runs)[1]
+    for _k, d in sorted(runs, reverse=True):
+        if (d / "config.yml").exists():
+            return d
+        print(f"{PROG}: --resume: skipping {d}: no config.yml there (a start that failed)", file=sys.stderr)
+    raise FileNotFoundError(f"no run of {algo} on {env_id} under {base} to resume")
 
 
-def latest_checkpoint(run_dir: Path) -> dict[str, Any] | None:
-    """The most advanced saved state of a run: ``{"steps", "model", "vecnormalize",
-    "replay_buffer"}`` (paths or None), from ``checkpoints/`` and the final ``model.zip``."""
+def checkpoint_sets(run_dir: Path) -> list[dict[str, Any]]:
+    """Every saved state of a run, most advanced first: ``{"steps", "model", "vecnormalize",
+    "vecnormalize_pkl", "replay_buffer", "config"}`` (paths or None), from ``checkpoints/`` and
+    the final ``model.zip`` (which wins a tie)."""
     run_dir = Path(run_dir)
     cands = []
     pat = re.compile(re.escape(CHECKPOINT_PREFIX) + r"_(\d+)_steps\.zip")
-    for p in (run_dir / "checkpoints").glob(f"{CHECKPOINT_PREFIX}_*_steps.zip"):
+    ck = run_dir / "checkpoints"
+
+    def opt(p: Path):
+        return p if p.exists() else None
+
+    for p in ck.glob(f"{CHECKPOINT_PREFIX}_*_steps.zip"):
         m = pat.fullmatch(p.name)
         if not m:
             continue
         n = int(m.group(1))
-        vn = p.with_name(f"{CHECKPOINT_PREFIX}_vecnormalize_{n}_steps.pkl")
-        rb = p.with_name(f"{CHECKPOINT_PREFIX}_replay_buffer_{n}_steps.pkl")
-        cands.append((n, 0, p, vn if vn.exists() else None, rb if rb.exists() else None))
+        stem = f"{CHECKPOINT_PREFIX}_vecnormalize_{n}_steps"
+        cands.append(
+            (n, 0, {
+                "steps": n,
+                "model": p,
+                "vecnormalize": opt(ck / f"{stem}.npz"),
+                "vecnormalize_pkl": opt(ck / f"{stem}.pkl"),
+                "replay_buffer": opt(ck / f"{CHECKPOINT_PREFIX}_replay_buffer_{n}_steps.pkl"),
+                "config": opt(ck / "config.yml") or opt(run_dir / "config.yml"),
+            })
+        )  # fmt: skip
     final = run_dir / "model.zip"
     if final.exists():
-        cfg = _read_yaml(run_dir / "config.yml") or {}
-        n = int(cfg.get("num_timesteps", -1))
+        try:
+            cfg = _read_yaml(run_dir / "config.yml") or {}
+        except HyperparamsError:
+            cfg = {}
+        n = int(cfg.get("num_timesteps", -1)) if isinstance(cfg, Mapping) else -1
         if n >= 0:
-            vn, rb = run_dir / "vecnormalize.pkl", run_dir / "replay_buffer.pkl"
-            cands.append((n, 1, final, vn if vn.exists() else None, rb if rb.exists() else None))
-    if not cands:
+            cands.append(
+                (n, 1, {
+                    "steps": n,
+                    "model": final,
+                    "vecnormalize": opt(run_dir / "vecnormalize.npz"),
+                    "vecnormalize_pkl": opt(run_dir / "vecnormalize.pkl"),
+                    "replay_buffer": opt(run_dir / "replay_buffer.pkl"),
+                    "config": opt(run_dir / "config.yml"),
+                })
+            )  # fmt: skip
+    return [c for *_k, c in sorted(cands, key=lambda c: (c[0], c[1]), reverse=True)]
+
+
+def checkpoint_problem(state: Mapping[str, Any], needs_stats: bool, trust_pickle: bool = False) -> str | None:
+    """Why a checkpoint set cannot be resumed from (None if complete): the zip does not open,
+    the normalisation statistics or the config are missing or unreadable."""
+    from rover_slip_env.serialization import load_vecnormalize_stats, zip_problem
+
+    why = zip_problem(state["model"])
+    if why is not None:
+        return (
+            f"{state['model'].name} is {why}"
+            if why in ("missing", "empty (0 bytes)")
+            else f"{state['model'].name}: {why}"
+        )
+    if state.get("config") is None:
+        return "no config.yml"
+    if needs_stats:
+        if state.get("vecnormalize") is not None:
+            try:
+                load_vecnormalize_stats(state["vecnormalize"])
+            except ValueError as e:
+                return f"its VecNormalize statistics do not load ({e})"
+        elif state.get("vecnormalize_pkl") is not None:
+            if not trust_pickle:
+                return (
+                    f"its VecNormalize statistics are a pickle ({state['vecnormalize_pkl'].name}); "
+                    "pass --trust-pickle to load them (runs code from the file)"
+                )
+            if state["vecnormalize_pkl"].stat().st_size == 0:
+                return f"{state['vecnormalize_pkl'].name} is empty (0 bytes)"
+        else:
+            return "no VecNormalize statistics beside it"
+    return None
+
+
+def latest_checkpoint(
+    run_dir: Path, needs_stats: bool = False, trust_pickle: bool = False, report=None
+) -> dict[str, Any] | None:
+    """The most advanced COMPLETE saved state of a run (see :func:`checkpoint_sets`), or None if
+    there is none at all. Incomplete newer sets (a kill during a save leaves a 0-byte or
+    truncated zip, missing statistics) are skipped, each reported through ``report(message)``;
+    if every set is incomplete, ``FileNotFoundError`` lists them."""
+    sets = checkpoint_sets(run_dir)
+    if not sets:
         return None
-    n, _, m, vn, rb = max(cands, key=lambda c: (c[0], c[1]))
-    return {"steps": n, "model": m, "vecnormalize": vn, "replay_buffer": rb}
+    skipped = []
+    for st in sets:
+        why = checkpoint_problem(st, needs_stats, trust_pickle)
+        if why is None:
+            for msg in skipped:
+                if report is not None:
+                    report(msg)
+            return st
+        skipped.append(f"--resume: skipping the checkpoint at {st['steps']} steps ({st['model']}): {why}")
+    raise FileNotFoundError(
+        f"--resume {run_dir}: no complete checkpoint to resume from: "
+        + "; ".join(s.split(": ", 1)[1] for s in skipped)
+    )
+
+
+def _save_model_atomic(model, path: Path) -> None:
+    from rover_slip_env.serialization import atomic_path
+
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        model.save(fh)
+
+
+def save_state(model, folder: Path, model_name: str, stats_name: str, buffer_name: str | None) -> None:
+    """Model zip, VecNormalize statistics (npz) and replay buffer of ``model`` in ``folder``,
+    each written atomically; the zip last, so a complete zip comes with its statistics."""
+    from rover_slip_env.serialization import atomic_path, save_vecnormalize_stats
+
+    folder.mkdir(parents=True, exist_ok=True)
+    vn = model.get_vec_normalize_env()
+    if vn is not None:
+        save_vecnormalize_stats(vn, folder / stats_name)
+    if buffer_name is not None and getattr(model, "replay_buffer", None) is not None:
+        with atomic_path(folder / buffer_name) as tmp, open(tmp, "wb") as fh:
+            model.save_replay_buffer(fh)
+    _save_model_atomic(model, folder / model_name)
 
 
 def _read_yaml(path: Path):
     if not Path(path).exists():
         return None
-    with open(path, encoding="utf-8") as fh:
-        return yaml.safe_load(fh)
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return safe_yaml_load(fh, str(path))
+    except UnicodeDecodeError as e:
+        raise HyperparamsError(f"{path}: not a text (YAML) file: {e}") from None
 
 
 def _write_config(path: Path, cfg: Mapping[str, Any]) -> None:
-    tmp = Path(path).with_suffix(".yml.tmp")
-    with open(tmp, "w", encoding="utf-8") as fh:
-        yaml.safe_dump(_plain(cfg), fh, sort_keys=False, default_flow_style=None, width=100)
-    os.replace(tmp, path)
+    from rover_slip_env.serialization import atomic_write
+
+    text = yaml.safe_dump(_plain(cfg), sort_keys=False, default_flow_style=None, width=100)
+    atomic_write(path, text)
 
 
 def _plain(x):
@@ -883,7 +1163,10 @@ def build_parser() -> argparse.ArgumentParser:
         description="Train an SB3 agent on a RoverSlip env (zoo-format hyperparameters, VecNormalize, "
         "EvalCallback, checkpoints, --resume, TensorBoard).",
     )
-    p.add_argument("--algo", choices=ALGOS, default="ppo")
+    p.add_argument(
+        "--algo", choices=ALGOS, default="ppo",
+        help=f"algorithm (those with a train/hyperparams/<algo>.yml: {', '.join(ALGOS)}; default ppo)",
+    )  # fmt: skip
     p.add_argument("--env", default="RoverSlip/SlopeClimb-v0", help="gymnasium id")
     p.add_argument(
         "-conf", "--conf-file", "--hyperparams-file", dest="conf_file", default=None,
@@ -903,7 +1186,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--run-name", default=None, help="run folder name under <log-folder>/<algo>/")
     p.add_argument(
         "--resume", nargs="?", const="latest", default=None, metavar="RUN_DIR",
-        help="continue a run from its last checkpoint (no RUN_DIR: the latest run of --algo/--env)",
+        help="continue a run from its newest complete checkpoint (no RUN_DIR: the latest run of "
+        "--algo/--env) up to n_timesteps; incomplete newer checkpoints are skipped with a message",
+    )  # fmt: skip
+    from rover_slip_env.serialization import TRUST_PICKLE_HELP
+
+    p.add_argument(
+        "--trust-pickle", action="store_true",
+        help=TRUST_PICKLE_HELP + " (on --resume: a replay buffer, statistics of runs from before "
+        "vecnormalize.npz; without it a replay buffer is not loaded and the buffer refills)",
     )  # fmt: skip
     p.add_argument("--vec-env", choices=("auto", "native", "dummy", "subproc"), default="auto")
     p.add_argument("--eval-freq", type=int, default=20000, help="env steps between evaluations (<= 0: none)")
@@ -924,10 +1215,13 @@ class _Interrupted(KeyboardInterrupt):
     pass
 
 
-def main(argv: Sequence[str] | None = None) -> Path:
-    """Train; returns the run folder."""
+def main(argv: Sequence[str] | None = None, trust_pickle: bool | None = None) -> Path:
+    """Train; returns the run folder. ``trust_pickle`` (default: the ``--trust-pickle`` flag)
+    lets ``--resume`` unpickle a replay buffer or old statistics: that runs code from them.
+    A new run whose start fails leaves no run folder behind."""
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
+    trust = bool(args.trust_pickle if trust_pickle is None else trust_pickle)
 
     import rover_slip_env  # noqa: F401  (registers RoverSlip/*)
 
@@ -938,16 +1232,22 @@ def main(argv: Sequence[str] | None = None) -> Path:
             if args.resume == "latest"
             else Path(args.resume)
         )
+        if not resume_dir.is_dir():
+            raise FileNotFoundError(f"--resume {resume_dir}: no such run folder")
         cfg = _read_yaml(resume_dir / "config.yml")
         if not cfg:
             raise FileNotFoundError(f"--resume {resume_dir}: no config.yml there")
+        if not isinstance(cfg, Mapping) or any(
+            k not in cfg for k in ("algo", "env_id", "hyperparams", "seed", "run")
+        ):
+            raise HyperparamsError(f"{resume_dir / 'config.yml'}: not a config.yml of {PROG}")
         algo, env_id = cfg["algo"], cfg["env_id"]
         hp = validate_hyperparams(algo, cfg["hyperparams"], f"{resume_dir / 'config.yml'}[hyperparams]")
         env_kwargs = dict(cfg.get("env_kwargs") or {})
         seed = int(cfg["seed"])
         run_opts = dict(cfg["run"])
         if args.n_timesteps is not None:
-            hp["n_timesteps"] = int(args.n_timesteps)
+            hp["n_timesteps"] = _int(args.n_timesteps, "--n-timesteps", positive=True)
         run_dir = resume_dir
         history = list(cfg.get("history") or [])
         cfg_base = dict(cfg)
@@ -971,7 +1271,15 @@ def main(argv: Sequence[str] | None = None) -> Path:
             "n_threads": int(args.n_threads),
             "tensorboard": bool(args.tensorboard),
         }
-        run_dir = new_run_dir(Path(args.log_folder), algo, env_id, args.run_name)
+        for opt, v in (("--eval-episodes", args.eval_episodes), ("--n-eval-envs", args.n_eval_envs)):
+            if v < 1:
+                raise HyperparamsError(f"{opt} {v} is outside the allowed range [1, inf)")
+        if args.max_minutes is not None and not args.max_minutes > 0:
+            raise HyperparamsError(f"--max-minutes {args.max_minutes} is outside the allowed range (0, inf)")
+        log_folder = Path(args.log_folder)
+        if log_folder.exists() and not log_folder.is_dir():
+            raise NotADirectoryError(f"--log-folder {log_folder} is a file; give a folder")
+        run_dir = None  # created below, once the envs build
         history = []
         cfg_base = {
             "hyperparams_file": str(args.conf_file or DEFAULT_HYPERPARAMS_DIR / f"{algo}.yml"),
@@ -980,9 +1288,7 @@ def main(argv: Sequence[str] | None = None) -> Path:
 
     import torch as th
     from stable_baselines3 import A2C, PPO, SAC, TD3
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
     from stable_baselines3.common.utils import set_random_seed
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     if run_opts.get("n_threads", 1) > 0:
         th.set_num_threads(int(run_opts["n_threads"]))
@@ -991,25 +1297,75 @@ def main(argv: Sequence[str] | None = None) -> Path:
     n_timesteps = int(hp["n_timesteps"])
     norm_kw = normalize_kwargs(hp)
 
-    state = latest_checkpoint(run_dir) if resume_dir is not None else None
+    state = None
+    if resume_dir is not None:
+        state = latest_checkpoint(
+            run_dir,
+            needs_stats=norm_kw is not None,
+            trust_pickle=trust,
+            report=lambda m: print(f"{PROG}: {m}", file=sys.stderr),
+        )
     done_steps = state["steps"] if state else 0
     if resume_dir is not None and state is None and args.verbose:
         print(f"--resume {run_dir}: no checkpoint yet, starting this run from step 0")
 
     # --- envs -------------------------------------------------------------------------------
     set_random_seed(seed)
-    train_env, vec_kind = make_vec_env(env_id, n_envs, env_kwargs, run_opts["vec_env"])
+    created = False
+    try:
+        # the envs are built (and their kwargs validated) before a new run folder exists
+        train_env, vec_kind = _make_env_checked(env_id, n_envs, env_kwargs, run_opts["vec_env"])
+        eval_env = None
+        if run_opts["eval_freq"] > 0:
+            eval_env, _ = _make_env_checked(env_id, run_opts["n_eval_envs"], env_kwargs, run_opts["vec_env"])
+        if run_dir is None:
+            run_dir = new_run_dir(Path(args.log_folder), algo, env_id, args.run_name)
+            created = True
+        return _train(
+            args, argv, algo, env_id, seed, hp, env_kwargs, run_opts, run_dir, history, cfg_base,
+            state, done_steps, norm_kw, n_envs, n_timesteps, algo_cls, train_env, eval_env, vec_kind,
+            trust, created,
+        )  # fmt: skip
+    except BaseException:
+        if created and run_dir is not None and not checkpoint_sets(run_dir):
+            import shutil
+
+            shutil.rmtree(run_dir, ignore_errors=True)  # a failed start leaves no run folder
+        raise
+
+
+def _make_env_checked(env_id, n, env_kwargs, vec_env):
+    try:
+        return make_vec_env(env_id, n, env_kwargs, vec_env)
+    except TypeError as e:  # an unknown env keyword
+        from rover_slip_env._cli import UserError
+
+        raise UserError(f"--env-kwargs for {env_id}: {e}") from None
+
+
+def _train(
+    args, argv, algo, env_id, seed, hp, env_kwargs, run_opts, run_dir, history, cfg_base,
+    state, done_steps, norm_kw, n_envs, n_timesteps, algo_cls, train_env, eval_env, vec_kind,
+    trust, created,
+) -> Path:  # fmt: skip
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from rover_slip_env.serialization import apply_stats, load_sb3
+
     # SB3's monitor writer truncates its file: a resumed session gets its own
     mon = run_dir / ("monitor.csv" if done_steps == 0 else f"resume_{done_steps}.monitor.csv")
     train_env = VecMonitor(train_env, str(mon), info_keywords=("is_success",))
     train_env.seed(seed + done_steps)  # a resumed run draws fresh episodes
-    eval_env = None
-    if run_opts["eval_freq"] > 0:
-        eval_env, _ = make_vec_env(env_id, run_opts["n_eval_envs"], env_kwargs, run_opts["vec_env"])
+    if eval_env is not None:
         eval_env = VecMonitor(eval_env)
     if norm_kw is not None:
         if state and state["vecnormalize"] is not None:
-            train_env = VecNormalize.load(str(state["vecnormalize"]), train_env)
+            train_env = VecNormalize(train_env, **norm_kw)
+            apply_stats(train_env, state["vecnormalize"])  # pickle-free npz
+            train_env.training, train_env.norm_reward = True, norm_kw.get("norm_reward", True)
+        elif state and state["vecnormalize_pkl"] is not None and trust:
+            train_env = VecNormalize.load(str(state["vecnormalize_pkl"]), train_env)  # --trust-pickle
             train_env.training, train_env.norm_reward = True, norm_kw.get("norm_reward", True)
         elif state:
             raise FileNotFoundError(f"--resume: {state['model']} has no VecNormalize statistics beside it")
@@ -1049,11 +1405,30 @@ def main(argv: Sequence[str] | None = None) -> Path:
     # --- model ------------------------------------------------------------------------------
     tb = str(run_dir / "tb") if run_opts.get("tensorboard", True) else None
     if state:
-        model = algo_cls.load(
-            str(state["model"]), env=train_env, device=run_opts["device"], tensorboard_log=tb
+        kw = build_model_kwargs(algo, hp, train_env.action_space)
+        custom = {
+            k: kw[k] for k in ("learning_rate", "clip_range", "clip_range_vf", "action_noise") if k in kw
+        }
+        model = load_sb3(
+            algo_cls,
+            state["model"],
+            trust_pickle=trust,
+            custom_objects=custom,
+            policy_kwargs=kw.get("policy_kwargs", {}),
+            env=train_env,
+            device=run_opts["device"],
+            tensorboard_log=tb,
         )
-        if state["replay_buffer"] is not None and hasattr(model, "replay_buffer"):
-            model.load_replay_buffer(str(state["replay_buffer"]))
+        if hasattr(model, "replay_buffer"):
+            if state["replay_buffer"] is not None and trust:
+                model.load_replay_buffer(str(state["replay_buffer"]))
+            elif state["replay_buffer"] is not None:
+                print(
+                    f"{PROG}: --resume: the replay buffer {state['replay_buffer']} is a pickle and was not "
+                    "loaded (pass --trust-pickle to load it: that runs code from the file); it refills "
+                    "from the resumed policy",
+                    file=sys.stderr,
+                )
         if args.verbose:
             print(f"resuming {run_dir} from {state['model'].name} at {model.num_timesteps} steps")
     else:
@@ -1068,22 +1443,35 @@ def main(argv: Sequence[str] | None = None) -> Path:
         )
 
     # --- callbacks --------------------------------------------------------------------------
-    SaveVecNormalize, SeededEvalCallback, WallTimeLimit = _callbacks()
-    callbacks = []
+    SaveVecNormalize, SeededEvalCallback, WallTimeLimit, StopAtTotal, TotalProgressBar = _callbacks()
+    # on-policy algorithms collect whole rollouts (n_steps x n_envs): stop at the total instead;
+    # off-policy ones already stop within train_freq steps of it (and must store the last step)
+    callbacks = [StopAtTotal(n_timesteps)] if algo in ("ppo", "a2c") else []
+    if args.progress_bar:
+        callbacks.append(TotalProgressBar(n_timesteps))
     ckpt_dir = run_dir / "checkpoints"
     if run_opts["save_freq"] > 0:
         ckpt_dir.mkdir(exist_ok=True)
+        _write_config(ckpt_dir / "config.yml", config)
+
+        class AtomicCheckpoint(CheckpointCallback):
+            """SB3's CheckpointCallback schedule; every file written atomically, npz statistics."""
+
+            def _on_step(self) -> bool:
+                if self.n_calls % self.save_freq == 0:
+                    _save_checkpoint(self.model, ckpt_dir)
+                    if self.verbose >= 2:
+                        print(f"Saving model checkpoint at {self.num_timesteps} steps")
+                return True
+
         callbacks.append(
-            CheckpointCallback(
+            AtomicCheckpoint(
                 save_freq=max(run_opts["save_freq"] // n_envs, 1),
                 save_path=str(ckpt_dir),
                 name_prefix=CHECKPOINT_PREFIX,
-                save_replay_buffer=True,
-                save_vecnormalize=True,
                 verbose=args.verbose,
             )
         )
-        _write_config(ckpt_dir / "config.yml", config)
     eval_cb = None
     if eval_env is not None:
         best = run_dir / "best"
@@ -1094,10 +1482,11 @@ def main(argv: Sequence[str] | None = None) -> Path:
             n_eval_episodes=run_opts["eval_episodes"],
             eval_freq=max(run_opts["eval_freq"] // n_envs, 1),
             log_path=str(run_dir),
-            best_model_save_path=str(best),
+            best_model_save_path=None,  # SaveVecNormalize saves the best model, atomically
             deterministic=True,
             verbose=args.verbose,
             eval_seed=run_opts["eval_seed"],
+            npz_path=run_dir / "evaluations.npz",
         )
         eval_cb.restore(run_dir / "evaluations.npz", done_steps)
         callbacks.append(eval_cb)
@@ -1122,7 +1511,7 @@ def main(argv: Sequence[str] | None = None) -> Path:
                 callback=CallbackList(callbacks),
                 reset_num_timesteps=state is None,
                 tb_log_name=algo.upper(),
-                progress_bar=args.progress_bar,
+                progress_bar=False,  # TotalProgressBar: the whole run, from the resumed step
             )
         elif args.verbose:
             print(f"{run_dir}: already at {model.num_timesteps} >= n_timesteps = {n_timesteps} steps")
@@ -1141,12 +1530,7 @@ def main(argv: Sequence[str] | None = None) -> Path:
 
     # --- save -------------------------------------------------------------------------------
     if status != "interrupted":
-        model.save(str(run_dir / "model.zip"))
-        vn = model.get_vec_normalize_env()
-        if vn is not None:
-            vn.save(str(run_dir / "vecnormalize.pkl"))
-        if getattr(model, "replay_buffer", None) is not None:
-            model.save_replay_buffer(str(run_dir / "replay_buffer.pkl"))
+        save_state(model, run_dir, "model.zip", "vecnormalize.npz", "replay_buffer.pkl")
     history[-1].update(
         {
             "end": _dt.datetime.now().isoformat(timespec="seconds"),
@@ -1173,6 +1557,7 @@ def main(argv: Sequence[str] | None = None) -> Path:
     train_env.close()
     if eval_env is not None:
         eval_env.close()
+        (run_dir / ".evaluations.scratch.npz").unlink(missing_ok=True)
     if args.verbose:
         print(f"{status}: {model.num_timesteps} steps in {wall_s:.0f} s; run folder {run_dir}")
     return run_dir
@@ -1185,17 +1570,27 @@ def _is_main_thread() -> bool:
 
 
 def _save_checkpoint(model, ckpt_dir: Path) -> None:
-    ckpt_dir.mkdir(parents=True, exist_ok=True)
     n = int(model.num_timesteps)
-    model.save(str(ckpt_dir / f"{CHECKPOINT_PREFIX}_{n}_steps.zip"))
-    vn = model.get_vec_normalize_env()
-    if vn is not None:
-        vn.save(str(ckpt_dir / f"{CHECKPOINT_PREFIX}_vecnormalize_{n}_steps.pkl"))
-    if getattr(model, "replay_buffer", None) is not None:
-        model.save_replay_buffer(str(ckpt_dir / f"{CHECKPOINT_PREFIX}_replay_buffer_{n}_steps.pkl"))
+    save_state(
+        model,
+        ckpt_dir,
+        f"{CHECKPOINT_PREFIX}_{n}_steps.zip",
+        f"{CHECKPOINT_PREFIX}_vecnormalize_{n}_steps.npz",
+        f"{CHECKPOINT_PREFIX}_replay_buffer_{n}_steps.pkl",
+    )
+
+
+def _cli_main(argv: Sequence[str] | None = None) -> int:
+    """``main`` with the project's CLI convention: user errors one line, exit code 2; an
+    interrupted run (Ctrl-C / SIGTERM, checkpoint saved) exits 130, as an interrupt does."""
+    from rover_slip_env._cli import run
+
+    def go() -> int:
+        r = main(argv)
+        return 130 if (_read_yaml(r / "config.yml") or {}).get("status") == "interrupted" else 0
+
+    return run(PROG, go, extra=(HyperparamsError, FileExistsError, NotADirectoryError, gym.error.Error))
 
 
 if __name__ == "__main__":
-    _run = main()
-    # an interrupted run (Ctrl-C / SIGTERM, checkpoint saved) exits 130, as an interrupt does
-    sys.exit(130 if (_read_yaml(_run / "config.yml") or {}).get("status") == "interrupted" else 0)
+    sys.exit(_cli_main())
