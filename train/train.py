@@ -1335,12 +1335,16 @@ def main(argv: Sequence[str] | None = None, trust_pickle: bool | None = None) ->
 
 
 def _make_env_checked(env_id, n, env_kwargs, vec_env):
+    """make_vec_env; the env's refusal of a keyword or value (ValueError naming the field, value
+    and range; TypeError for an unknown keyword) becomes a UserError naming the env."""
+    from rover_slip_env._cli import UserError
+
     try:
         return make_vec_env(env_id, n, env_kwargs, vec_env)
-    except TypeError as e:  # an unknown env keyword
-        from rover_slip_env._cli import UserError
-
-        raise UserError(f"--env-kwargs for {env_id}: {e}") from None
+    except UserError:
+        raise
+    except (TypeError, ValueError) as e:
+        raise UserError(f"env {env_id} with env_kwargs {dict(env_kwargs)}: {e}") from None
 
 
 def _train(
