@@ -33,8 +33,15 @@ def read_named_toml(name_or_path, folder: Path, kind: str, error: type[Exception
             raise error(f"unknown {kind} {str(name_or_path)!r}; available {kind}s: {names}")
     if not p.exists():
         raise error(f"{kind} file {str(p)!r} does not exist")
-    with open(p, "rb") as fh:
-        return tomllib.load(fh), p.stem
+    if p.is_dir():
+        raise error(f"{kind} file {str(p)!r} is a folder, not a TOML file")
+    try:
+        with open(p, "rb") as fh:
+            return tomllib.load(fh), p.stem
+    except tomllib.TOMLDecodeError as e:
+        raise error(f"{kind} file {str(p)!r}: not valid TOML: {e}") from None
+    except UnicodeDecodeError as e:
+        raise error(f"{kind} file {str(p)!r}: not a text (UTF-8 TOML) file: {e}") from None
 
 
 @cache

@@ -24,7 +24,7 @@ from gymnasium import spaces
 
 from ..physics import SLIDE_SPEED, Rover, RoverSim, RoverState, load_rover
 from ..physics.kinematics import BRAKE_FLOOR
-from ..physics.stepper import scatter_rows, take_rows
+from ..physics.stepper import SINKAGE_VALIDITY, check_sim_options, scatter_rows, take_rows
 from .config import ENV_KEYS, REWARD_TERMS, load_env_config, merge
 from .observations import Bounds, bounds_arrays, groups, layout
 from .tasks import Episode, SoilRandomized, Task, make_task, resolve_soil
@@ -103,6 +103,14 @@ class RoverSlipCore:
         config: Mapping[str, Any] | None = None,
         sim_options: Mapping[str, Any] | None = None,
     ):
+        for kw_name, kw_val in (
+            ("config", config),
+            ("reward_weights", reward_weights),
+            ("task_options", task_options),
+            ("sim_options", sim_options),
+        ):
+            if kw_val is not None and not isinstance(kw_val, Mapping):
+                raise ValueError(f"{kw_name} = {kw_val!r} must be a table (mapping) or None")
         cfg = load_env_config(task)
         env_cfg = dict(cfg.get("env", {}))
         for k, v in (config or {}).items():
@@ -191,6 +199,7 @@ class RoverSlipCore:
         self.terrains = self.task.terrains
         self._validate_extent()
         self._sim_options = dict(sim_options or {})
+        check_sim_options(self._sim_options)
         self.sim = RoverSim([self.rover] * self.n, self.terrains, **self._sim_options)
         self.R = self.rover.wheel_radius
         self.w_max = self.rover.max_wheel_rate
@@ -249,6 +258,7 @@ class RoverSlipCore:
         self.soil_names = [""] * N
         self.traj: list[list[np.ndarray]] = [[] for _ in range(N)]
         self.started = np.zeros(N, dtype=bool)
+        self.validity_warned = np.zeros(N, dtype=bool)  # one warning per episode and row
 
     # --- pickling -----------------------------------------------------------------------
     # RoverSim holds SoilBatch objects, which do not unpickle (immutable __slots__ class), so
@@ -299,7 +309,13 @@ class RoverSlipCore:
     def wheel_rates(self, actions) -> np.ndarray:
         """(N, A) actions in [-1, 1] -> (N, 6) wheel rates [rad/s]. NaN/inf raise ValueError;
         finite values outside [-1, 1] are clipped (the Box's bounds)."""
-        a = np.asarray(actions, dtype=float)
+        raw = np.asarray(actions)
+        if raw.dtype.kind not in "iuf":
+            raise ValueError(
+                f"action of dtype {raw.dtype} ({raw.dtype.kind!r}): actions must be real numbers in [-1, 1] "
+                f"({self.action_mode} mode); complex, string, boolean and object arrays are refused"
+            )
+        a = raw.astype(float)
         adim = self.single_action_space.shape[0]
         if a.shape != (self.n, adim):
             raise ValueError(
@@ -328,6 +344,7 @@ class RoverSlipCore:
     def reset_rows(self, rows: Sequence[int], rngs: Sequence[np.random.Generator], options=None):
         """Start new episodes on ``rows`` drawing from ``rngs`` (one per row)."""
         rows = np.asarray(rows, dtype=np.int64)
+        self.validity_warned[rows] = False
         options = dict(options or {})
         eps: list[Episode] = [self.task.sample(rng, self.soil, options) for rng in rngs]
         kmax = max(max(len(e.waypoints) for e in eps), self.kmax)
@@ -570,6 +587,20 @@ class RoverSlipCore:
         loaded = self.loaded[r]
         zero = {k: 0.0 for k in REWARD_TERMS}
         e = extra or {}
+        invalid = loaded & (self.sinkage[r] > SINKAGE_VALIDITY * self.R)
+        if invalid.any() and not self.validity_warned[r]:
+            import warnings
+
+            self.validity_warned[r] = True
+            z = float(np.max(self.sinkage[r]))
+            warnings.warn(
+                f"{self.rover.name} on {self.soil_names[r]}: wheel sinkage {z:.3g} m "
+                f"= {z / self.R:.2f} R exceeds {SINKAGE_VALIDITY:g} R, the limit of "
+                "the contact model's validity (info['wheel_invalid']); results of this episode are "
+                "outside the model (warned once per episode)",
+                RuntimeWarning,
+                stacklevel=2,
+            )
         return {
             "reward_terms": e.get("terms", zero),
             "is_success": e.get("success", False),
@@ -589,6 +620,7 @@ class RoverSlipCore:
             "terrain": self.terrains[int(self.sim.terrain_index[r])].name,
             "g": float(self.sim.g[r]),
             "obs_clipped": bool(clipped),
+            "wheel_invalid": invalid.copy(),
         }
 
     # --- rendering -----------------------------------------------------------------------

@@ -60,6 +60,81 @@ def resolve_soil(soil: Any) -> Soil | None:
     return load_soil(soil)
 
 
+#: the type of every task option (checked before any value is used): "pair" = 2 finite
+#: numbers, "range" = 2 finite numbers low <= high, "numbers" = a non-empty list of finite
+#: numbers, "number" = one finite number, "names" = a list of strings, "ranges" = a table
+OPTION_KINDS = {
+    "size": "pair",
+    "start": "pair",
+    "start_yaw_deg": "range",
+    "goal_distance": "range",
+    "goal_lateral": "range",
+    "angles_deg": "numbers",
+    "ramp_start": "number",
+    "step_heights": "numbers",
+    "step_x": "number",
+    "soils": "names",
+    "avoid_soils": "names",
+    "avoid_radius": "number",
+    "ranges": "table",
+    "progress": "progress",
+    "waypoints": "waypoints",
+}
+#: physical-sanity ranges of numeric task options (inclusive)
+OPTION_BOUNDS = {
+    "angles_deg": (-60.0, 60.0, "deg"),
+    "start_yaw_deg": (-180.0, 180.0, "deg"),
+    "step_heights": (-5.0, 5.0, "m"),
+    "avoid_radius": (0.0, 100.0, "m"),
+}
+
+
+def _is_num(v: Any) -> bool:
+    return not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
+
+
+def check_task_options(task: str, options: Mapping[str, Any]) -> None:
+    """Types (then bounds) of task options; errors name the option, value and what is allowed."""
+    for k, v in options.items():
+        kind = OPTION_KINDS.get(k)
+        where = f"task {task!r}: task_options.{k} = {v!r}"
+        if kind in ("pair", "range"):
+            if (
+                isinstance(v, (str, bytes))
+                or not isinstance(v, (list, tuple))
+                or len(v) != 2
+                or not all(_is_num(x) for x in v)
+            ):
+                raise ValueError(f"{where} must be a list of 2 finite numbers")
+            if kind == "range" and v[0] > v[1]:
+                raise ValueError(f"{where} must be [low, high] with low <= high")
+        elif kind == "numbers":
+            if isinstance(v, (str, bytes)) or not isinstance(v, (list, tuple)) or not v:
+                raise ValueError(f"{where} must be a non-empty list of finite numbers (e.g. [5.0])")
+            for x in v:
+                if not _is_num(x):
+                    raise ValueError(f"{where}: element {x!r} is not a finite number")
+        elif kind == "number" and not _is_num(v):
+            raise ValueError(f"{where} must be a finite number")
+        elif kind == "names" and (
+            isinstance(v, str) or not isinstance(v, (list, tuple)) or not all(isinstance(x, str) for x in v)
+        ):
+            raise ValueError(f"{where} must be a list of names (e.g. ['dry_sand'])")
+        elif kind == "table" and not isinstance(v, Mapping):
+            raise ValueError(f"{where} must be a table")
+        elif kind == "progress" and v not in ("distance", "path"):
+            raise ValueError(f"{where} is not allowed; allowed: 'distance', 'path'")
+        b = OPTION_BOUNDS.get(k)
+        if b is not None:
+            vals = v if isinstance(v, (list, tuple)) else [v]
+            for x in vals:
+                if not b[0] <= x <= b[1]:
+                    raise ValueError(
+                        f"task {task!r}: task_options.{k} value {x!r} is outside the allowed range "
+                        f"[{b[0]:g}, {b[1]:g}] {b[2]}"
+                    )
+
+
 class Task:
     """Base task: start pose and a goal straight ahead, drawn per episode."""
 
@@ -68,6 +143,9 @@ class Task:
     allowed_options: tuple[str, ...] = ("size", "start", "start_yaw_deg", "goal_distance", "goal_lateral")
 
     def __init__(self, options: Mapping[str, Any], terrain: Any = None):
+        if not isinstance(options, Mapping):
+            raise ValueError(f"task {self.key!r}: task_options = {options!r} must be a table (mapping)")
+        check_task_options(self.key, options)
         unknown = set(options) - set(self.allowed_options) - {"progress"}
         if unknown:
             raise ValueError(

@@ -35,6 +35,21 @@ class RoverError(ValueError):
     """A rover definition outside its physical bounds, or a file with an unknown key."""
 
 
+#: Physical-sanity bounds of the scalar rover fields: ``field -> (low, high, unit)``, inclusive
+#: (planetary rovers span ~1 kg CubeRovers to the 1025 kg Perseverance; the bounds leave an
+#: order of magnitude either side). Geometry: |com| and |hub x, y| <= GEOMETRY_MAX, a track
+#: (left-right hub spacing) of at least one wheel width, a wheelbase > 0.
+ROVER_BOUNDS: dict[str, tuple[float, float, str]] = {
+    "mass": (0.1, 1.0e4, "kg"),
+    "wheel_radius": (0.01, 2.0, "m"),
+    "wheel_width": (0.005, 2.0, "m"),
+    "max_wheel_rate": (1.0e-3, 100.0, "rad/s"),
+    "suspension_travel": (1.0e-4, 2.0, "m"),
+    "nominal_speed": (1.0e-4, 10.0, "m/s"),
+}
+GEOMETRY_MAX = 20.0  # m
+
+
 @dataclass(frozen=True)
 class Rover:
     """A six-wheeled rover with an ideal passive suspension (SI units)."""
@@ -59,24 +74,44 @@ class Rover:
                 f"rover {self.name!r}: field {f!r} = {v!r} is outside the allowed range ({allowed})"
             )
 
-        for f in (
-            "mass",
-            "wheel_radius",
-            "wheel_width",
-            "max_wheel_rate",
-            "suspension_travel",
-            "nominal_speed",
-        ):
+        for f in ("name", "description", "source", "notes"):
+            if not isinstance(getattr(self, f), str):
+                raise RoverError(f"rover {self.name!r}: field {f!r} = {getattr(self, f)!r} must be a string")
+        if isinstance(self.assumed, str) or not all(isinstance(a, str) for a in self.assumed):
+            raise RoverError(
+                f"rover {self.name!r}: field 'assumed' = {self.assumed!r} must be a list of field names"
+            )
+        for f, (lo, hi, unit) in ROVER_BOUNDS.items():
             v = getattr(self, f)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise bad(f, v, "a finite number > 0")
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise bad(f, v, f"a real number in [{lo:g}, {hi:g}] {unit}")
+            if not math.isfinite(v) or not lo <= v <= hi:
+                raise bad(f, v, f"[{lo:g}, {hi:g}] {unit}")
             object.__setattr__(self, f, float(v))
-        com = np.asarray(self.com, dtype=float)
-        if com.shape != (3,) or not np.all(np.isfinite(com)):
-            raise bad("com", self.com, "3 finite numbers (x, y, z) in m")
-        hubs = np.asarray(self.hub_xy, dtype=float)
-        if hubs.shape != (6, 2) or not np.all(np.isfinite(hubs)):
-            raise bad("hub_xy", self.hub_xy, "6 pairs (x, y) in m, order FL FR ML MR RL RR")
+        G = GEOMETRY_MAX
+        try:
+            com = np.asarray(self.com, dtype=float)
+        except (TypeError, ValueError):
+            raise bad("com", self.com, "3 finite numbers (x, y, z) in m") from None
+        if com.shape != (3,) or not np.all(np.isfinite(com)) or np.any(np.abs(com) > G):
+            raise bad("com", self.com, f"3 finite numbers (x, y, z), each in [-{G:g}, {G:g}] m")
+        try:
+            hubs = np.asarray(self.hub_xy, dtype=float)
+        except (TypeError, ValueError):
+            raise bad("hub_xy", self.hub_xy, "6 pairs (x, y) in m, order FL FR ML MR RL RR") from None
+        if hubs.shape != (6, 2) or not np.all(np.isfinite(hubs)) or np.any(np.abs(hubs) > G):
+            raise bad("hub_xy", self.hub_xy, f"6 pairs (x, y) in [-{G:g}, {G:g}] m, order FL FR ML MR RL RR")
+        track = float(np.ptp(hubs[:, 1]))
+        if track < self.wheel_width:
+            raise RoverError(
+                f"rover {self.name!r}: field 'hub_xy' = {self.hub_xy!r}: track (hub y spread) = {track:g} m "
+                f"is outside the allowed range [wheel_width = {self.wheel_width:g}, {2 * G:g}] m"
+            )
+        if float(np.ptp(hubs[:, 0])) <= 0:
+            raise RoverError(
+                f"rover {self.name!r}: field 'hub_xy' = {self.hub_xy!r}: wheelbase (hub x spread) = 0 m "
+                f"is outside the allowed range (0, {2 * G:g}] m"
+            )
         object.__setattr__(self, "com", tuple(com.tolist()))
         object.__setattr__(self, "hub_xy", tuple(map(tuple, hubs.tolist())))
 
@@ -106,7 +141,10 @@ class Rover:
             )
         kw = dict(data)
         kw.setdefault("name", name)
-        kw["assumed"] = tuple(kw.get("assumed", ()))
+        a = kw.get("assumed", ())
+        if isinstance(a, str) or not isinstance(a, (list, tuple)):
+            raise RoverError(f"rover {kw['name']!r}: field 'assumed' = {a!r} must be a list of field names")
+        kw["assumed"] = tuple(a)
         try:
             return cls(**kw)
         except TypeError as e:
@@ -141,5 +179,10 @@ def load_rover(name_or_path: str | Path | Rover = DEFAULT_ROVER) -> Rover:
     """Load a rover by shipped name (see :func:`available_rovers`) or TOML path."""
     if isinstance(name_or_path, Rover):
         return name_or_path
+    if not isinstance(name_or_path, (str, Path)):
+        raise RoverError(
+            f"rover = {name_or_path!r} must be a rover name ({', '.join(available_rovers())}), "
+            "a TOML path or a Rover"
+        )
     data, stem = read_named_toml(name_or_path, config_dir() / "rovers", "rover", RoverError)
     return Rover.from_mapping(data, name=stem)

@@ -45,21 +45,52 @@ class SoilError(ValueError):
     """A soil definition that breaks a physical bound or a file with an unknown key."""
 
 
+#: Physical-sanity bounds of each soil field: ``field -> (low, high, unit, why)``, both ends
+#: inclusive except where ``low`` is marked exclusive in :data:`SOIL_OPEN_LOW`. They enclose
+#: every terrain of Wong's tables (Theory of Ground Vehicles, table 2.3: heavy clay n = 0.13 to
+#: snow n = 1.6, k_phi 0.18 to 5.3 MN/m^(n+2)) and the planetary simulants with a margin of
+#: about an order of magnitude; outside them the Bekker / Janosi-Hanamoto model gives
+#: sinkages of metres to 1e24 m (issue 15) or NaN, not a soil.
+SOIL_BOUNDS: dict[str, tuple[float, float, str, str]] = {
+    "c": (0.0, 2.0e5, "Pa", "cohesion: dry sand 0 to heavy clay ~70 kPa"),
+    "phi_deg": (0.0, 60.0, "deg", "internal friction angle (exclusive low)"),
+    "rho": (100.0, 3000.0, "kg/m^3", "bulk density: fresh snow ~100 to dense rock flour ~2500"),
+    "n": (0.1, 2.0, "-", "sinkage exponent: Wong 0.13 (clay) to 1.6 (snow)"),
+    "k_c": (0.0, 1.0e7, "N/m^(n+1)", "cohesive modulus"),
+    "k_phi": (0.0, 1.0e9, "N/m^(n+2)", "frictional modulus"),
+    "K": (1.0e-4, 0.2, "m", "shear deformation modulus: 0.1 mm to 20 cm (Wong 6 mm to 4 cm)"),
+}
+SOIL_OPEN_LOW = ("phi_deg",)
+#: the soil must carry a load: ``k_c / B_REF + k_phi`` (the pressure-sinkage modulus of a wheel
+#: B_REF wide) at least K_EQ_MIN; fresh snow has 2.4e5, k_phi = 1e-300 (issue 15) gives NaN
+B_REF = 0.1  # m
+K_EQ_MIN = 1.0e4  # N/m^(n+2)
+
+
+def _range_text(p: str) -> str:
+    lo, hi, unit, _ = SOIL_BOUNDS[p]
+    return f"{'(' if p in SOIL_OPEN_LOW else '['}{lo:g}, {hi:g}] {unit}"
+
+
 @dataclass(frozen=True)
 class Soil:
     """One soil, in SI units (angles in degrees only for ``phi_deg``).
 
     ============  ==========================  =====================================
-    field         unit                        allowed
+    field         unit                        allowed (:data:`SOIL_BOUNDS`)
     ============  ==========================  =====================================
-    c             Pa (cohesion)               >= 0
-    phi_deg       deg (internal friction)     0 < phi_deg < 90
-    rho           kg/m^3 (bulk density)       > 0
-    n             - (sinkage exponent)        > 0
-    k_c           N/m^(n+1) (cohesive mod.)   >= 0
-    k_phi         N/m^(n+2) (frictional mod.) >= 0, and k_c + k_phi > 0
-    K             m (shear deformation mod.)  > 0
+    c             Pa (cohesion)               [0, 2e5]
+    phi_deg       deg (internal friction)     (0, 60]
+    rho           kg/m^3 (bulk density)       [100, 3000]
+    n             - (sinkage exponent)        [0.1, 2]
+    k_c           N/m^(n+1) (cohesive mod.)   [0, 1e7]
+    k_phi         N/m^(n+2) (frictional mod.) [0, 1e9], and k_c / 0.1 m + k_phi >= 1e4
+    K             m (shear deformation mod.)  [1e-4, 0.2]
     ============  ==========================  =====================================
+
+    Types are checked before values (a real number, finite). Whether a wheel stays inside the
+    model's validity also depends on the rover and gravity: the env flags a wheel whose sinkage
+    exceeds a stated fraction of its radius (``info["wheel_invalid"]``).
 
     ``name``, ``source``, ``assumed`` (names of the fields that are assumptions rather than
     measurements), ``notes`` and ``body`` ("earth", "mars" or "moon": the default gravity
@@ -80,9 +111,17 @@ class Soil:
     body: str = field(default="earth", compare=False)  # where the soil lies: sets the default g
 
     def __post_init__(self) -> None:
+        for f in ("name", "source", "notes", "body"):
+            if not isinstance(getattr(self, f), str):
+                raise SoilError(f"soil {self.name!r}: field {f!r} = {getattr(self, f)!r} must be a string")
         if self.body not in GRAVITY:
             raise SoilError(
                 f"soil {self.name!r}: field 'body' = {self.body!r} is not one of {sorted(GRAVITY)}"
+            )
+        if isinstance(self.assumed, str) or not all(isinstance(a, str) for a in self.assumed):
+            raise SoilError(
+                f"soil {self.name!r}: field 'assumed' = {self.assumed!r} must be a list of field names "
+                f"(e.g. ['rho']); allowed names: {list(PARAMS)}"
             )
         for p in PARAMS:
             v = getattr(self, p)
@@ -91,25 +130,21 @@ class Soil:
             if not math.isfinite(float(v)):
                 raise SoilError(f"soil {self.name!r}: field {p!r} = {v!r} must be finite")
             object.__setattr__(self, p, float(v))
-        checks = (
-            ("c", self.c >= 0, "c >= 0 Pa"),
-            ("phi_deg", 0 < self.phi_deg < 90, "0 < phi_deg < 90 deg"),
-            ("rho", self.rho > 0, "rho > 0 kg/m^3"),
-            ("n", self.n > 0, "n > 0"),
-            ("k_c", self.k_c >= 0, "k_c >= 0 N/m^(n+1)"),
-            ("k_phi", self.k_phi >= 0, "k_phi >= 0 N/m^(n+2)"),
-            ("K", self.K > 0, "K > 0 m"),
-        )
-        for name, ok, allowed in checks:
+        for name in PARAMS:
+            lo, hi, _unit, _why = SOIL_BOUNDS[name]
+            v = getattr(self, name)
+            ok = (v > lo if name in SOIL_OPEN_LOW else v >= lo) and v <= hi
             if not ok:
+                allowed = _range_text(name)
                 raise SoilError(
-                    f"soil {self.name!r}: field {name!r} = {getattr(self, name)!r} "
-                    f"is outside the allowed range ({allowed})"
+                    f"soil {self.name!r}: field {name!r} = {v!r} is outside the allowed range {allowed}"
                 )
-        if self.k_c + self.k_phi <= 0:
+        k_eq = self.k_c / B_REF + self.k_phi
+        if not k_eq >= K_EQ_MIN:
             raise SoilError(
                 f"soil {self.name!r}: fields 'k_c' = {self.k_c!r} and 'k_phi' = {self.k_phi!r}: "
-                "at least one must be > 0 (the soil would carry no load)"
+                f"k_c / {B_REF:g} m + k_phi = {k_eq:.4g} is outside the allowed range [{K_EQ_MIN:g}, inf) "
+                "N/m^(n+2) (the soil would carry no load)"
             )
         unknown = set(self.assumed) - set(PARAMS) - {"g"}
         if unknown:
@@ -166,7 +201,12 @@ class Soil:
             raise SoilError(f"soil {data.get('name', name)!r}: missing key(s) {missing}")
         kw = dict(data)
         kw.setdefault("name", name)
-        kw["assumed"] = tuple(kw.get("assumed", ()))
+        a = kw.get("assumed", ())
+        if isinstance(a, str) or not isinstance(a, (list, tuple)):
+            raise SoilError(
+                f"soil {kw['name']!r}: field 'assumed' = {a!r} must be a list of field names (e.g. ['rho'])"
+            )
+        kw["assumed"] = tuple(a)
         return cls(**kw)
 
 
@@ -233,5 +273,10 @@ def load_soil(name_or_path: str | Path | Soil = DEFAULT_SOIL) -> Soil:
     """
     if isinstance(name_or_path, Soil):
         return name_or_path
+    if not isinstance(name_or_path, (str, Path)):
+        raise SoilError(
+            f"soil = {name_or_path!r} must be a soil name ({', '.join(available_soils())}), "
+            "a TOML path or a Soil"
+        )
     data, stem = read_named_toml(name_or_path, soil_dir(), "soil", SoilError)
     return Soil.from_mapping(data, name=stem)

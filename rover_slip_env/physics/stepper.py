@@ -27,6 +27,7 @@ drive forward.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
 from typing import NamedTuple
@@ -135,6 +136,51 @@ def _unit(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
+#: Sinkage beyond which a wheel leaves the validity of the quasi-static Bekker / Wong-Reece
+#: contact model, as a fraction of the wheel radius R: at z = 0.5 R the entry angle is 60 deg
+#: (the model's small-sinkage assumptions are stretched well before z = R, where the rim
+#: would be buried to the hub). The env flags such wheels in ``info["wheel_invalid"]``.
+SINKAGE_VALIDITY = 0.5  # z / R
+
+
+#: ``sim_options`` (RoverSim keywords): ``name -> (kind, low, high, unit, meaning)``, inclusive
+#: bounds; ints must be integers, floats finite numbers (types are checked before values).
+SIM_OPTION_BOUNDS: dict[str, tuple[str, float, float, str, str]] = {
+    "slide_speed": ("float", 1e-6, 1.0, "m/s", "sliding speed a of a locked wheel"),
+    "max_substep": ("float?", 1e-5, 1.0, "m", "largest hub displacement per sub-step (None: R / 4)"),
+    "max_substeps": ("int", 1, 4096, "-", "most sub-steps per env step"),
+    "contact_samples": ("int", 3, 1001, "-", "samples of the rim-profile contact search per wheel"),
+    "golden_iters": ("int", 1, 100, "-", "golden-section iterations of the contact search"),
+    "traction_iters": ("int", 1, 100, "-", "fixed-point iterations of the traction solve"),
+}
+
+
+def check_sim_options(opts) -> None:
+    """Validate RoverSim keywords against :data:`SIM_OPTION_BOUNDS`; a ValueError names the
+    option, its value and the allowed range (unknown options list the allowed ones)."""
+    if not isinstance(opts, dict):
+        raise ValueError(
+            f"sim_options = {opts!r} must be a table (mapping); allowed keys: {list(SIM_OPTION_BOUNDS)}"
+        )
+    for k, v in opts.items():
+        if k not in SIM_OPTION_BOUNDS:
+            raise ValueError(f"sim_options: unknown option {k!r}; allowed: {list(SIM_OPTION_BOUNDS)}")
+        kind, lo, hi, unit, meaning = SIM_OPTION_BOUNDS[k]
+        if kind.endswith("?") and v is None:
+            continue
+        rng = f"[{lo:g}, {hi:g}] {unit}".rstrip(" -")
+        if kind.startswith("int"):
+            ok_type = not isinstance(v, bool) and isinstance(v, (int, np.integer))
+            what = "an integer"
+        else:
+            ok_type = not isinstance(v, bool) and isinstance(v, (int, float, np.integer, np.floating))
+            what = "a finite number"
+        if not ok_type:
+            raise ValueError(f"sim_options.{k} = {v!r} ({meaning}) must be {what} in {rng}")
+        if not (math.isfinite(float(v)) and lo <= v <= hi):
+            raise ValueError(f"sim_options.{k} = {v!r} ({meaning}) is outside the allowed range {rng}")
+
+
 class RoverSim:
     """Batched quasi-static simulator of N rovers, each with its own rover, terrain and soil.
 
@@ -194,6 +240,16 @@ class RoverSim:
         self._g = np.broadcast_to(np.asarray(g, dtype=float), (N,)).copy()
         if np.any(~np.isfinite(self._g)) or np.any(self._g <= 0):
             raise ValueError(f"g must be finite and > 0 m/s^2, got {g!r}")
+        check_sim_options(
+            dict(
+                slide_speed=slide_speed,
+                max_substep=max_substep,
+                max_substeps=max_substeps,
+                contact_samples=contact_samples,
+                golden_iters=golden_iters,
+                traction_iters=traction_iters,
+            )
+        )
         self.slide_speed = float(slide_speed)
         self.max_substep = None if max_substep is None else float(max_substep)
         self.max_substeps = int(max_substeps)

@@ -31,6 +31,7 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import math
+import zipfile
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -77,6 +78,26 @@ DEFAULT_SIZE = (20.0, 8.0)  # m, (length along x, width along y)
 FillMode = str | float
 
 
+#: Physical-sanity bounds of a terrain grid: |height| and |origin| (m, Mars' relief spans
+#: ~30 km), cell size (m) and nodes per grid (memory: 2e7 nodes are ~0.5 GB of float64
+#: heights, labels and caches; a 1e5 m x 1e5 m map at 2 cm would need 29 TiB).
+TERRAIN_BOUNDS = {
+    "heights": (-1.0e5, 1.0e5, "m"),
+    "origin": (-1.0e7, 1.0e7, "m"),
+    "cell_size": (1.0e-4, 1.0e3, "m"),
+    "nodes": (4, 2.0e7, "nodes (ny x nx)"),
+}
+
+
+def _check_nodes(ny: float, nx: float, where: str) -> None:
+    lo, hi, unit = TERRAIN_BOUNDS["nodes"]
+    if not ny * nx <= hi:
+        raise TerrainError(
+            f"{where}: a grid of {ny:.4g} x {nx:.4g} = {ny * nx:.4g} {unit} is outside the allowed range "
+            f"[{lo:g}, {hi:g}] (use a coarser cell_size or a smaller size)"
+        )
+
+
 class TerrainError(ValueError):
     """A terrain that cannot be used: bad grid, NaN heights, too small, bad file or spec."""
 
@@ -110,6 +131,13 @@ def _pair(value: Any, what: str, positive: bool = False) -> tuple[float, float]:
     if positive:
         return _positive(a, f"{what}[0]"), _positive(b, f"{what}[1]")
     return _finite_float(a, f"{what}[0]"), _finite_float(b, f"{what}[1]")
+
+
+def _in_bounds(key: str, v: float, what: str) -> float:
+    lo, hi, unit = TERRAIN_BOUNDS[key]
+    if not lo <= v <= hi:
+        raise TerrainError(f"{what} = {v!r} is outside the allowed range [{lo:g}, {hi:g}] {unit}")
+    return v
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -221,6 +249,10 @@ class Terrain:
             )
         cell = _positive(self.cell_size, f"{where}: field 'cell_size'")
         x0, y0 = _pair(self.origin, f"{where}: field 'origin'")
+        _in_bounds("cell_size", cell, f"{where}: field 'cell_size'")
+        for v, k in ((x0, "origin[0]"), (y0, "origin[1]")):
+            _in_bounds("origin", v, f"{where}: field '{k}'")
+        _check_nodes(h.shape[0], h.shape[1], f"{where}: field 'heights'")
         bad = ~np.isfinite(h)
         if bad.any():
             j, i = np.argwhere(bad)[0]
@@ -230,6 +262,14 @@ class Terrain:
                 f"y={y0 + j * cell:g} m, value {h[j, i]}); fill them first, e.g. with "
                 "fill_nodata(heights, 'mean' | 'min' | 'nearest' | height), or when reading a "
                 "DEM with load_asc(path, nodata='fill_mean' | 'fill_min' | 'fill_nearest' | height)"
+            )
+        lo_h, hi_h, _u = TERRAIN_BOUNDS["heights"]
+        out = (h < lo_h) | (h > hi_h)
+        if out.any():
+            j, i = np.argwhere(out)[0]
+            raise TerrainError(
+                f"{where}: field 'heights' = {h[j, i]!r} (row j={j}, column i={i}; {int(out.sum())} such "
+                f"value(s)) is outside the allowed range [{lo_h:g}, {hi_h:g}] m"
             )
         soils = _soils_tuple(self.soils, f"{where}: soils")
         if self.soil_labels is None:
@@ -621,7 +661,7 @@ def load_npz(
     try:
         with np.load(path, allow_pickle=False) as z:
             data = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as e:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
         raise TerrainError(f"cannot read terrain file {str(path)!r}: {e}") from None
     unknown = set(data) - set(_NPZ_REQUIRED) - set(_NPZ_OPTIONAL)
     if unknown:
@@ -695,8 +735,10 @@ def _grid(
         return X, Y, np.array(base.heights), kw
     cell = _positive(default_cell if cell_size is None else cell_size, "cell_size")
     length, width = _pair(DEFAULT_SIZE if size is None else size, "size", positive=True)
-    nx = int(math.ceil(length / cell - 1e-9)) + 1
-    ny = int(math.ceil(width / cell - 1e-9)) + 1
+    _in_bounds("cell_size", cell, "cell_size")
+    nxf, nyf = math.ceil(length / cell - 1e-9) + 1, math.ceil(width / cell - 1e-9) + 1
+    _check_nodes(nyf, nxf, f"size = {[length, width]!r} m at cell_size = {cell:g} m")
+    nx, ny = int(nxf), int(nyf)
     x0, y0 = (0.0, -(ny - 1) * cell / 2) if origin is None else _pair(origin, "origin")
     X, Y = np.meshgrid(x0 + cell * np.arange(nx), y0 + cell * np.arange(ny))
     kw = dict(cell_size=cell, origin=(x0, y0), soils=soils, soil_labels=soil_labels)
