@@ -182,7 +182,7 @@ class RoverSlipEnv(gym.Env):
         return _row(obs), infos[0]
 
     def step(self, action):
-        a = np.asarray(action, dtype=float)
+        a = np.asarray(action)  # the core refuses non-real dtypes (complex, strings, objects)
         if a.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
         _, obs, rew, term, trunc, infos = self.core.step_rows(a[None], [self.np_random])

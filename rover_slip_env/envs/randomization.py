@@ -23,22 +23,50 @@ from typing import Any
 import numpy as np
 
 from ..physics import Soil
-from ..physics.soil import PARAMS
+from ..physics.soil import PARAMS, SOIL_BOUNDS, SoilError
 
 __all__ = ["CLAMP", "MODES", "randomize_soil", "validate_ranges"]
 
 MODES = ("scale", "log_scale", "shift")
 
-#: Valid range each perturbed parameter is clamped into (units of the Soil fields).
-CLAMP = {
-    "c": (0.0, math.inf),  # Pa
-    "phi_deg": (1.0, 80.0),  # deg
-    "rho": (100.0, math.inf),  # kg/m^3
-    "n": (0.05, 3.0),  # -
-    "k_c": (0.0, math.inf),  # N/m^(n+1)
-    "k_phi": (0.0, math.inf),  # N/m^(n+2)
-    "K": (1e-4, math.inf),  # m
-}
+#: Valid range each perturbed parameter is clamped into (units of the Soil fields): the
+#: Soil's own physical-sanity bounds (:data:`~rover_slip_env.physics.soil.SOIL_BOUNDS`; phi_deg
+#: from 1 deg, its lower bound being exclusive).
+CLAMP = {p: (max(lo, 1.0) if p == "phi_deg" else lo, hi) for p, (lo, hi, _u, _w) in SOIL_BOUNDS.items()}
+
+
+def check_reachable(base_soils, ranges: Mapping[str, Any]) -> None:
+    """Refuse ranges that can take a base soil outside the Soil's bounds even after clamping
+    (e.g. k_c and k_phi both clamped to 0: a soil that carries no load), at construction
+    rather than at the first reset: every corner of the ranges (each parameter at its low or
+    high end, 2^P soils per base soil) must build a valid Soil."""
+    spec = validate_ranges(ranges)
+    if not spec:
+        return
+    from itertools import product
+
+    names = list(spec)
+    for base in base_soils:
+        if base is None:
+            continue
+        for corner in product((0, 1), repeat=len(names)):
+            changes = {}
+            for p, end in zip(names, corner, strict=True):
+                mode, lo, hi = spec[p]
+                f = (lo, hi)[end]
+                v = float(getattr(base, p))
+                v = v * f if mode in ("scale", "log_scale") else v + f
+                a, b = CLAMP[p]
+                changes[p] = min(max(v, a), b)
+            try:
+                base.replace(**changes)
+            except SoilError as e:
+                at = ", ".join(
+                    f"{p} {'high' if end else 'low'} end" for p, end in zip(names, corner, strict=True)
+                )
+                raise ValueError(
+                    f"task_options.ranges: at the corner ({at}) the soil {base.name!r} leaves its bounds: {e}"
+                ) from None
 
 
 def validate_ranges(ranges: Mapping[str, Any]) -> dict[str, tuple[str, float, float]]:
@@ -49,6 +77,10 @@ def validate_ranges(ranges: Mapping[str, Any]) -> dict[str, tuple[str, float, fl
             raise ValueError(f"soil range for unknown parameter {p!r}; allowed: {list(PARAMS)}")
         if not isinstance(spec, Mapping) or set(spec) != {"mode", "low", "high"}:
             raise ValueError(f"soil range {p!r} = {spec!r} must be a table with keys mode, low, high")
+        for k in ("low", "high"):
+            x = spec[k]
+            if isinstance(x, bool) or not isinstance(x, (int, float)):
+                raise ValueError(f"soil range {p!r}: {k} = {x!r} must be a number")
         mode, lo, hi = spec["mode"], float(spec["low"]), float(spec["high"])
         if mode not in MODES:
             raise ValueError(f"soil range {p!r}: mode = {mode!r} is not one of {list(MODES)}")

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..physics import Soil, available_soils, load_soil
 from ..physics.terrain import Terrain, flat, load_terrain, slope, step
-from .randomization import randomize_soil, validate_ranges
+from .randomization import check_reachable, randomize_soil, validate_ranges
 
 __all__ = ["Episode", "Task", "TASKS", "make_task"]
 
@@ -266,9 +266,11 @@ class SoilRandomized(Task):
         self.base_soils = [resolve_soil(s) for s in names]
         self.ranges = dict(self.options.get("ranges", {}))
         validate_ranges(self.ranges)
+        check_reachable(self.base_soils, self.ranges)
 
     def set_base_soils(self, soils: Sequence[Any]) -> None:
         self.base_soils = [resolve_soil(s) for s in soils]
+        check_reachable(self.base_soils, self.ranges)
 
     def draw_soil(self, rng, soil, options):
         if "soil" in options:

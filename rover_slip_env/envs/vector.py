@@ -128,7 +128,13 @@ class RoverSlipVectorEnv(gym.vector.VectorEnv):
         N = self.num_envs
         if self._obs is None:
             raise RuntimeError("step() called before reset()")
-        actions = np.asarray(actions, dtype=float)
+        actions = np.asarray(actions)
+        if actions.dtype.kind not in "iuf":
+            raise ValueError(
+                f"actions of dtype {actions.dtype}: actions must be real numbers in [-1, 1]; "
+                "complex, string, boolean and object arrays are refused"
+            )
+        actions = actions.astype(float)
         want = (N, *self.single_action_space.shape)
         if actions.shape != want:
             raise ValueError(f"actions must have shape {want}, got {actions.shape}")

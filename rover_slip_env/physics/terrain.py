@@ -268,8 +268,8 @@ class Terrain:
         if out.any():
             j, i = np.argwhere(out)[0]
             raise TerrainError(
-                f"{where}: field 'heights' = {h[j, i]!r} (row j={j}, column i={i}; {int(out.sum())} such "
-                f"value(s)) is outside the allowed range [{lo_h:g}, {hi_h:g}] m"
+                f"{where}: field 'heights' = {float(h[j, i])!r} (row j={j}, column i={i}; "
+                f"{int(out.sum())} such value(s)) is outside the allowed range [{lo_h:g}, {hi_h:g}] m"
             )
         soils = _soils_tuple(self.soils, f"{where}: soils")
         if self.soil_labels is None:
