@@ -19,8 +19,6 @@ from rover_slip_env.physics import SoilError, load_soil
 FORWARD = np.ones(6, dtype=np.float32)
 
 
-
-
 def _run(env, actions, seed):
     out = [env.reset(seed=seed)]
     for a in actions:

@@ -304,15 +304,17 @@ def test_hostile_pickle_beside_a_model_is_not_loaded_without_trust(tmp_path):
                f"ppo:{d / 'model.zip'}", "--out", str(tmp_path / "out"), "--no-progress"])  # fmt: skip
     assert rc == 2 and not marker.exists()
     # a pickled schedule inside the zip is replaced, never decoded
-    _hostile_zip(POLICY / "model.zip", d / "sched.zip", marker, "lr_schedule")
-    ctrl = make_controller(f"ppo:{d / 'sched.zip'}")
+    z = tmp_path / "z"
+    z.mkdir()
+    _hostile_zip(POLICY / "model.zip", z / "sched.zip", marker, "lr_schedule")
+    ctrl = make_controller(f"ppo:{z / 'sched.zip'}")
     assert ctrl.obs_mode == "sensors" and not marker.exists()
     # an entry it cannot rebuild is refused by name ... unless the user trusts the file
-    _hostile_zip(POLICY / "model.zip", d / "evil.zip", marker, "evil_entry")
+    _hostile_zip(POLICY / "model.zip", z / "evil.zip", marker, "evil_entry")
     with pytest.raises(PickleRefused, match="evil_entry"):
-        make_controller(f"ppo:{d / 'evil.zip'}")
+        make_controller(f"ppo:{z / 'evil.zip'}")
     assert not marker.exists()
-    make_controller(f"ppo:{d / 'evil.zip'}", trust_pickle=True)
+    make_controller(f"ppo:{z / 'evil.zip'}", trust_pickle=True)
     assert marker.exists()  # proof that the payload is live: trust_pickle really runs it
 
 
@@ -458,9 +460,9 @@ def test_killing_only_the_parent_leaves_no_worker(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen([sys.executable, "-c", code], cwd=tmp_path, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    seen: set[int] = set()
     try:
         deadline = time.monotonic() + 240
-        seen: set[int] = set()
         while time.monotonic() < deadline:
             seen |= _children(proc.pid)
             for c in list(seen):
@@ -481,3 +483,9 @@ def test_killing_only_the_parent_leaves_no_worker(tmp_path):
     finally:
         if proc.poll() is None:
             proc.kill()
+        for c in seen:  # a failing run leaves no orphans behind
+            if _alive(c):
+                try:
+                    os.kill(c, signal.SIGKILL)
+                except OSError:
+                    pass
