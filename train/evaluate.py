@@ -6,16 +6,20 @@
 
 MODEL is a ``.zip`` or a run folder of ``train/train.py`` (its ``model.zip``; ``--best``: its
 ``best/best_model.zip``) or of rl_zoo3 (its ``<env>.zip`` and ``<env>/vecnormalize.pkl`` are
-staged as ``<out>/staged_model/``; loading a zoo model needs rl_zoo3 importable, since the zoo
-pickles its own schedule class into the zip); the algorithm comes from the ``config.yml``
-beside the model or the zoo's ``<log>/<algo>/`` folder (``--algo`` overrides).
+staged as ``<out>/staged_model/``, the statistics converted to a pickle-free
+``vecnormalize.npz``: a zoo run's files are pickles, so this needs ``--trust-pickle``); the
+algorithm comes from the ``config.yml`` beside the model or the zoo's ``<log>/<algo>/`` folder
+(``--algo`` overrides).
 
 This only builds the command line of ``rover-slip eval`` (:func:`rover_slip_env.evaluate.main`)
 with the model as ``<algo>:<path>``: the same scenario files, episode seeds, metrics and
-summary as the reference controllers; the ``vecnormalize.pkl`` beside the model is applied by
-the harness's SB3 controller. With ``--wait MINUTES`` it polls (every ``--poll`` s) until the
-harness module is importable instead of failing at once (for a checkout where it is still
-being written).
+summary as the reference controllers; the ``vecnormalize.npz`` beside the model is applied by
+the harness's SB3 controller. Nothing is unpickled unless ``--trust-pickle`` is given
+(unpickling a file runs code from it). User errors are one line, exit code 2.
+
+``--wait MINUTES``: if ``rover_slip_env.evaluate`` cannot be imported yet (a checkout where the
+harness is still being written or installed), retry every ``--poll`` seconds for up to MINUTES
+instead of failing at once; 0 (the default) fails at once.
 """
 
 from __future__ import annotations
@@ -33,13 +37,16 @@ import yaml
 ALGOS = ("ppo", "sac", "a2c", "td3")
 
 
-def resolve_model(model: str | Path, best: bool = False, stage_dir: Path | None = None) -> tuple[Path, dict]:
+def resolve_model(
+    model: str | Path, best: bool = False, stage_dir: Path | None = None, trust_pickle: bool = False
+) -> tuple[Path, dict]:
     """The model zip for MODEL and the config.yml beside it ({} if none).
 
     MODEL: a zip; a run folder of train/train.py (``model.zip``, or ``best/best_model.zip``);
     or an rl_zoo3 run folder (``<env>.zip`` with ``<env>/vecnormalize.pkl``, or
     ``best_model.zip``), whose zip and VecNormalize statistics are copied into ``stage_dir``
-    as ``model.zip`` + ``vecnormalize.pkl`` (the layout the harness's SB3 controller reads).
+    as ``model.zip`` + ``vecnormalize.npz`` (the layout the harness's SB3 controller reads);
+    the zoo's ``vecnormalize.pkl`` is a pickle, read only with ``trust_pickle``.
     """
     p = Path(model)
     zoo_stats = None
@@ -61,14 +68,28 @@ def resolve_model(model: str | Path, best: bool = False, stage_dir: Path | None 
     cfg: dict = {}
     cfg_path = p.parent / "config.yml"
     if cfg_path.exists():
-        with open(cfg_path, encoding="utf-8") as fh:
-            cfg = yaml.safe_load(fh) or {}
-    if zoo_stats is not None and not (p.parent / "vecnormalize.pkl").exists():
+        try:
+            with open(cfg_path, encoding="utf-8") as fh:
+                cfg = yaml.safe_load(fh) or {}
+        except (yaml.YAMLError, UnicodeDecodeError) as e:
+            raise ValueError(f"{cfg_path}: not a readable config.yml: {e}") from None
+        if not isinstance(cfg, dict):
+            raise ValueError(f"{cfg_path}: not a config.yml of train/train.py (a mapping)")
+    if zoo_stats is not None and not (p.parent / "vecnormalize.npz").exists():
         if stage_dir is None:
             raise ValueError(f"{p}: rl_zoo3 layout needs a staging folder")
+        from rover_slip_env.serialization import atomic_write, load_pickled_vecnormalize
+
+        st = load_pickled_vecnormalize(zoo_stats, trust_pickle)  # refused without trust_pickle
         stage_dir.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(p, stage_dir / "model.zip")
-        shutil.copyfile(zoo_stats, stage_dir / "vecnormalize.pkl")
+        import io
+
+        import numpy as np
+
+        buf = io.BytesIO()
+        np.savez(buf, **st.arrays)
+        atomic_write(stage_dir / "vecnormalize.npz", buf.getvalue())
         print(f"train/evaluate.py: rl_zoo3 layout: {p} + {zoo_stats} staged in {stage_dir}")
         if p.parent.parent.name in ALGOS:
             cfg.setdefault("algo", p.parent.parent.name)  # <log>/<algo>/<env>_<k>/
@@ -106,6 +127,8 @@ def build_argv(args: argparse.Namespace, model: Path, algo: str) -> list[str]:
         argv.append("--no-progress")
     if args.no_plots:
         argv.append("--no-plots")
+    if args.trust_pickle:
+        argv.append("--trust-pickle")
     return argv
 
 
@@ -128,24 +151,43 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, default=None)
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--no-plots", action="store_true")
-    p.add_argument("--wait", type=float, default=0.0, help="minutes to wait for the harness module")
-    p.add_argument("--poll", type=float, default=180.0, help="seconds between polls while waiting")
+    p.add_argument(
+        "--wait", type=float, default=0.0, metavar="MINUTES",
+        help="if the harness module rover_slip_env.evaluate cannot be imported yet (a checkout where it "
+        "is still being written or installed), keep retrying for up to MINUTES instead of failing at "
+        "once (default 0: fail at once)",
+    )  # fmt: skip
+    p.add_argument(
+        "--poll", type=float, default=180.0, help="seconds between retries while waiting (default 180)"
+    )
+    from rover_slip_env.serialization import TRUST_PICKLE_HELP
+
+    p.add_argument("--trust-pickle", action="store_true", help=TRUST_PICKLE_HELP)
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """The command; user errors are one line ``train/evaluate.py: error: ...``, exit code 2."""
+    from rover_slip_env._cli import run
+
     args = build_parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+    return run("train/evaluate.py", lambda: _main(args), extra=(yaml.YAMLError,))
+
+
+def _main(args: argparse.Namespace) -> int:
+    from rover_slip_env._cli import UserError
+
     if not args.scenarios:
         args.scenarios = ["slopes"]
-    model, cfg = resolve_model(args.model, args.best, Path(args.out) / "staged_model")
+    model, cfg = resolve_model(args.model, args.best, Path(args.out) / "staged_model", args.trust_pickle)
     algo = args.algo or cfg.get("algo")
     if algo not in ALGOS:
-        print(f"train/evaluate.py: cannot tell the algorithm of {model}; pass --algo", file=sys.stderr)
-        return 2
-    if cfg.get("hyperparams", {}).get("normalize") and not (model.parent / "vecnormalize.pkl").exists():
+        raise UserError(f"cannot tell the algorithm of {model}; pass --algo (one of {', '.join(ALGOS)})")
+    stats = [model.parent / "vecnormalize.npz", model.parent / "vecnormalize.pkl"]
+    if (cfg.get("hyperparams") or {}).get("normalize") and not any(p.exists() for p in stats):
         print(
             f"train/evaluate.py: warning: {model} was trained with VecNormalize "
-            "but no vecnormalize.pkl is beside it"
+            "but no vecnormalize.npz is beside it"
         )
     ev = harness(args.wait, args.poll)
     hargv = build_argv(args, model, algo)
