@@ -1057,6 +1057,9 @@ def latest_checkpoint(
     there is none at all. Incomplete newer sets (a kill during a save leaves a 0-byte or
     truncated zip, missing statistics) are skipped, each reported through ``report(message)``;
     if every set is incomplete, ``FileNotFoundError`` lists them."""
+    for folder in (Path(run_dir), Path(run_dir) / "checkpoints", Path(run_dir) / "best"):
+        for tmp in folder.glob(".*.tmp"):  # left by a kill during an atomic write: never complete
+            tmp.unlink(missing_ok=True)
     sets = checkpoint_sets(run_dir)
     if not sets:
         return None
