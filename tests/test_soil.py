@@ -32,16 +32,17 @@ def test_every_shipped_soil_loads_with_source_and_assumptions():
 @pytest.mark.parametrize(
     "field,value,allowed",
     [
-        ("n", 0.0, "n > 0"),
-        ("n", -1.0, "n > 0"),
-        ("k_phi", -1.0, "k_phi >= 0"),
-        ("phi_deg", 90.0, "0 < phi_deg < 90"),
-        ("phi_deg", 0.0, "0 < phi_deg < 90"),
-        ("phi_deg", 120.0, "0 < phi_deg < 90"),
-        ("K", 0.0, "K > 0"),
-        ("rho", -5.0, "rho > 0"),
-        ("c", -1.0, "c >= 0"),
-        ("k_c", -1.0, "k_c >= 0"),
+        ("n", 0.0, "[0.1, 2] -"),
+        ("n", -1.0, "[0.1, 2] -"),
+        ("n", 50.0, "[0.1, 2] -"),
+        ("k_phi", -1.0, "[0, 1e+09] N/m^(n+2)"),
+        ("phi_deg", 90.0, "(0, 60] deg"),
+        ("phi_deg", 0.0, "(0, 60] deg"),
+        ("phi_deg", 120.0, "(0, 60] deg"),
+        ("K", 0.0, "[0.0001, 0.2] m"),
+        ("rho", -5.0, "[100, 3000] kg/m^3"),
+        ("c", -1.0, "[0, 200000] Pa"),
+        ("k_c", -1.0, "[0, 1e+07] N/m^(n+1)"),
     ],
 )
 def test_out_of_range_fields_are_refused_with_field_value_and_range(field, value, allowed):
