@@ -141,7 +141,8 @@ def _unit(v):
 #: and the rim is buried nearly to the hub (the model assumes a shallow rut). A stricter
 #: 0.5 R would flag the shipped tasks' nominal runs (IARES at full command reaches 0.47 R on
 #: flat dry sand, 0.50 R on SlopeClimb, 0.54 R on CrossSlope, 0.66 R at the ObstacleCrossing
-#: step); snow sinks it 2.15 R. The env flags such wheels in ``info["wheel_invalid"]``.
+#: step, 0.73 R on Traverse); snow sinks it 2.15 R. The env flags such wheels in
+#: ``info["wheel_invalid"]``.
 SINKAGE_VALIDITY = 0.8  # z / R
 
 
