@@ -27,7 +27,7 @@ import pytest
 
 import rover_slip_env  # noqa: F401
 from rover_slip_env.physics import Rover, Soil, load_rover, load_soil
-from rover_slip_env.physics.terrain import Terrain, flat, load_npz, save_npz
+from rover_slip_env.physics.terrain import Terrain, flat, load_npz, load_terrain, save_npz
 
 ROOT = Path(__file__).resolve().parents[1]
 POLICY = ROOT / "rover_slip_env" / "assets" / "policy"
@@ -150,6 +150,9 @@ CASES = [
     ("terrain size 1e5 x 1e5", lambda: flat(size=(1e5, 1e5)), ["size", "100000", "nodes"]),
     ("terrain cell 0", lambda: flat(cell_size=0.0), ["cell_size", "0"]),
     ("truncated npz", file_case("t.npz", b"", truncated_npz), ["t.npz"]),
+    ("terrain TOML syntax", file_case("tt.toml", "name = [\n", load_terrain), ["tt.toml", "TOML"]),
+    ("terrain binary", file_case("tb.toml", b"\xff\xfe\x00\x81", load_terrain), ["tb.toml"]),
+    ("env terrain = 5", lambda: env(terrain=5), ["terrain", "5"]),
     # --- env keywords and sim_options ----------------------------------------------------------
     ("env soil = 5", lambda: env(soil=5), ["soil", "5"]),
     ("env reward_weights list", lambda: env(reward_weights=[1, 2]), ["reward_weights", "[1, 2]"]),
@@ -246,7 +249,7 @@ def test_hostile_input_is_refused_naming_field_and_value(case_id, thunk, needles
 
 def test_table_counts():
     # the README / docs/reliability.md quote this count
-    assert len(CASES) == 66
+    assert len(CASES) == 69
 
 
 def test_shipped_configs_are_inside_the_bounds():

@@ -1271,6 +1271,11 @@ def load_terrain(name_or_path: str | Path | Terrain) -> Terrain:
     """
     if isinstance(name_or_path, Terrain):
         return name_or_path
+    if not isinstance(name_or_path, (str, Path)):
+        raise TerrainError(
+            f"terrain = {name_or_path!r} must be a terrain name ({', '.join(available_terrains())}), "
+            "a .toml / .asc / .npz path or a Terrain"
+        )
     p = Path(name_or_path)
     if p.suffix in (".toml", ".asc", ".npz") or p.exists():
         path = p
@@ -1290,4 +1295,6 @@ def load_terrain(name_or_path: str | Path | Terrain) -> Terrain:
             spec = tomllib.load(fh)
     except tomllib.TOMLDecodeError as e:
         raise TerrainError(f"terrain file {str(path)!r} is not valid TOML: {e}") from None
+    except UnicodeDecodeError as e:
+        raise TerrainError(f"terrain file {str(path)!r} is not a text (UTF-8 TOML) file: {e}") from None
     return _terrain_from_spec(spec, path.stem, path.parent)
