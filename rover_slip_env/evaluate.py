@@ -704,11 +704,18 @@ def read_rows(path: str | Path, repair: bool = True) -> list[dict[str, str]]:
         return []
     recs: list[tuple[list[str], int]] = []
     truncated = False
+    it = _records(text)
     try:
-        for rec, end in _records(text):
+        for rec, end in it:
             recs.append((rec, end))
-    except csv.Error:
-        truncated = True  # an unterminated quoted field: only possible in the last record
+    except csv.Error as e:
+        # an unterminated quoted field at the end of the file is a cut-short last record;
+        # a quoting error before the end is damage, never silently dropped with what follows
+        if not str(e).startswith("unexpected end of data"):
+            raise ValueError(
+                f"{path}: record {len(recs) + 1} is malformed ({e}); move the file away or fix that record"
+            ) from None
+        truncated = True
     if not recs:
         raise ValueError(f"{path}: no header row")
     if tuple(recs[0][0]) != COLUMNS:

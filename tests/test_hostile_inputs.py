@@ -379,6 +379,11 @@ def test_csv_quoted_newlines_are_data_only_a_truncated_last_record_is_dropped(tm
     p.write_text(good.replace("tab\there", "x") + "a,b\n" + good.splitlines(keepends=True)[1])
     with pytest.raises(ValueError, match="record 5 has 2 fields"):
         read_rows(p)
+    # a quoting error before the end is not mistaken for a truncation (nothing after it dropped)
+    lines = good.splitlines(keepends=True)
+    p.write_text(lines[0] + 'a,"b"c,d\n' + "".join(lines[1:]))
+    with pytest.raises(ValueError, match="record 2 is malformed"):
+        read_rows(p)
     # a header cut short counts as an empty file
     p.write_text(",".join(COLUMNS)[:20])
     assert read_rows(p) == [] and p.read_text() == ""
