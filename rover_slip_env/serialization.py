@@ -338,8 +338,21 @@ def load_sb3(
             "action_noise",
         ):
             objs[key] = None  # rebuilt by SB3 at the next learn() (or unused for prediction)
-        elif key == "policy_kwargs" and policy_kwargs is not None:
-            objs[key] = dict(policy_kwargs)
+        elif key == "train_freq":
+            objs[key] = (1, "step")  # SB3 converts it to TrainFreq (resume passes the run's own)
+        elif key == "policy_kwargs" and (policy_kwargs is not None or _is_a2c_rmsprop(algo_cls, data)):
+            pk = {}
+            if _is_a2c_rmsprop(algo_cls, data):
+                import torch as th
+
+                # what A2C.__init__ adds with use_rms_prop (a class, hence the pickle)
+                pk = {
+                    "optimizer_class": th.optim.RMSprop,
+                    "optimizer_kwargs": {"alpha": 0.99, "eps": 1e-5,
+                                         "weight_decay": 0},
+                }  # fmt: skip
+            pk.update(dict(policy_kwargs or {}))
+            objs[key] = pk
         else:
             refused.append(key)
     if refused and not trust_pickle:
@@ -357,7 +370,21 @@ def load_sb3(
         alias = "MultiInputPolicy" if isinstance(osp, spaces.Dict) else "MlpPolicy"
         objs["policy_class"] = algo_cls.policy_aliases[alias]
     objs.update(given)
-    return algo_cls.load(str(path), custom_objects=objs, **load_kwargs)
+    try:
+        return algo_cls.load(str(path), custom_objects=objs, **load_kwargs)
+    except RuntimeError as e:  # e.g. a state dict that does not fit the rebuilt policy
+        if trust_pickle:
+            raise
+        raise PickleRefused(
+            f"{path}: the model could not be rebuilt without unpickling its entries ({str(e)[:200]}); "
+            "pass --trust-pickle (trust_pickle=True) only if you trust this file"
+        ) from None
+
+
+def _is_a2c_rmsprop(algo_cls, data: Mapping[str, Any]) -> bool:
+    """An A2C zip whose policy_kwargs are pickled: SB3's default use_rms_prop=True put the
+    RMSprop class there (A2C keeps no use_rms_prop attribute; with it off they are plain JSON)."""
+    return getattr(algo_cls, "__name__", "") == "A2C" and ":serialized:" in (data.get("policy_kwargs") or {})
 
 
 def _convert_main(argv=None) -> int:  # pragma: no cover - a one-off conversion tool

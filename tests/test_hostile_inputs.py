@@ -497,3 +497,18 @@ def test_killing_only_the_parent_leaves_no_worker(tmp_path):
                     os.kill(c, signal.SIGKILL)
                 except OSError:
                     pass
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3", "a2c"])
+def test_other_sb3_algorithms_load_without_pickle(algo, tmp_path):
+    sb3 = pytest.importorskip("stable_baselines3")
+    from rover_slip_env.controllers import make_controller
+
+    e = gym.make("RoverSlip/FlatTraction-v0", obs_mode="sensors")
+    kw = {} if algo == "a2c" else {"buffer_size": 1000}
+    model = getattr(sb3, algo.upper())("MlpPolicy", e, device="cpu", seed=0, **kw)
+    model.save(tmp_path / "m.zip")  # train_freq, replay/rollout buffer class, RMSprop: pickled
+    ctrl = make_controller(f"{algo}:{tmp_path / 'm.zip'}")
+    obs, _ = e.reset(seed=0)
+    expect, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_allclose(ctrl.act(obs), np.clip(expect, -1, 1), rtol=1e-6)
