@@ -231,8 +231,11 @@ def test_first_order_limit():
     theta_f (measured: 0.14-0.28 theta_f), the leading terms being tau sin(theta) in the load
     and the sin/cos expansions."""
     soil = load_soil("dry_sand").replace(
-        a0=0.0, a1=0.0, a1_brake=0.0, n1=0.0, n1_brake=0.0, exit_ratio=0.0, side_wall=False, K=1e-7, c=0.0
+        a0=0.0, a1=0.0, a1_brake=0.0, n1=0.0, n1_brake=0.0, exit_ratio=0.0, side_wall=False, K=1e-4, c=0.0
     )
+    # the mathematical limit K -> 0 lies below the physical-sanity bound K >= 0.1 mm that Soil
+    # enforces, so the limit soil is set past that check (a test-only construction)
+    object.__setattr__(soil, "K", 1e-7)
     R, b = 1.0, 0.01
     errs = []
     for z in (3.2e-3, 0.8e-3, 0.2e-3):

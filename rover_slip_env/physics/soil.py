@@ -177,12 +177,12 @@ class Soil:
                 raise SoilError(f"soil {self.name!r}: field {p!r} = {v!r} must be finite")
             object.__setattr__(self, p, float(v))
         wr_checks = {
-            "a0": (0 <= self.a0 <= 1, "[0, 1]"),
-            "a1": (-1 <= self.a1 <= 1, "[-1, 1]"),
-            "a1_brake": (-1 <= self.a1_brake <= 1, "[-1, 1]"),
-            "n1": (-self.n < self.n1 <= 3, f"(-n = {-self.n:g}, 3]"),
-            "n1_brake": (-self.n < self.n1_brake <= 3, f"(-n = {-self.n:g}, 3]"),
-            "exit_ratio": (0 <= self.exit_ratio < 1, "[0, 1)"),
+            "a0": (0 <= self.a0 <= 1, "(0 <= a0 <= 1)"),
+            "a1": (-1 <= self.a1 <= 1, "(-1 <= a1 <= 1)"),
+            "a1_brake": (-1 <= self.a1_brake <= 1, "(-1 <= a1_brake <= 1)"),
+            "n1": (-self.n < self.n1 <= 3, f"(-n = {-self.n:g} < n1 <= 3)"),
+            "n1_brake": (-self.n < self.n1_brake <= 3, f"(-n = {-self.n:g} < n1_brake <= 3)"),
+            "exit_ratio": (0 <= self.exit_ratio < 1, "(0 <= exit_ratio < 1)"),
         }
         for name in PARAMS + tuple(wr_checks):
             v = getattr(self, name)
@@ -193,7 +193,6 @@ class Soil:
                 ok = (v > lo if name in SOIL_OPEN_LOW else v >= lo) and v <= hi
                 allowed = _range_text(name)
             if not ok:
-                allowed = _range_text(name)
                 raise SoilError(
                     f"soil {self.name!r}: field {name!r} = {v!r} is outside the allowed range {allowed}"
                 )
