@@ -47,6 +47,11 @@ class Rover:
     max_wheel_rate: float  # rad/s, the action scale
     suspension_travel: float  # m, +- hub travel along body z
     nominal_speed: float = 0.1  # m/s
+    # wheel-motor limits (coupled model only; None: unlimited). tau_max(omega) =
+    # min(stall_torque (1 - |omega| / no_load_speed), power / |omega|) at the axle.
+    motor_stall_torque: float | None = None  # N m, axle torque at rest
+    motor_no_load_speed: float | None = None  # rad/s, wheel rate at which the torque reaches 0
+    motor_power: float | None = None  # W, largest mechanical power of one wheel motor
     name: str = field(default="custom", compare=False)
     description: str = field(default="", compare=False)
     source: str = field(default="", compare=False)
@@ -71,6 +76,19 @@ class Rover:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
                 raise bad(f, v, "a finite number > 0")
             object.__setattr__(self, f, float(v))
+        for f in ("motor_stall_torque", "motor_no_load_speed", "motor_power"):
+            v = getattr(self, f)
+            if v is None:
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise bad(f, v, "a finite number > 0, or absent for an unlimited motor")
+            object.__setattr__(self, f, float(v))
+        if self.motor_no_load_speed is not None and self.motor_no_load_speed <= self.max_wheel_rate:
+            raise bad(
+                "motor_no_load_speed",
+                self.motor_no_load_speed,
+                f"> max_wheel_rate = {self.max_wheel_rate:g} rad/s (the motor must reach the commanded rates)",
+            )
         com = np.asarray(self.com, dtype=float)
         if com.shape != (3,) or not np.all(np.isfinite(com)):
             raise bad("com", self.com, "3 finite numbers (x, y, z) in m")
@@ -128,6 +146,13 @@ class RoverBatch:
         self.hub_xy = np.array([r.hub_xy for r in rovers])  # (N, 6, 2) m
         self.max_wheel_rate = np.array([r.max_wheel_rate for r in rovers])  # (N,) rad/s
         self.travel = np.array([r.suspension_travel for r in rovers])  # (N,) m
+
+        def lim(v):
+            return np.inf if v is None else v
+
+        self.stall_torque = np.array([lim(r.motor_stall_torque) for r in rovers])  # (N,) N m, inf: none
+        self.no_load_speed = np.array([lim(r.motor_no_load_speed) for r in rovers])  # (N,) rad/s
+        self.motor_power = np.array([lim(r.motor_power) for r in rovers])  # (N,) W
 
     def __len__(self) -> int:
         return len(self.rovers)

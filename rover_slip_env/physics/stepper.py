@@ -34,15 +34,20 @@ from typing import NamedTuple
 import numpy as np
 
 from ._kernels import contact_search, cross
+from .coupled import MotorLimits, solve_coupled
 from .kinematics import SLIDE_SPEED
 from .rover import Rover, RoverBatch
 from .soil import Soil, SoilBatch
 from .statics import ContactForces, solve_contact_forces
 from .wheel import WheelResponse, wheel_response
+from .wheel_forward import V_EPS
 from .wheel_soil import saturation_force, sinkage
 from .world import TerrainStack
 
-__all__ = ["RoverState", "Placement", "Evaluation", "StepInfo", "RoverSim"]
+__all__ = ["MODELS", "RoverState", "Placement", "Drive", "Evaluation", "StepInfo", "RoverSim"]
+
+#: Rover models of :class:`RoverSim`: the paper's chain and the kinematically coupled one.
+MODELS = ("edres", "coupled")
 
 
 @dataclass(frozen=True)
@@ -90,8 +95,22 @@ class Placement:
         return np.arcsin(np.clip(self.rotation[:, 2, 0], -1.0, 1.0))
 
 
+@dataclass(frozen=True)
+class Drive:
+    """Wheel drive of an evaluation (leading axis N)."""
+
+    torque: np.ndarray  # (N, 6) N m, axle torque the motor delivers (positive driving forward)
+    wheel_rate: np.ndarray  # (N, 6) rad/s, actual wheel rate (the command unless a motor limit binds)
+    power: np.ndarray  # (N, 6) W, tau omega (negative: the soil drives the wheel)
+    motor_limited: np.ndarray  # (N, 6) bool, the wheel turns slower than commanded
+    newton_iterations: np.ndarray  # (N,) int, coupled model's Newton iterations (0 for EDRES)
+
+
 class Evaluation(NamedTuple):
-    """One quasi-static evaluation at a pose (:meth:`RoverSim.evaluate`)."""
+    """One quasi-static evaluation at a pose (:meth:`RoverSim.evaluate`). ``wheels`` is a
+    :class:`~.wheel.WheelResponse` (EDRES) or a :class:`~.wheel_forward.WheelForces`
+    (coupled); both have ``slip``, ``lateral_slip``, ``sinkage``, ``R_r``, ``R_b`` and
+    ``saturated``."""
 
     placement: Placement
     contacts: ContactForces
@@ -99,6 +118,7 @@ class Evaluation(NamedTuple):
     hub_velocity: np.ndarray  # (N, 6, 3) m/s
     twist: np.ndarray  # (N, 6): V at G [m/s], Omega [rad/s]
     traction_limited: np.ndarray  # (N,) bool: the soil cannot hold the wrench (stuck, spinning)
+    drive: Drive
 
 
 @dataclass(frozen=True)
@@ -123,6 +143,11 @@ class StepInfo:
     traction_limited: np.ndarray  # (N,) bool, the soil cannot hold the rover's wrench
     substeps: np.ndarray  # (N,) int
     placement: Placement  # at the new pose
+    torque: np.ndarray  # (N, 6) N m, axle torque of each wheel (EDRES: R F_t^s, the raw traction)
+    wheel_rate: np.ndarray  # (N, 6) rad/s, actual wheel rates (coupled: slower where a motor limit binds)
+    motor_power: np.ndarray  # (N, 6) W, torque x wheel_rate (the motor's mechanical power)
+    motor_limited: np.ndarray  # (N, 6) bool
+    newton_iterations: np.ndarray  # (N,) int, summed over the step's sub-steps (0 for EDRES)
 
 
 def _rot_yaw(yaw):
@@ -150,6 +175,10 @@ class RoverSim:
     slide_speed : the sliding speed a of a locked wheel [m/s] (kinematics.SLIDE_SPEED)
     max_substep : largest hub displacement per sub-step [m] (default a quarter wheel radius)
     contact_samples : samples of the rim-profile search per wheel
+    model : "edres" (the paper's chain: statics of the weight, slip from the forces) or
+        "coupled" (:mod:`.coupled`: the twist at which the forward wheel-soil forces of the
+        wheels turning at their rates balance the weight; wheel motors with limits)
+    v_eps : the coupled model's regularisation speed [m/s] (:data:`.wheel_forward.V_EPS`)
     """
 
     def __init__(
@@ -165,7 +194,16 @@ class RoverSim:
         contact_samples: int = 25,
         golden_iters: int = 14,
         traction_iters: int = 6,
+        model: str = "edres",
+        v_eps: float = V_EPS,
     ):
+        if model not in MODELS:
+            raise ValueError(f"model = {model!r} is not a rover model; allowed: {list(MODELS)}")
+        v_eps = float(v_eps)
+        if not (np.isfinite(v_eps) and v_eps > 0):
+            raise ValueError(f"v_eps = {v_eps!r} must be a finite speed > 0 m/s")
+        self.model = model
+        self.v_eps = v_eps
         if isinstance(rovers, Rover):
             rovers = [rovers]
         self.rover = RoverBatch(rovers)
@@ -203,6 +241,12 @@ class RoverSim:
         # soils: the terrains' soils first, then one slot per rover for overrides
         self._override = np.zeros(N, dtype=bool)
         self._override_soils: list[Soil] = list(self.world.soils[:1]) * N
+        self.motors = MotorLimits(self.rover.stall_torque, self.rover.no_load_speed, self.rover.motor_power)
+        # coupled model: each rover's last solution (warm start) and its wheel commands
+        self._warm_q = np.zeros((N, 12))
+        self._warm_ok = np.zeros(N, dtype=bool)
+        self._warm_cmd = np.zeros((N, 6))
+        self._warm_mlim = np.zeros((N, 6), dtype=bool)
         self.set_soils(soils)
 
     # --- parameters -----------------------------------------------------------------------
@@ -243,6 +287,7 @@ class RoverSim:
         self._override, self._override_soils = new_override, new_soils
         self._soil_batch = SoilBatch.stack(self.soils)
         self._place_cache = None
+        self._warm_ok[idx] = False
 
     def set_terrain_index(self, rovers, k) -> None:
         k = np.broadcast_to(np.asarray(k, dtype=np.int64), np.shape(np.atleast_1d(rovers)))
@@ -250,6 +295,7 @@ class RoverSim:
             raise ValueError(f"terrain index {k!r} outside [0, {len(self.world) - 1}]")
         self.terrain_index[np.atleast_1d(rovers)] = k
         self._place_cache = None
+        self._warm_ok[np.atleast_1d(rovers)] = False
 
     def set_gravity(self, g, rovers=None) -> None:
         """Gravity [m/s^2] of some rovers (default all), e.g. the body of a newly drawn soil."""
@@ -259,6 +305,7 @@ class RoverSim:
             raise ValueError(f"g = {g!r} must be finite and > 0 m/s^2")
         self._g[idx] = g
         self._place_cache = None
+        self._warm_ok[idx] = False
 
     def initial_state(self, x=0.0, y=0.0, yaw=0.0) -> RoverState:
         pose = np.stack(np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (x, y, yaw))), -1)
@@ -392,8 +439,90 @@ class RoverSim:
         return self.place(state, idx)
 
     def _evaluate(self, state: RoverState, omega, idx):
+        if self.model == "coupled":
+            return self._evaluate_coupled(state, omega, idx)
+        return self._evaluate_edres(state, omega, idx)
+
+    def _evaluate_coupled(self, state: RoverState, omega, idx, pl=None):
+        """The coupled model (:func:`.coupled.solve_coupled`), warm-started from each rover's
+        last solution, cold-started from the EDRES evaluation."""
         rb = self.rover
-        pl = self._cached_place(state, idx)
+        pl = self._cached_place(state, idx) if pl is None else pl
+        N = len(idx)
+        mg = rb.mass[idx] * self.g[idx]
+        wrench = np.zeros((N, 6))
+        wrench[:, 2] = mg
+        pts = pl.contacts - pl.com[:, None]
+        cf0 = solve_contact_forces(pts, pl.frames, wrench, pl.in_reach)
+        warm = self._warm_ok[idx]
+        q0 = self._warm_q[idx].copy()
+        rot = pl.rotation
+        bx, by, nz = rot[..., 0], rot[..., 1], rot[..., 2]
+        cold = np.flatnonzero(~warm)
+        if len(cold):
+            sub = RoverState(state.pose[cold], state.time[cold])
+            ed = self._evaluate_edres(sub, omega[cold], idx[cold], take_rows(pl, cold))
+            V, Om = ed.twist[:, :3], ed.twist[:, 3:]
+            q0[cold, 0] = np.sum(V * bx[cold], -1)
+            q0[cold, 1] = np.sum(V * by[cold], -1)
+            q0[cold, 2] = np.sum(Om * nz[cold], -1)
+            # multipliers whose minimum-norm loads best fit the EDRES loads
+            p, n = pts[cold], pl.frames[cold, :, 0, :]
+            L = np.maximum(np.max(np.linalg.norm((pl.hubs - pl.origin[:, None])[cold, :, :2], axis=-1), -1), 1e-3)
+            pn = cross(p, n)
+            Gm = np.stack(
+                [
+                    np.einsum("nwx,nx->nw", n, nz[cold]),
+                    np.einsum("nwx,nx->nw", pn, bx[cold]) / L[:, None],
+                    np.einsum("nwx,nx->nw", pn, by[cold]) / L[:, None],
+                ],
+                1,
+            ) * cf0.loaded[cold][:, None, :]
+            GG = Gm @ np.swapaxes(Gm, 1, 2) + 1e-12 * np.eye(3) * mg[cold, None, None] ** 0
+            q0[cold, 3:6] = np.linalg.solve(GG, (Gm @ ed.contacts.forces[..., 0][..., None]))[..., 0]
+        keep = warm[:, None] & self._warm_mlim[idx] & (self._warm_cmd[idx] == omega)
+        q0[:, 6:] = np.where(keep, q0[:, 6:], omega)
+        soil = self._soil_batch.take(pl.soil_index)
+        sol = solve_coupled(
+            pl,
+            soil,
+            rb.radius[idx][:, None],
+            rb.width[idx][:, None],
+            self.g[idx][:, None],
+            rb.mass[idx],
+            omega,
+            MotorLimits(*(getattr(self.motors, f)[idx] for f in ("stall_torque", "no_load_speed", "power"))),
+            self.v_eps,
+            rb.max_wheel_rate[idx],
+            q0,
+            cf0.loaded,
+            self.slide_speed,
+        )
+        self._warm_q[idx] = sol.q
+        self._warm_ok[idx] = True
+        self._warm_cmd[idx] = omega
+        self._warm_mlim[idx] = sol.motor_limited
+        V, Om = sol.twist[:, :3], sol.twist[:, 3:]
+        v_hub = V[:, None] + cross(Om[:, None], pl.hubs - pl.com[:, None])
+        v_hub = np.where(sol.loaded[..., None], v_hub, 0.0)
+        cf = ContactForces(
+            forces=sol.forces,
+            loaded=sol.loaded,
+            stable=(sol.loaded.sum(-1) >= 3) & ~sol.traction_limited,
+            residual=sol.residual * mg,
+        )
+        drive = Drive(
+            torque=sol.wheels.torque,
+            wheel_rate=sol.omega,
+            power=sol.wheels.torque * sol.omega,
+            motor_limited=sol.motor_limited,
+            newton_iterations=sol.iterations,
+        )
+        return Evaluation(pl, cf, sol.wheels, v_hub, sol.twist, sol.traction_limited, drive)
+
+    def _evaluate_edres(self, state: RoverState, omega, idx, pl=None):
+        rb = self.rover
+        pl = self._cached_place(state, idx) if pl is None else pl
         N = len(state.time)
         mg = rb.mass[idx] * self.g[idx]
         wrench = np.zeros((N, 6))
@@ -474,7 +603,15 @@ class RoverSim:
         v_hub = wr.v_t[..., None] * t + wr.v_l[..., None] * l
         v_hub = np.where(cf.loaded[..., None], v_hub, 0.0)
         twist = self._twist(v_hub, pl.hubs - pl.com[:, None], cf.loaded)
-        return Evaluation(pl, cf, wr, v_hub, twist, limited)
+        torque = R * wr.F_t_shear
+        drive = Drive(
+            torque=torque,
+            wheel_rate=omega.copy(),
+            power=torque * omega,
+            motor_limited=np.zeros(omega.shape, dtype=bool),
+            newton_iterations=np.zeros(N, dtype=np.int64),
+        )
+        return Evaluation(pl, cf, wr, v_hub, twist, limited, drive)
 
     @staticmethod
     def _twist(v, r, loaded):
@@ -515,12 +652,14 @@ class RoverSim:
         nsub = np.clip(np.ceil(speed * dt / step_len), 1, self.max_substeps).astype(np.int64)
         pose = state.pose.copy()
         last = ev
+        newton = ev.drive.newton_iterations.copy()
         for it in range(int(nsub.max())):
             act = np.flatnonzero(nsub > it)
             if it == 0:
                 cur = Evaluation(*(take_rows(v, act) for v in ev))
             else:
                 cur = self._evaluate(RoverState(pose[act], state.time[act]), om[act], act)
+                newton[act] += cur.drive.newton_iterations
                 last = Evaluation(*(scatter_rows(a, b, act) for a, b in zip(last, cur, strict=True)))
             pl, twist = cur.placement, cur.twist
             h = dt / nsub[act]
@@ -531,7 +670,7 @@ class RoverSim:
             pose[act, 2] += Om[:, 2] * h
         pose[:, 2] = (pose[:, 2] + np.pi) % (2 * np.pi) - np.pi
         new = RoverState(pose=pose, time=state.time + dt)
-        pl, cf, wr, v_hub, twist, limited = last
+        pl, cf, wr, v_hub, twist, limited, drive = last
         placement = self.place(new)
         self._place_cache = (new.pose.copy(), placement)
         rim = np.abs(om * self.rover.radius[:, None])
@@ -557,6 +696,11 @@ class RoverSim:
             traction_limited=limited,
             substeps=nsub,
             placement=placement,
+            torque=drive.torque,
+            wheel_rate=drive.wheel_rate,
+            motor_power=drive.power,
+            motor_limited=drive.motor_limited,
+            newton_iterations=newton,
         )
         return new, info
 

@@ -1,0 +1,445 @@
+"""The kinematically coupled quasi-static rover model (``RoverSim(model="coupled")``).
+
+In the EDRES chain (:mod:`.stepper`) the forces come from the statics of the weight alone,
+the slips from the forces and the platform velocity from averaging hub velocities: a wheel's
+rate only stretches time. Here the rover is one rigid body whose wheels turn at their rates
+and the soil's forces follow from the kinematics (the forward law
+:func:`.wheel_forward.wheel_forces`); the body moves at the twist where those forces balance
+the weight. Full derivation, symbols and the energy balance: ``docs/coupled-model.md``.
+
+Symbols (per rover; i the wheel, SI units)
+-------------------------------------------
+G centre of mass; ``(b_x, b_y, n_z)`` the body axes from the placement (b_x forward, b_y
+left, n_z the normal of the least-squares hub plane = the terrain's tangent plane on
+uniform ground); ``p_i`` contact point relative to G [m]; ``(n_i, t_i, l_i)`` the wheel's
+contact frame (normal, longitudinal, lateral); ``R`` wheel radius [m]; ``omega_i`` wheel
+rate [rad/s]; ``M g`` weight [N]; ``L`` the largest horizontal hub distance from the body
+reference [m] (only scales the moment equations).
+
+Unknowns ``q`` (12 per rover)
+-----------------------------
+* the planar twist ``x = (v_x, v_y, omega_z)``: ``V = v_x b_x + v_y b_y`` [m/s] at G and
+  ``Omega = omega_z n_z`` [rad/s]. The out-of-plane motion (normal velocity, roll and pitch
+  rates) is not solved: the rover is placed anew on the DEM at every sub-step, as in EDRES;
+* three multipliers ``lambda`` [N] of the minimum-norm normal loads (below);
+* the six wheel rates ``omega_i`` (equal to the commands unless a motor limit binds).
+
+Equations
+---------
+1. Kinematics: the rigid-body velocity at each contact point ``u_i = V + Omega x p_i``,
+   ``v_t = u_i . t_i``, ``v_l = u_i . l_i`` (and ``v_n = u_i . n_i``, non-zero only where a
+   contact normal is tilted against the body normal, e.g. at a step edge). On planar
+   ground ``p_i`` and the hub differ along ``n_i = n_z``, so this is the hub's velocity.
+2. Forward wheel-soil law per loaded wheel: ``(Ft_i, Fl_i, tau_i) = wheel_forces(Fn_i, v_t,
+   v_l, R omega_i; v_eps)``: shear from the slip, compaction resistance ``R_r`` opposing
+   the hub's motion over the ground, lateral bulldozing ``R_b`` smooth in ``v_l``, axle
+   torque ``tau_i = R Ft_shear_i`` (see :mod:`.wheel_forward`).
+3. Normal loads, minimum norm: ``Fn = G^T lambda`` over the loaded wheels, ``G`` the 3 x 6
+   block of the equilibrium matrix (:func:`.statics.equilibrium_matrix`) for the Fn columns
+   and the out-of-plane rows (force along n_z, moments about b_x and b_y). Given the shear
+   forces, this is the Moore-Penrose solution of the out-of-plane equilibrium, as in the
+   EDRES statics; the lift-off active set (drop the most negative Fn, solve again) is the
+   one of :func:`.statics.solve_contact_forces`, which also gives the initial set.
+4. Equilibrium (6 rows, the in-plane ones being the force along b_x, b_y and the moment
+   about n_z): ``sum_i (f_i, p_i x f_i) = (0, 0, M g, 0, 0, 0)``,
+   ``f_i = Fn_i n_i + Ft_i t_i + Fl_i l_i``.
+5. Motors: torque limit ``tau_max(omega) = min(tau_stall (1 - |omega| / omega_0),
+   P / |omega|)`` (:class:`.rover.Rover` fields ``motor_stall_torque``,
+   ``motor_no_load_speed``, ``motor_power``; absent: unlimited). With ``c`` the command,
+   ``a = (|c| - sign(c) omega) / omega_ref >= 0`` (the wheel is at most as fast as
+   commanded) and ``m = (tau_max(omega) - sign(c) tau) / tau_ref >= 0`` (the motor can give
+   the torque), ``a m = 0``: a wheel follows its command unless the soil demands more torque
+   than the motor has, and then turns slower. Solved as the smoothed Fischer-Burmeister
+   equation ``a + m - sqrt(a^2 + m^2 + eps^2) = 0`` (``eps = 1e-9``; an unlimited margin
+   counts as ``m = 1000``). Braking torques are not limited (the motors hold any wheel the
+   soil drives); a wheel commanded to 0 is held at rest.
+
+Solution: damped Newton (Levenberg-Marquardt, Marquardt scaling) on the 12 residuals,
+scaled by ``M g`` (moments by ``M g L``). The Jacobian is analytic in the kinematics and the
+loads and uses forward differences of the wheel law in its four per-wheel inputs (one
+stacked call). Warm start: the rover's solution of its previous evaluation; cold start: the
+EDRES twist and loads (:meth:`.stepper.RoverSim` runs the EDRES chain for it). Converged:
+every scaled residual below ``NEWTON_TOL``.
+
+Where no equilibrium exists (the demand is beyond what the saturated soil can give: a slope
+steeper than the rover can hold, an edge the wheels cannot push over), Newton ends on the
+least-squares best point with an unbalanced in-plane force. Rule (documented departure:
+the quasi-static model has no inertia to accelerate): the rover slides along that
+unbalanced force at the sliding speed ``a`` (``slide_speed``, DESIGN's f_s(-1, 0) = a; a
+stall where the unbalanced force is below ``1e-6 M g``), with no yaw rate, the wheels
+turning at their solved rates; the forces reported are those of that motion (they do not
+balance), and ``traction_limited`` is set.
+
+Energy balance (identity of the equilibrium; tested): with ``P_motor = sum tau_i omega_i``,
+``P_motor = D_slip + D_compaction + D_bulldozing + dE_pot/dt + P_normal``, where
+``D_slip = sum Ft_shear (R omega - v_t) - Fl_shear v_l``,
+``D_compaction = sum R_r sat(v_t / v_eps) v_t``, ``D_bulldozing = sum R_b sat(v_l/v_eps) v_l``,
+``dE_pot/dt = M g V . z_world``, ``P_normal = -sum Fn_i v_n`` (work against tilted contact
+normals; 0 on planar ground). See :func:`energy_terms`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._kernels import cross
+from .wheel_forward import WheelForces, smooth_sign, wheel_forces
+
+__all__ = [
+    "NEWTON_TOL",
+    "MotorLimits",
+    "CoupledSolution",
+    "motor_torque_limit",
+    "solve_coupled",
+    "energy_terms",
+]
+
+#: Convergence tolerance of the damped Newton: largest residual / (M g).
+NEWTON_TOL = 1e-12
+#: Residual / (M g) above which the rover counts as traction-limited (no equilibrium).
+LIMIT_TOL = 1e-6
+#: Smoothing of the Fischer-Burmeister complementarity [-].
+FB_EPS = 1e-9
+#: Largest Newton (LM) iterations per pass of the lift-off active set.
+MAX_ITER = 60
+_FD_V = 1e-8  # m/s, forward-difference step in v_t, v_l and R omega
+_FD_F = 1e-7  # fraction of M g / 6, forward-difference step in Fn
+
+
+@dataclass(frozen=True)
+class MotorLimits:
+    """Per-rover wheel-motor limits (arrays (N,); inf: unlimited)."""
+
+    stall_torque: np.ndarray  # N m
+    no_load_speed: np.ndarray  # rad/s
+    power: np.ndarray  # W
+
+
+def motor_torque_limit(omega, stall_torque, no_load_speed, power):
+    """``tau_max(omega) = min(tau_stall max(1 - |omega| / omega_0, 0), P / |omega|)`` [N m] and
+    its derivative in omega (broadcast; inf parameters mean unlimited)."""
+    w = np.abs(np.asarray(omega, dtype=float))
+    sg = np.sign(omega)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = np.where(np.isinf(no_load_speed), 0.0, w / no_load_speed)
+        lin = np.where(np.isinf(stall_torque), np.inf, stall_torque * np.maximum(1.0 - frac, 0.0))
+        dlin = np.where(
+            np.isinf(stall_torque) | np.isinf(no_load_speed) | (frac >= 1.0),
+            0.0,
+            -stall_torque * sg / no_load_speed,
+        )
+        pw = np.where(np.isinf(power), np.inf, np.where(w > 0, power / np.where(w > 0, w, 1.0), np.inf))
+        dpw = np.where(np.isinf(pw), 0.0, -power * sg / np.where(w > 0, w, 1.0) ** 2)
+    use_lin = lin <= pw
+    return np.where(use_lin, lin, pw), np.where(use_lin, dlin, dpw)
+
+
+@dataclass(frozen=True)
+class CoupledSolution:
+    """Result of :func:`solve_coupled` (leading axis N)."""
+
+    q: np.ndarray  # (N, 12) unknowns: v_x, v_y [m/s], omega_z [rad/s], lambda (3) [N], omega (6) [rad/s]
+    twist: np.ndarray  # (N, 6) V at G [m/s], Omega [rad/s], world frame
+    forces: np.ndarray  # (N, 6, 3) N, (Fn, Ft, Fl) per wheel (Ft, Fl net of R_r, R_b)
+    loaded: np.ndarray  # (N, 6) bool, the lift-off active set
+    wheels: WheelForces  # (N, 6) the forward law at the solution
+    omega: np.ndarray  # (N, 6) rad/s, wheel rates (the commands unless a motor limit binds)
+    v_contact: np.ndarray  # (N, 6, 3) m/s, (v_n, v_t, v_l) of the contact points
+    residual: np.ndarray  # (N,) largest |residual| / (M g) (equilibrium and motors)
+    converged: np.ndarray  # (N,) bool
+    traction_limited: np.ndarray  # (N,) bool, no equilibrium: the slide-back rule applied
+    iterations: np.ndarray  # (N,) int, Newton (LM) iterations, all passes together
+    motor_limited: np.ndarray  # (N, 6) bool, wheel slower than its command (by > 1e-9 rel)
+
+
+class _Ctx:
+    """Per-evaluation constants (rows of the batch)."""
+
+    def __init__(self, pl, soil, R, b, g, mass, omega_cmd, motors, v_eps, w_ref):
+        self.soil, self.R, self.b, self.g = soil, R, b, g  # R, b, g: (N, 1)
+        self.v_eps = float(v_eps)
+        rot = pl.rotation
+        self.bx, self.by, self.nz = rot[..., 0], rot[..., 1], rot[..., 2]  # (N, 3)
+        self.p = pl.contacts - pl.com[:, None]  # (N, 6, 3)
+        fr = pl.frames
+        self.n, self.t, self.l = fr[..., 0, :], fr[..., 1, :], fr[..., 2, :]  # (N, 6, 3)
+        self.mg = mass * g[:, 0]  # (N,)
+        hub_r = np.linalg.norm((pl.hubs - pl.origin[:, None])[..., :2], axis=-1)
+        self.L = np.maximum(np.max(hub_r, axis=-1), 1e-3)  # (N,)
+        # velocity of the contact points per unit of (v_x, v_y, omega_z): (N, 6, 3 xyz, 3 unknowns)
+        nzp = cross(self.nz[:, None, :], self.p)
+        self.U = np.stack([np.broadcast_to(self.bx[:, None], self.p.shape),
+                           np.broadcast_to(self.by[:, None], self.p.shape), nzp], -1)
+        self.Kt = np.einsum("nwx,nwxk->nwk", self.t, self.U)  # (N, 6, 3)
+        self.Kl = np.einsum("nwx,nwxk->nwk", self.l, self.U)
+        self.Kn = np.einsum("nwx,nwxk->nwk", self.n, self.U)
+        # out-of-plane rows of the Fn columns: force . n_z, moment . b_x / L, moment . b_y / L
+        pn = cross(self.p, self.n)  # (N, 6, 3)
+        self.G = np.stack(
+            [
+                np.einsum("nwx,nx->nw", self.n, self.nz),
+                np.einsum("nwx,nx->nw", pn, self.bx) / self.L[:, None],
+                np.einsum("nwx,nx->nw", pn, self.by) / self.L[:, None],
+            ],
+            1,
+        )  # (N, 3, 6)
+        self.cmd = np.asarray(omega_cmd, dtype=float)
+        self.sc = np.sign(self.cmd)
+        self.motors = motors
+        self.w_ref = w_ref  # (N,) rad/s
+        self.tau_ref = (R[:, 0] * self.mg / 6.0)  # (N,) N m
+        self.hF = _FD_F * self.mg / 6.0  # (N,)
+
+
+def _evaluate(ctx: _Ctx, q, active, jac=True):
+    """Residual (N, 12), optionally its Jacobian (N, 12, 12), and the per-wheel quantities."""
+    N = q.shape[0]
+    x, lam, om = q[:, :3], q[:, 3:6], q[:, 6:]
+    vt = np.einsum("nwk,nk->nw", ctx.Kt, x)
+    vl = np.einsum("nwk,nk->nw", ctx.Kl, x)
+    act = active.astype(float)
+    Fn = np.einsum("nrw,nr->nw", ctx.G, lam) * act
+    held = ctx.cmd == 0
+    rim = ctx.R * np.where(held, 0.0, om)  # a wheel commanded to 0 is held exactly at rest
+    if jac:
+        hF = ctx.hF[:, None]
+        stack = lambda a, k, h: np.stack([a + (h if j == k else 0.0) for j in range(5)])  # noqa: E731
+        Fs = stack(Fn, 1, hF)
+        vts = stack(vt, 2, _FD_V)
+        vls = stack(vl, 3, _FD_V)
+        rims = stack(rim, 4, _FD_V)
+        wf = wheel_forces(ctx.soil, ctx.R, ctx.b, np.where(active, Fs, 0.0), vts, vls, rims, ctx.g, ctx.v_eps)
+        Ft_all, Fl_all, tau_all = wf.Ft, wf.Fl, wf.torque
+        Ft, Fl, tau = Ft_all[0], Fl_all[0], tau_all[0]
+        base = WheelForces(**{k: getattr(wf, k)[0] for k in WheelForces.__dataclass_fields__})
+        steps = [None, hF, _FD_V, _FD_V, _FD_V]
+
+        def d(a, k):
+            return (a[k] - a[0]) / steps[k]
+    else:
+        base = wheel_forces(ctx.soil, ctx.R, ctx.b, np.where(active, Fn, 0.0), vt, vl, rim, ctx.g, ctx.v_eps)
+        Ft, Fl, tau = base.Ft, base.Fl, base.torque
+    f = Fn[..., None] * ctx.n + Ft[..., None] * ctx.t + Fl[..., None] * ctx.l  # (N, 6, 3)
+    F = f.sum(1)
+    M = cross(ctx.p, f).sum(1)
+    F[:, 2] -= ctx.mg
+    mg, L = ctx.mg[:, None], ctx.L[:, None]
+
+    def rows(Fv, Mv):
+        """Project (force, moment) to the 6 scaled residual rows (in-plane first)."""
+        sF, sM = _bc(mg, Fv), _bc(mg * L, Fv)
+        return np.stack(
+            [
+                np.einsum("n...x,nx->n...", Fv, ctx.bx) / sF,
+                np.einsum("n...x,nx->n...", Fv, ctx.by) / sF,
+                np.einsum("n...x,nx->n...", Mv, ctx.nz) / sM,
+                np.einsum("n...x,nx->n...", Fv, ctx.nz) / sF,
+                np.einsum("n...x,nx->n...", Mv, ctx.bx) / sM,
+                np.einsum("n...x,nx->n...", Mv, ctx.by) / sM,
+            ],
+            1,
+        )
+
+    r_eq = rows(F, M)  # (N, 6)
+    # motors
+    tlim, dtlim = motor_torque_limit(om, ctx.motors.stall_torque[:, None], ctx.motors.no_load_speed[:, None],
+                                     ctx.motors.power[:, None])
+    wr, tr = ctx.w_ref[:, None], ctx.tau_ref[:, None]
+    a = (np.abs(ctx.cmd) - ctx.sc * om) / wr
+    with np.errstate(invalid="ignore"):
+        m_raw = (tlim - ctx.sc * tau) / tr
+    m = np.minimum(np.where(np.isnan(m_raw), 1e3, m_raw), 1e3)
+    rho = np.sqrt(a * a + m * m + FB_EPS**2)
+    s = a + m
+    with np.errstate(invalid="ignore", divide="ignore"):
+        fb = np.where(s > 0, (2 * a * m - FB_EPS**2) / np.where(s > 0, s + rho, 1.0), s - rho)
+    r_m = np.where(held, om / wr, fb)
+    r = np.concatenate([r_eq, r_m], -1)
+    out = dict(Fn=Fn, vt=vt, vl=vl, f=f, wheels=base, F=F, M=M, tau=tau)
+    if not jac:
+        return r, None, out
+    dFt = [None] + [d(Ft_all, k) for k in range(1, 5)]
+    dFl = [None] + [d(Fl_all, k) for k in range(1, 5)]
+    dtau = [None] + [d(tau_all, k) for k in range(1, 5)]
+    J = np.zeros((N, 12, 12))
+    # d f_i / d x : (N, 6, 3 xyz, 3)
+    dFt_dx = dFt[2][..., None] * ctx.Kt + dFt[3][..., None] * ctx.Kl
+    dFl_dx = dFl[2][..., None] * ctx.Kt + dFl[3][..., None] * ctx.Kl
+    df_dx = ctx.t[..., None] * dFt_dx[..., None, :] + ctx.l[..., None] * dFl_dx[..., None, :]
+    # d f_i / d lambda: (n_i + t_i dFt/dFn + l_i dFl/dFn) G[:, i] act_i
+    dir_n = ctx.n + dFt[1][..., None] * ctx.t + dFl[1][..., None] * ctx.l  # (N, 6, 3)
+    Gw = np.swapaxes(ctx.G, 1, 2) * act[..., None]  # (N, 6, 3)
+    df_dl = dir_n[..., None] * Gw[..., None, :]  # (N, 6, 3, 3)
+    # d f_i / d omega_i (N, 6, 3)
+    df_dw = (ctx.t * dFt[4][..., None] + ctx.l * dFl[4][..., None]) * ctx.R[..., None]
+
+    def wrench_cols(df):  # df (N, 6, 3 xyz, K) -> rows (N, 6, K)
+        Fv = np.moveaxis(df.sum(1), -1, 1)  # (N, K, 3)
+        Mv = cross(ctx.p[..., None, :], np.moveaxis(df, -1, -2)).sum(1)  # (N, K, 3)
+        return rows(Fv, Mv)  # (N, 6, K)
+
+    J[:, :6, 0:3] = wrench_cols(df_dx)
+    J[:, :6, 3:6] = wrench_cols(df_dl)
+    # each omega_i only moves wheel i: (N, 6 rows, 6 wheels)
+    Mw = cross(ctx.p, df_dw)  # (N, 6, 3)
+    J[:, :6, 6:] = rows(df_dw, Mw)
+    # motor rows
+    with np.errstate(invalid="ignore", divide="ignore"):
+        da = 1.0 - a / rho
+        dm = np.where(m_raw < 1e3, 1.0 - m / rho, 0.0)
+    dtau_dx = dtau[2][..., None] * ctx.Kt + dtau[3][..., None] * ctx.Kl  # (N, 6, 3)
+    dtau_dl = dtau[1][..., None] * Gw  # (N, 6, 3)
+    coef = np.where(held, 0.0, dm * (-ctx.sc) / tr)  # (N, 6)
+    J[:, 6:, 0:3] = coef[..., None] * dtau_dx
+    J[:, 6:, 3:6] = coef[..., None] * dtau_dl
+    dom = np.where(
+        held,
+        1.0 / wr,
+        da * (-ctx.sc / wr) + np.where(held, 0.0, dm / tr) * (np.nan_to_num(dtlim) - ctx.sc * dtau[4] * ctx.R),
+    )
+    J[:, 6:, 6:] = dom[..., None] * np.eye(6)
+    return r, J, out
+
+
+def _bc(a, like):
+    """(N, 1) scale broadcast against an array (N, ..., 3) reduced to (N, ...)."""
+    return a.reshape(a.shape[:1] + (1,) * (like.ndim - 2))
+
+
+def _lm(ctx, q, active, todo, iters):
+    """Levenberg-Marquardt on the rows ``todo`` (in place on copies); returns q, r, out."""
+    N = q.shape[0]
+    r, J, out = _evaluate(ctx, q, active)
+    merit = np.sum(r * r, -1)
+    mu = np.full(N, 1e-8)
+    alpha = np.ones(N)
+    conv = np.max(np.abs(r), -1) <= NEWTON_TOL
+    todo = todo & ~conv
+    vmax = 2.0 * (ctx.w_ref * ctx.R[:, 0] + 1.0)
+    stall = np.zeros(N, dtype=np.int64)
+    for _ in range(MAX_ITER):
+        if not todo.any():
+            break
+        JtJ = np.swapaxes(J, 1, 2) @ J
+        diag = np.einsum("nii->ni", JtJ)
+        D = diag + 1e-12 * np.max(diag, -1, keepdims=True) + 1e-300
+        A = JtJ + (mu[:, None] * D)[..., None] * np.eye(12)
+        g = np.einsum("nij,ni->nj", J, r)
+        dq = -np.linalg.solve(A, g[..., None])[..., 0]
+        # keep a step within a bounded velocity change
+        sp = np.linalg.norm(dq[:, :2], axis=-1)
+        dq = dq * np.minimum(1.0, vmax / np.maximum(sp, 1e-300))[:, None]
+        dq = np.where(todo[:, None], dq * alpha[:, None], 0.0)
+        qt = q + dq
+        rt, Jt, outt = _evaluate(ctx, qt, active)
+        mt = np.sum(rt * rt, -1)
+        ok = todo & np.isfinite(mt) & (mt < merit)
+        iters = iters + todo
+        q = np.where(ok[:, None], qt, q)
+        r = np.where(ok[:, None], rt, r)
+        J = np.where(ok[:, None, None], Jt, J)
+        out = {k: _where_rows(ok, outt[k], out[k]) for k in out}
+        merit = np.where(ok, mt, merit)
+        # accepted: a fuller Newton step next; rejected: backtrack (halve) and damp more
+        mu = np.where(ok, np.maximum(mu / 4.0, 1e-12), mu * 2.0)
+        alpha = np.where(ok, np.minimum(alpha * 2.0, 1.0), alpha * 0.5)
+        stall = np.where(ok, 0, stall + todo)
+        conv = np.max(np.abs(r), -1) <= NEWTON_TOL
+        # converged, or no progress possible any more (a least-squares minimum: no equilibrium)
+        todo = todo & ~conv & (stall < 30)
+    return q, r, out, iters
+
+
+def _where_rows(ok, a, b):
+    if isinstance(a, np.ndarray):
+        return np.where(ok.reshape(ok.shape + (1,) * (a.ndim - 1)), a, b)
+    return type(a)(**{k: _where_rows(ok, getattr(a, k), getattr(b, k)) for k in a.__dataclass_fields__})
+
+
+def solve_coupled(pl, soil, R, b, g, mass, omega_cmd, motors: MotorLimits, v_eps, w_ref, q0, active0,
+                  slide_speed) -> CoupledSolution:
+    """Solve the coupled model for every row; see the module docstring.
+
+    ``pl`` a :class:`.stepper.Placement` (N rows); ``soil`` SoilBatch (N, 6); ``R``, ``b``,
+    ``g`` (N, 1); ``mass`` (N,) kg; ``omega_cmd`` (N, 6) rad/s; ``w_ref`` (N,) rad/s (the
+    motors' scale, the max wheel rate); ``q0`` (N, 12) the start; ``active0`` (N, 6) bool
+    the initial lift-off set; ``slide_speed`` [m/s] the slide-back speed.
+    """
+    ctx = _Ctx(pl, soil, R, b, g, mass, omega_cmd, motors, v_eps, w_ref)
+    N = q0.shape[0]
+    active = active0.copy()
+    q = q0.copy()
+    iters = np.zeros(N, dtype=np.int64)
+    todo = np.ones(N, dtype=bool)
+    for _ in range(7):
+        q, r, out, iters = _lm(ctx, q, active, todo, iters)
+        Fn = out["Fn"]
+        fn = np.where(active, Fn, np.inf)
+        worst = np.argmin(fn, -1)
+        pulls = np.take_along_axis(fn, worst[:, None], -1)[:, 0] < -1e-9 * ctx.mg
+        todo = pulls & todo
+        if not todo.any():
+            break
+        drop = np.zeros_like(active)
+        np.put_along_axis(drop, worst[:, None], True, -1)
+        active = active & ~(drop & todo[:, None])
+    res = np.max(np.abs(r), -1)
+    converged = res <= NEWTON_TOL
+    limited = res > LIMIT_TOL
+    # slide-back rule where no equilibrium exists
+    Fin = out["F"] - np.einsum("nx,nx->n", out["F"], ctx.nz)[:, None] * ctx.nz  # in-plane unbalanced force
+    fmag = np.linalg.norm(Fin, axis=-1)
+    moving = limited & (fmag > LIMIT_TOL * ctx.mg)
+    dirn = Fin / np.maximum(fmag, 1e-300)[:, None]
+    vx = np.where(moving, slide_speed * np.einsum("nx,nx->n", dirn, ctx.bx), 0.0)
+    vy = np.where(moving, slide_speed * np.einsum("nx,nx->n", dirn, ctx.by), 0.0)
+    q_out = q.copy()
+    q_out[limited, 0] = vx[limited]
+    q_out[limited, 1] = vy[limited]
+    q_out[limited, 2] = 0.0
+    if limited.any():
+        _, _, out_l = _evaluate(ctx, q_out, active, jac=False)
+        out = {k: _where_rows(limited, out_l[k], out[k]) for k in out}
+    x = q_out[:, :3]
+    V = x[:, :1] * ctx.bx + x[:, 1:2] * ctx.by
+    Om = x[:, 2:3] * ctx.nz
+    wf = out["wheels"]
+    vn = np.einsum("nwk,nk->nw", ctx.Kn, x)
+    forces = np.stack([out["Fn"], wf.Ft, wf.Fl], -1) * active[..., None]
+    om = np.where(ctx.cmd == 0, 0.0, q_out[:, 6:])
+    q_out[:, 6:] = om
+    mlim = np.abs(om - ctx.cmd) > 1e-9 * np.maximum(np.abs(ctx.cmd), 1e-300)
+    return CoupledSolution(
+        q=q_out,
+        twist=np.concatenate([V, Om], -1),
+        forces=forces,
+        loaded=active,
+        wheels=wf,
+        omega=om,
+        v_contact=np.stack([vn, out["vt"], out["vl"]], -1),
+        residual=res,
+        converged=converged,
+        traction_limited=limited,
+        iterations=iters,
+        motor_limited=mlim & ~(ctx.cmd == 0),
+    )
+
+
+def energy_terms(sol: CoupledSolution, mass, g, radius, v_eps) -> dict[str, np.ndarray]:
+    """The power balance of a solution [W] per rover (N,): ``motor`` = sum tau omega and the
+    terms that must add up to it, ``slip``, ``compaction``, ``bulldozing``, ``potential``,
+    ``normal`` (module docstring)."""
+    w = sol.wheels
+    vn, vt, vl = sol.v_contact[..., 0], sol.v_contact[..., 1], sol.v_contact[..., 2]
+    rim = np.asarray(radius, dtype=float).reshape(-1, 1) * sol.omega
+    ld = sol.loaded
+    return {
+        "motor": np.sum(w.torque * sol.omega * ld, -1),
+        "slip": np.sum((w.Ft_shear * (rim - vt) - w.Fl_shear * vl) * ld, -1),
+        "compaction": np.sum(w.R_r * smooth_sign(vt / v_eps) * vt * ld, -1),
+        "bulldozing": np.sum(w.R_b * smooth_sign(vl / v_eps) * vl * ld, -1),
+        "potential": np.asarray(mass, dtype=float) * np.asarray(g, dtype=float) * sol.twist[:, 2],
+        "normal": -np.sum(sol.forces[..., 0] * vn, -1),
+    }

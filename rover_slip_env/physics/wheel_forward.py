@@ -1,0 +1,162 @@
+"""The forward wheel-soil law: from a wheel's load and kinematics to the soil's forces on it.
+
+This is the per-wheel law of the kinematically coupled rover model
+(:mod:`rover_slip_env.physics.coupled`). The EDRES chain (:func:`.wheel.wheel_response`)
+runs the model the other way round (forces in, slip out); here the slip comes from the
+kinematics and the forces follow. The Bekker-Janosi first-order implementation below only
+calls the functions of :mod:`.wheel_soil` (:func:`sinkage`, :func:`shear_force`,
+:func:`compaction_resistance`, :func:`bulldozing_resistance`); it copies no formula.
+
+Interface contract (any other wheel-soil law, e.g. a Wong-Reece stress distribution, must
+match it to plug into the coupled rover model)
+------------------------------------------------------------------------------------------
+
+``wheel_forces(soil, radius, width, Fn, v_t, v_l, rim_speed, g, v_eps) -> WheelForces``
+
+* every array argument broadcasts against every other (the rover model calls it with
+  shape (N, 6) and with a leading stack of perturbations, (K, N, 6)); ``soil`` is a
+  :class:`~rover_slip_env.physics.soil.Soil` or a ``SoilBatch`` whose fields broadcast too.
+* ``Fn`` [N] normal load (``<= 0``: the wheel carries nothing, every force is 0);
+  ``v_t``, ``v_l`` [m/s] the hub's velocity over the ground along the wheel's longitudinal
+  axis t (forward) and lateral axis l (left); ``rim_speed = R omega`` [m/s] (positive:
+  the wheel turns forward); ``g`` [m/s^2]; ``v_eps`` [m/s] > 0 the regularisation speed.
+* returned fields, all of the broadcast shape:
+
+  - ``Ft`` [N]: net soil force on the wheel along t = ``Ft_shear - R_r sat(v_t / v_eps)``
+    (the drawbar pull: shear minus the compaction resistance, which opposes the hub's
+    motion over the ground);
+  - ``Fl`` [N]: net soil force along l = ``Fl_shear - R_b sat(v_l / v_eps)``;
+  - ``Ft_shear``, ``Fl_shear`` [N]: the shear the soil exerts on the rim at the contact;
+  - ``torque`` [N m]: the axle torque the motor must deliver, ``R Ft_shear`` (positive
+    drives the wheel forward). Compaction and bulldozing act on the hub's translation and
+    need no axle torque (first-order model; a stress-distribution law would include the
+    moment of its normal stresses here);
+  - ``sinkage`` [m], ``R_r`` [N] compaction resistance, ``R_b`` [N] lateral bulldozing
+    resistance (magnitudes, >= 0);
+  - ``slip`` [-] longitudinal slip in [-1, 1] (sign convention of
+    :func:`.kinematics.slip_ratio`: positive when the rim outruns the hub in the rolling
+    direction), ``slip_angle`` [rad] of the hub velocity to the wheel heading
+    (``atan(v_l / max(|v_t|, v_eps))``, left positive), ``lateral_slip`` [-];
+  - ``sigma`` [-] the resultant slip of the contact, ``saturated`` (bool) where the shear
+    is at the soil's limit (``sigma >= 1``).
+
+  The energy balance the rover model checks requires exactly: shear power
+  ``Ft_shear (rim - v_t) - Fl_shear v_l >= 0`` (dissipated in the contact), compaction
+  power ``R_r sat(v_t / v_eps) v_t >= 0`` and bulldozing power ``R_b sat(v_l / v_eps) v_l >= 0``.
+
+Kinematics and regularisation (Bekker-Janosi implementation)
+------------------------------------------------------------
+
+The contact point of the rim moves over the soil at ``(v_t - R omega, v_l)``; the soil
+slides under it at ``d = (R omega - v_t, -v_l)``. With the reference speed
+
+    ``ref = max(|R omega|, |v_t|, v_eps)``
+
+the resultant slip is ``sigma = min(|d| / ref, 1)`` and the shear is the Janosi-Hanamoto
+patch integral of :func:`.wheel_soil.shear_force`, ``F = F_m h(sigma l_c / K)``, along
+``d / |d|``. Where ``|R omega|`` or ``|v_t|`` exceeds ``v_eps`` this is the EDRES slip
+exactly (driving ``s = 1 - v/(R omega)``, braking ``s = R omega / v - 1``), so the
+single-wheel rig (:func:`.wheel.single_wheel`) and this law give the same forces; below
+``v_eps`` (a wheel at rest on a rover at rest) the shear grows linearly from 0 instead of
+jumping. ``sigma`` is capped at 1 (the EDRES saturation ``F(1, xi)``: DESIGN.md section 2):
+a wheel spinning in place, or driven forward while the hub slides back, gives the most the
+soil can. The reported slip is ``s = clip(sgn (R omega - v_t) / ref, -1, 1)``, ``sgn`` the
+sign of ``R omega`` (of ``v_t`` for a wheel at rest).
+
+``sat(x)`` is the C1 saturation ``x (3 - x^2) / 2`` for ``|x| < 1`` and ``sign(x)`` beyond:
+the compaction resistance of a rolling or dragged wheel is the full ``R_r`` once its hub
+moves faster than ``v_eps`` (so EDRES's flat-ground balance ``F_t = R_r`` holds exactly),
+a wheel spinning in place pays none, and the lateral bulldozing rises smoothly with the
+lateral hub speed (no jump at slip angle 0+).
+Departures from the paper: the regularisation speed ``v_eps`` (the paper has none: its slip
+is undefined at rest) and the smooth sign of R_r and R_b (the paper switches them with the
+sign of the force).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .wheel_soil import bulldozing_resistance, compaction_resistance, shear_force, sinkage
+
+__all__ = ["V_EPS", "WheelForces", "wheel_forces", "smooth_sign"]
+
+#: Default regularisation speed v_eps [m/s] of the coupled model: 1 % of IARES's nominal
+#: 0.10 m/s (assumed; below it slip is measured against v_eps instead of the wheel's speeds).
+V_EPS = 1e-3
+
+
+@dataclass(frozen=True)
+class WheelForces:
+    """Output of :func:`wheel_forces` (arrays of the broadcast input shape, SI units)."""
+
+    Ft: np.ndarray  # N, net soil force along t: Ft_shear - R_r sat(v_t / v_eps)
+    Fl: np.ndarray  # N, net soil force along l: Fl_shear - R_b sat(v_l / v_eps)
+    Ft_shear: np.ndarray  # N, shear on the rim along t
+    Fl_shear: np.ndarray  # N, shear on the rim along l
+    torque: np.ndarray  # N m, axle torque the motor delivers (R Ft_shear), positive driving
+    sinkage: np.ndarray  # m
+    slip: np.ndarray  # -, longitudinal slip in [-1, 1]
+    slip_angle: np.ndarray  # rad, hub velocity to the heading, left positive
+    lateral_slip: np.ndarray  # -, -v_l / ref, in [-1, 1]
+    sigma: np.ndarray  # -, resultant slip of the contact in [0, 1]
+    saturated: np.ndarray  # bool, sigma >= 1: the shear is at the soil's limit
+    R_r: np.ndarray  # N, compaction resistance (magnitude)
+    R_b: np.ndarray  # N, lateral bulldozing resistance (magnitude)
+
+
+def smooth_sign(x) -> np.ndarray:
+    """C1 saturation: ``x (3 - x^2) / 2`` for ``|x| < 1``, ``sign(x)`` beyond."""
+    x = np.asarray(x, dtype=float)
+    xc = np.clip(x, -1.0, 1.0)
+    return xc * (3.0 - xc * xc) / 2.0
+
+
+def wheel_forces(soil, radius, width, Fn, v_t, v_l, rim_speed, g=9.81, v_eps=V_EPS) -> WheelForces:
+    """Soil forces on wheels at load ``Fn`` [N] whose hubs move at ``(v_t, v_l)`` [m/s] with
+    rim speed ``R omega`` [m/s]; the interface contract is in the module docstring."""
+    Fn = np.maximum(np.asarray(Fn, dtype=float), 0.0)
+    v_t = np.asarray(v_t, dtype=float)
+    v_l = np.asarray(v_l, dtype=float)
+    rim = np.asarray(rim_speed, dtype=float)
+    R = np.asarray(radius, dtype=float)
+    b = np.asarray(width, dtype=float)
+    ve = np.asarray(v_eps, dtype=float)
+    loaded = Fn > 0
+    z = sinkage(Fn, soil, R, b)
+    Rr = compaction_resistance(z, soil, R, b)
+    Rb = bulldozing_resistance(z, soil, R, b, g)
+    ref = np.maximum(np.maximum(np.abs(rim), np.abs(v_t)), ve)
+    dt_, dl_ = rim - v_t, -v_l
+    dn = np.hypot(dt_, dl_)
+    sig = np.minimum(dn / ref, 1.0)
+    F = shear_force(sig, 0.0, Fn, soil, R, b)  # F_m h(sigma l_c / K)
+    pos = dn > 0
+    unit = np.where(pos, 1.0 / np.where(pos, dn, 1.0), 0.0)
+    Fts = np.where(loaded, F * dt_ * unit, 0.0)
+    Fls = np.where(loaded, F * dl_ * unit, 0.0)
+    Rr = np.where(loaded, Rr, 0.0)
+    Rb = np.where(loaded, Rb, 0.0)
+    Ft = Fts - Rr * smooth_sign(v_t / ve)
+    Fl = Fls - Rb * smooth_sign(v_l / ve)
+    sgn = np.where(rim != 0, np.sign(rim), np.sign(v_t))
+    slip = np.where(loaded, np.clip(sgn * dt_ / ref, -1.0, 1.0), 0.0)
+    lat = np.where(loaded, np.clip(dl_ / ref, -1.0, 1.0), 0.0)
+    beta = np.arctan(v_l / np.maximum(np.abs(v_t), ve))
+    return WheelForces(
+        Ft=Ft,
+        Fl=Fl,
+        Ft_shear=Fts,
+        Fl_shear=Fls,
+        torque=R * Fts,
+        sinkage=np.where(loaded, z, 0.0),
+        slip=slip,
+        slip_angle=beta,
+        lateral_slip=lat,
+        sigma=np.where(loaded, sig, 0.0),
+        saturated=loaded & (dn >= ref),
+        R_r=Rr,
+        R_b=Rb,
+    )
