@@ -68,7 +68,11 @@ the quasi-static model has no inertia to accelerate): the rover slides along tha
 unbalanced force at the sliding speed ``a`` (``slide_speed``, DESIGN's f_s(-1, 0) = a; a
 stall where the unbalanced force is below ``1e-6 M g``), with no yaw rate, the wheels
 turning at their solved rates; the forces reported are those of that motion (they do not
-balance), and ``traction_limited`` is set.
+balance), and ``traction_limited`` is set. It is also set where an equilibrium exists but
+the rover is stalled within the regularisation: every turning loaded wheel's hub is slower
+than ``v_eps``. This happens between the demand ``F(1) - R_r`` per wheel (where EDRES
+stalls) and ``F(1)``: a wheel spinning in place pays no compaction resistance, so the
+rover creeps at less than ``v_eps`` with its wheels at ``sigma`` just below 1.
 
 Energy balance (identity of the equilibrium; tested): with ``P_motor = sum tau_i omega_i``,
 ``P_motor = D_slip + D_compaction + D_bulldozing + dE_pot/dt + P_normal``, where
@@ -149,7 +153,7 @@ class CoupledSolution:
     v_contact: np.ndarray  # (N, 6, 3) m/s, (v_n, v_t, v_l) of the contact points
     residual: np.ndarray  # (N,) largest |residual| / (M g) (equilibrium and motors)
     converged: np.ndarray  # (N,) bool
-    traction_limited: np.ndarray  # (N,) bool, no equilibrium: the slide-back rule applied
+    traction_limited: np.ndarray  # (N,) bool, no equilibrium (slide-back rule applied) or stalled
     iterations: np.ndarray  # (N,) int, Newton (LM) iterations, all passes together
     motor_limited: np.ndarray  # (N, 6) bool, wheel slower than its command (by > 1e-9 rel)
 
@@ -170,8 +174,14 @@ class _Ctx:
         self.L = np.maximum(np.max(hub_r, axis=-1), 1e-3)  # (N,)
         # velocity of the contact points per unit of (v_x, v_y, omega_z): (N, 6, 3 xyz, 3 unknowns)
         nzp = cross(self.nz[:, None, :], self.p)
-        self.U = np.stack([np.broadcast_to(self.bx[:, None], self.p.shape),
-                           np.broadcast_to(self.by[:, None], self.p.shape), nzp], -1)
+        self.U = np.stack(
+            [
+                np.broadcast_to(self.bx[:, None], self.p.shape),
+                np.broadcast_to(self.by[:, None], self.p.shape),
+                nzp,
+            ],
+            -1,
+        )
         self.Kt = np.einsum("nwx,nwxk->nwk", self.t, self.U)  # (N, 6, 3)
         self.Kl = np.einsum("nwx,nwxk->nwk", self.l, self.U)
         self.Kn = np.einsum("nwx,nwxk->nwk", self.n, self.U)
@@ -189,7 +199,7 @@ class _Ctx:
         self.sc = np.sign(self.cmd)
         self.motors = motors
         self.w_ref = w_ref  # (N,) rad/s
-        self.tau_ref = (R[:, 0] * self.mg / 6.0)  # (N,) N m
+        self.tau_ref = R[:, 0] * self.mg / 6.0  # (N,) N m
         self.hF = _FD_F * self.mg / 6.0  # (N,)
 
 
@@ -244,8 +254,9 @@ def _evaluate(ctx: _Ctx, q, active, jac=True):
 
     r_eq = rows(F, M)  # (N, 6)
     # motors
-    tlim, dtlim = motor_torque_limit(om, ctx.motors.stall_torque[:, None], ctx.motors.no_load_speed[:, None],
-                                     ctx.motors.power[:, None])
+    tlim, dtlim = motor_torque_limit(
+        om, ctx.motors.stall_torque[:, None], ctx.motors.no_load_speed[:, None], ctx.motors.power[:, None]
+    )
     wr, tr = ctx.w_ref[:, None], ctx.tau_ref[:, None]
     a = (np.abs(ctx.cmd) - ctx.sc * om) / wr
     with np.errstate(invalid="ignore"):
@@ -297,7 +308,8 @@ def _evaluate(ctx: _Ctx, q, active, jac=True):
     dom = np.where(
         held,
         1.0 / wr,
-        da * (-ctx.sc / wr) + np.where(held, 0.0, dm / tr) * (np.nan_to_num(dtlim) - ctx.sc * dtau[4] * ctx.R),
+        da * (-ctx.sc / wr)
+        + np.where(held, 0.0, dm / tr) * (np.nan_to_num(dtlim) - ctx.sc * dtau[4] * ctx.R),
     )
     J[:, 6:, 6:] = dom[..., None] * np.eye(6)
     return r, J, out
@@ -336,6 +348,7 @@ def _lm(ctx, q, active, todo, iters):
         rt, Jt, outt = _evaluate(ctx, qt, active)
         mt = np.sum(rt * rt, -1)
         ok = todo & np.isfinite(mt) & (mt < merit)
+        tiny = ok & (mt > merit * (1.0 - 1e-6))  # accepted, but no real progress
         iters = iters + todo
         q = np.where(ok[:, None], qt, q)
         r = np.where(ok[:, None], rt, r)
@@ -345,10 +358,10 @@ def _lm(ctx, q, active, todo, iters):
         # accepted: a fuller Newton step next; rejected: backtrack (halve) and damp more
         mu = np.where(ok, np.maximum(mu / 4.0, 1e-12), mu * 2.0)
         alpha = np.where(ok, np.minimum(alpha * 2.0, 1.0), alpha * 0.5)
-        stall = np.where(ok, 0, stall + todo)
+        stall = np.where(ok & ~tiny, 0, stall + todo)
         conv = np.max(np.abs(r), -1) <= NEWTON_TOL
         # converged, or no progress possible any more (a least-squares minimum: no equilibrium)
-        todo = todo & ~conv & (stall < 30)
+        todo = todo & ~conv & (stall < 20)
     return q, r, out, iters
 
 
@@ -358,8 +371,9 @@ def _where_rows(ok, a, b):
     return type(a)(**{k: _where_rows(ok, getattr(a, k), getattr(b, k)) for k in a.__dataclass_fields__})
 
 
-def solve_coupled(pl, soil, R, b, g, mass, omega_cmd, motors: MotorLimits, v_eps, w_ref, q0, active0,
-                  slide_speed) -> CoupledSolution:
+def solve_coupled(
+    pl, soil, R, b, g, mass, omega_cmd, motors: MotorLimits, v_eps, w_ref, q0, active0, slide_speed
+) -> CoupledSolution:
     """Solve the coupled model for every row; see the module docstring.
 
     ``pl`` a :class:`.stepper.Placement` (N rows); ``soil`` SoilBatch (N, 6); ``R``, ``b``,
@@ -410,6 +424,13 @@ def solve_coupled(pl, soil, R, b, g, mass, omega_cmd, motors: MotorLimits, v_eps
     forces = np.stack([out["Fn"], wf.Ft, wf.Fl], -1) * active[..., None]
     om = np.where(ctx.cmd == 0, 0.0, q_out[:, 6:])
     q_out[:, 6:] = om
+    # stalled within the regularisation: every loaded wheel that turns (|R omega| > v_eps)
+    # has its hub slower than v_eps (the equilibrium exists only because compaction
+    # resistance fades below v_eps: the rover creeps, wheels spinning)
+    turning = active & (np.abs(ctx.R * om) > ctx.v_eps)
+    slow = np.abs(out["vt"]) < ctx.v_eps
+    stalled = turning.any(-1) & np.all(~turning | slow, -1)
+    limited = limited | stalled
     mlim = np.abs(om - ctx.cmd) > 1e-9 * np.maximum(np.abs(ctx.cmd), 1e-300)
     return CoupledSolution(
         q=q_out,

@@ -87,7 +87,7 @@ class Rover:
             raise bad(
                 "motor_no_load_speed",
                 self.motor_no_load_speed,
-                f"> max_wheel_rate = {self.max_wheel_rate:g} rad/s (the motor must reach the commanded rates)",
+                f"> max_wheel_rate = {self.max_wheel_rate:g} rad/s (the motor must reach every command)",
             )
         com = np.asarray(self.com, dtype=float)
         if com.shape != (3,) or not np.all(np.isfinite(com)):

@@ -468,7 +468,8 @@ class RoverSim:
             q0[cold, 2] = np.sum(Om * nz[cold], -1)
             # multipliers whose minimum-norm loads best fit the EDRES loads
             p, n = pts[cold], pl.frames[cold, :, 0, :]
-            L = np.maximum(np.max(np.linalg.norm((pl.hubs - pl.origin[:, None])[cold, :, :2], axis=-1), -1), 1e-3)
+            hub_r = np.linalg.norm((pl.hubs - pl.origin[:, None])[cold, :, :2], axis=-1)
+            L = np.maximum(np.max(hub_r, -1), 1e-3)
             pn = cross(p, n)
             Gm = np.stack(
                 [
