@@ -36,11 +36,12 @@ def _run(env, actions, seed):
 
 def test_ids_registered_idempotently():
     assert rover_slip_env.ENV_IDS == ENV_IDS
-    assert len(ENV_IDS) == 6
+    assert len(ENV_IDS) == 12  # six tasks, each as -v0 (EDRES) and -v1 (coupled model)
     rover_slip_env.envs.register_envs()  # twice: no error, no duplicate warning
     for env_id in ENV_IDS:
         spec = gym.spec(env_id)
-        assert env_id.startswith("RoverSlip/") and env_id.endswith("-v0")
+        assert env_id.startswith("RoverSlip/") and env_id[-3:] in ("-v0", "-v1")
+        assert spec.kwargs["model"] == {"-v0": "edres", "-v1": "coupled"}[env_id[-3:]]
         assert spec.max_episode_steps is not None and spec.max_episode_steps > 0
         assert spec.vector_entry_point is not None
 

@@ -64,6 +64,11 @@ class RoverSlipEnv(gym.Env):
 
     {sensors_table}
 
+    Sensors mode of the coupled-model envs (``-v1``, or ``model="coupled"``): the same, plus
+    the six axle torques that the motors deliver (what motor-current sensing measures):
+
+    {sensors_v1_table}
+
     ## Rewards
 
     A dict of named terms, each weighted by the config key of the same name (``[reward]``
@@ -73,7 +78,9 @@ class RoverSlipEnv(gym.Env):
     * ``progress``: metres of progress towards the current waypoint this step (CrossSlope:
       advance along the path minus growth of the cross-track error);
     * ``energy``: minus the wheel work ``sum |R F_t^s w| dt`` [J] divided by the weight
-      ``M g`` [N] (an equivalent lift height, m);
+      ``M g`` [N] (an equivalent lift height, m). Coupled model: the work the motors
+      deliver, ``sum |tau_i w_i| dt`` with the axle torques and the actual wheel rates (no
+      regeneration: a wheel the soil drives costs ``|tau w|`` too, it is not refunded);
     * ``slip``: minus the mean |slip| of the loaded wheels times ``dt`` (s);
     * ``sinkage``: minus the mean sinkage / wheel radius of the loaded wheels times ``dt`` (s);
     * ``terminal``: +1 on success, -1 on blocked, tip-over or leaving the map, else 0.
@@ -110,7 +117,10 @@ class RoverSlipEnv(gym.Env):
     * ``max_episode_steps``, ``immobilised_time`` (s), ``render_mode`` (``"rgb_array"``, ``"human"``);
     * ``task_options``: the task's ``[task]`` table overrides (e.g. ``{{"angles_deg": [5.0]}}``,
       ``{{"step_heights": [0.03]}}``); ``config``: other ``[env]`` keys (``goal_radius``,
-      ``tip_roll_deg``, ``vo_noise_std``, ...); ``sim_options``: RoverSim keywords.
+      ``tip_roll_deg``, ``vo_noise_std``, ...); ``sim_options``: RoverSim keywords;
+    * ``model``: ``"edres"`` (the ``-v0`` ids: the paper's chain) or ``"coupled"`` (the
+      ``-v1`` ids: kinematically coupled model with wheel motors, ``docs/coupled-model.md``);
+      overrides the id's default.
 
     ``reset(options={{"soil": name}})`` pins the soil of that episode (SoilRandomized:
     unperturbed); an unknown name raises ``SoilError`` listing the available soils.
@@ -119,6 +129,9 @@ class RoverSlipEnv(gym.Env):
 
     * v0: initial release (EDRES quasi-static stepper, six tasks, state/sensors/dict
       observations, wheels/skid actions).
+    * v1: the kinematically coupled rover model with wheel motors (``model="coupled"``):
+      wheel rates set the twist and the forces; wheel torques in the sensors observation;
+      energy = motor work at the actual wheel rates.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 2}
@@ -141,6 +154,7 @@ class RoverSlipEnv(gym.Env):
         task_options: Mapping[str, Any] | None = None,
         config: Mapping[str, Any] | None = None,
         sim_options: Mapping[str, Any] | None = None,
+        model: str | None = None,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -162,6 +176,7 @@ class RoverSlipEnv(gym.Env):
             task_options=task_options,
             config=config,
             sim_options=sim_options,
+            model=model,
         )
         if max_episode_steps is None:
             # Gymnasium's TimeLimit truncates (the registered limit, or the one given to
@@ -212,8 +227,8 @@ class RoverSlipEnv(gym.Env):
         return d
 
     @staticmethod
-    def observation_table(obs_mode: str = "state") -> str:
-        return observation_table(obs_mode)
+    def observation_table(obs_mode: str = "state", torques: bool = False) -> str:
+        return observation_table(obs_mode, torques=torques)
 
 
 def _row(obs):
@@ -225,4 +240,5 @@ def _row(obs):
 RoverSlipEnv.__doc__ = RoverSlipEnv.__doc__.format(
     state_table=observation_table("state").replace("\n", "\n    "),
     sensors_table=observation_table("sensors").replace("\n", "\n    "),
+    sensors_v1_table=observation_table("sensors", torques=True).replace("\n", "\n    "),
 )

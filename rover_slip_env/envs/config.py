@@ -42,6 +42,7 @@ ENV_KEYS = {
     "vo_noise_rel": "-",
     "vo_yaw_rate_noise_std": "rad/s",
     "history": "poses kept for rendering",
+    "model": "rover model: 'edres' (the -v0 ids) or 'coupled' (the -v1 ids)",
 }
 
 #: Task key -> config file stem (the task key is also the file stem).

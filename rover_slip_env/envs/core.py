@@ -24,7 +24,7 @@ from gymnasium import spaces
 
 from ..physics import SLIDE_SPEED, Rover, RoverSim, RoverState, load_rover
 from ..physics.kinematics import BRAKE_FLOOR
-from ..physics.stepper import scatter_rows, take_rows
+from ..physics.stepper import MODELS, scatter_rows, take_rows
 from .config import ENV_KEYS, REWARD_TERMS, load_env_config, merge
 from .observations import Bounds, bounds_arrays, groups, layout
 from .tasks import Episode, SoilRandomized, Task, make_task, resolve_soil
@@ -102,6 +102,7 @@ class RoverSlipCore:
         task_options: Mapping[str, Any] | None = None,
         config: Mapping[str, Any] | None = None,
         sim_options: Mapping[str, Any] | None = None,
+        model: str | None = None,
     ):
         cfg = load_env_config(task)
         env_cfg = dict(cfg.get("env", {}))
@@ -118,6 +119,7 @@ class RoverSlipCore:
             obs_mode=obs_mode,
             max_episode_steps=max_episode_steps,
             immobilised_time=immobilised_time,
+            model=model,
         )
         for k, v in given.items():
             if v is not None:
@@ -175,6 +177,11 @@ class RoverSlipCore:
             )
         self.obs_mode = env_cfg.get("obs_mode", "state")
         layout(self.obs_mode)  # validates
+        self.model = env_cfg.get("model", "edres")
+        if self.model not in MODELS:
+            raise ValueError(f"model = {self.model!r} is not a rover model; allowed: {list(MODELS)}")
+        # the coupled model's sensors include the wheel torques (motor current sensing)
+        self.torque_sensing = self.model == "coupled"
         g_fixed = env_cfg.get("g")
         if g_fixed is not None:
             g_fixed = num("g")
@@ -190,7 +197,7 @@ class RoverSlipCore:
             self.soil = None
         self.terrains = self.task.terrains
         self._validate_extent()
-        self._sim_options = dict(sim_options or {})
+        self._sim_options = {**dict(sim_options or {}), "model": self.model}
         self.sim = RoverSim([self.rover] * self.n, self.terrains, **self._sim_options)
         self.R = self.rover.wheel_radius
         self.w_max = self.rover.max_wheel_rate
@@ -212,8 +219,8 @@ class RoverSlipCore:
             d_odo=d_max + self.v_cmd_max * self.dt * steps,
             z_max=2.0 * self.R,
         )
-        self.obs_low, self.obs_high = bounds_arrays(self.obs_mode, self.bounds)
-        self.obs_groups = groups(self.obs_mode)
+        self.obs_low, self.obs_high = bounds_arrays(self.obs_mode, self.bounds, self.torque_sensing)
+        self.obs_groups = groups(self.obs_mode, self.torque_sensing)
         if self.obs_mode == "dict":
             self.single_observation_space = spaces.Dict(
                 {
@@ -245,6 +252,7 @@ class RoverSlipCore:
         self.Fn = np.zeros((N, 6))
         self.forces = np.zeros((N, 6, 3))
         self.loaded = np.zeros((N, 6), dtype=bool)
+        self.torque = np.zeros((N, 6))
         self.placement = self.sim.place(self.state)
         self.soil_names = [""] * N
         self.traj: list[list[np.ndarray]] = [[] for _ in range(N)]
@@ -364,6 +372,7 @@ class RoverSlipCore:
         ev = self.sim.evaluate(sub, np.zeros((len(rows), 6)), rows)
         pl, cf, wr = ev.placement, ev.contacts, ev.wheels
         self._store(rows, pl, cf.forces, cf.loaded, wr.slip, wr.lateral_slip, wr.sinkage)
+        self.torque[rows] = ev.drive.torque
         for j, r in enumerate(rows):
             self.traj[r] = [pl.origin[j].copy()]
         self.started[rows] = True
@@ -411,6 +420,7 @@ class RoverSlipCore:
             info.sinkage[rows],
         )
         self.rates[rows] = om[rows]
+        self.torque[rows] = info.torque[rows]
         # velocities: twist at G (world) -> reference point B, body frame
         rot = pl.rotation[rows]
         V, Om = info.twist[rows, :3], info.twist[rows, 3:]
@@ -465,8 +475,13 @@ class RoverSlipCore:
         # reward terms (weighted)
         loaded = info.loaded[rows]
         nl = np.maximum(loaded.sum(-1), 1)
-        Fts = np.where(loaded, info.Ft[rows] + info.R_r[rows] * np.sign(om[rows]), 0.0)
-        energy = np.sum(np.abs(Fts * self.R * om[rows]), axis=-1) * self.dt  # J
+        if self.model == "coupled":
+            # the work the motors deliver, sum |tau_i omega_i| dt (no regeneration), at the
+            # actual wheel rates (slower than commanded where a motor limit binds)
+            energy = np.sum(np.abs(info.motor_power[rows]), axis=-1) * self.dt  # J
+        else:
+            Fts = np.where(loaded, info.Ft[rows] + info.R_r[rows] * np.sign(om[rows]), 0.0)
+            energy = np.sum(np.abs(Fts * self.R * om[rows]), axis=-1) * self.dt  # J
         weight = self.rover.mass * self.sim.g[rows]
         mean_slip = np.sum(np.abs(info.slip[rows]) * loaded, -1) / nl
         mean_sink = np.sum(info.sinkage[rows] * loaded, -1) / nl
@@ -556,6 +571,9 @@ class RoverSlipCore:
                 np.linalg.norm(rel, axis=-1)[:, None],
                 _wrap(np.arctan2(rel[:, 1], rel[:, 0]) - yaw)[:, None],
             ]
+            if self.torque_sensing:
+                tref = self.R * self.rover.mass * self.sim.g[rows] / 6.0
+                parts.append(self.torque[rows] / tref[:, None])
         x = np.concatenate(parts, axis=-1).astype(np.float32)
         clipped = np.any((x < self.obs_low) | (x > self.obs_high), axis=-1)
         x = np.clip(x, self.obs_low, self.obs_high)

@@ -34,7 +34,7 @@ SYMBOLS = {
     "d_max": "terrain diagonal + rover length + v_max dt",
     "d_odo": "d_max + R w_max dt x max_episode_steps (odometry moves at most R w_max per s)",
     "z_max": "2 R (a wheel sunk by its diameter)",
-    "n_max": "12 (twice the whole weight on one wheel)",
+    "n_max": "12 (twice the whole weight on one wheel; for torques: a shear of twice the weight at the rim)",
 }
 
 _STATE = [
@@ -74,17 +74,33 @@ _SENSORS = [
     ("wheel_odometry", "bearing of the waypoint (odometry estimate)", "rad", "-pi", "pi", ""),
 ]
 
+#: What the coupled model's envs (-v1) add to the sensors: the motors' axle torques.
+_TORQUES = [
+    (
+        "wheel_torque",
+        "axle torque {w} / (R M g / 6)",
+        "-",
+        "-n_max",
+        "n_max",
+        "motor torque (current) sensing; positive drives forward",
+    ),
+]
+
 LAYOUTS = {"state": _STATE, "sensors": _SENSORS}
 
-_PER_WHEEL = {"wheel_rates", "slip", "lateral_slip", "sinkage", "normal_load"}
+_PER_WHEEL = {"wheel_rates", "slip", "lateral_slip", "sinkage", "normal_load", "wheel_torque"}
 
 
-def layout(obs_mode: str) -> list[tuple[str, str, str, str, str, str]]:
-    """Expanded entries (one per index) of a flat layout ('dict' uses the 'state' one)."""
+def layout(obs_mode: str, torques: bool = False) -> list[tuple[str, str, str, str, str, str]]:
+    """Expanded entries (one per index) of a flat layout ('dict' uses the 'state' one).
+    ``torques``: the sensors layout of the coupled model (-v1), with the wheel torques."""
     if obs_mode not in OBS_MODES:
         raise ValueError(f"obs_mode = {obs_mode!r} is not allowed; allowed: {list(OBS_MODES)}")
     out = []
-    for g, q, u, lo, hi, note in LAYOUTS["state" if obs_mode == "dict" else obs_mode]:
+    entries = LAYOUTS["state" if obs_mode == "dict" else obs_mode]
+    if torques and obs_mode == "sensors":
+        entries = entries + _TORQUES
+    for g, q, u, lo, hi, note in entries:
         if "{w}" in q:
             out += [(g, q.format(w=w), u, lo, hi, note) for w in WHEEL_NAMES]
         else:
@@ -92,10 +108,10 @@ def layout(obs_mode: str) -> list[tuple[str, str, str, str, str, str]]:
     return out
 
 
-def groups(obs_mode: str) -> dict[str, slice]:
+def groups(obs_mode: str, torques: bool = False) -> dict[str, slice]:
     """Group name -> slice of the flat vector."""
     out: dict[str, list[int]] = {}
-    for i, e in enumerate(layout(obs_mode)):
+    for i, e in enumerate(layout(obs_mode, torques)):
         out.setdefault(e[0], []).append(i)
     return {g: slice(v[0], v[-1] + 1) for g, v in out.items()}
 
@@ -120,24 +136,25 @@ class Bounds:
         return -v if neg else v
 
 
-def bounds_arrays(obs_mode: str, b: Bounds) -> tuple[np.ndarray, np.ndarray]:
+def bounds_arrays(obs_mode: str, b: Bounds, torques: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """float32 (low, high) of the flat layout."""
-    ent = layout(obs_mode)
+    ent = layout(obs_mode, torques)
     lo = np.array([b.value(e[3]) for e in ent], dtype=np.float32)
     hi = np.array([b.value(e[4]) for e in ent], dtype=np.float32)
     return lo, hi
 
 
-def observation_table(obs_mode: str = "state", bounds: Bounds | None = None) -> str:
+def observation_table(obs_mode: str = "state", bounds: Bounds | None = None, torques: bool = False) -> str:
     """The observation layout as a markdown table (index, quantity, unit, bounds, note).
 
     With ``bounds`` (an env's ``core.bounds``) the symbolic bounds get their numbers. In
     ``"dict"`` mode the first column is the key of the Dict space and the index within it.
+    ``torques``: the sensors layout of the coupled-model envs (-v1), with the wheel torques.
     """
-    ent = layout(obs_mode)
+    ent = layout(obs_mode, torques)
     first = "key[index]" if obs_mode == "dict" else "index"
     lines = [f"| {first} | quantity | unit | low | high | note |", "|---|---|---|---|---|---|"]
-    sl = groups(obs_mode)
+    sl = groups(obs_mode, torques)
 
     def fmt(sym):
         if bounds is None or sym.lstrip("-") in ("pi", "pi/2", "0", "1"):

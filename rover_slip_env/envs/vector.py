@@ -51,6 +51,7 @@ class RoverSlipVectorEnv(gym.vector.VectorEnv):
         task_options: Mapping[str, Any] | None = None,
         config: Mapping[str, Any] | None = None,
         sim_options: Mapping[str, Any] | None = None,
+        model: str | None = None,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -72,6 +73,7 @@ class RoverSlipVectorEnv(gym.vector.VectorEnv):
             task_options=task_options,
             config=config,
             sim_options=sim_options,
+            model=model,
         )
         self.num_envs = int(num_envs)
         self.metadata = {**type(self).metadata, "render_fps": max(1, round(1.0 / self.core.dt))}

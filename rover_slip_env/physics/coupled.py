@@ -89,6 +89,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._kernels import cross
+from .soil import PARAMS, SoilBatch
 from .wheel_forward import WheelForces, smooth_sign, wheel_forces
 
 __all__ = [
@@ -201,6 +202,21 @@ class _Ctx:
         self.w_ref = w_ref  # (N,) rad/s
         self.tau_ref = R[:, 0] * self.mg / 6.0  # (N,) N m
         self.hF = _FD_F * self.mg / 6.0  # (N,)
+
+    def take(self, rows) -> _Ctx:
+        """The context of the rows ``rows`` only."""
+        new = object.__new__(_Ctx)
+        for k, v in self.__dict__.items():
+            if isinstance(v, np.ndarray):
+                v = v[rows]
+            elif isinstance(v, MotorLimits):
+                v = MotorLimits(v.stall_torque[rows], v.no_load_speed[rows], v.power[rows])
+            elif isinstance(v, SoilBatch):
+                v = SoilBatch(
+                    **{p: getattr(v, p)[rows] if getattr(v, p).ndim else getattr(v, p) for p in PARAMS}
+                )
+            setattr(new, k, v)
+        return new
 
 
 def _evaluate(ctx: _Ctx, q, active, jac=True):
@@ -320,49 +336,78 @@ def _bc(a, like):
     return a.reshape(a.shape[:1] + (1,) * (like.ndim - 2))
 
 
-def _lm(ctx, q, active, todo, iters):
-    """Levenberg-Marquardt on the rows ``todo`` (in place on copies); returns q, r, out."""
+_ALL = np.ones(12, dtype=bool)
+
+
+def _lm(ctx, q, r, J, out, active, todo, iters, free=_ALL, rsel=_ALL):
+    """Levenberg-Marquardt with backtracking on the rows ``todo``; only those rows are
+    evaluated (each row's iteration is its own: a row never depends on its batch mates).
+    ``free`` selects the unknowns it moves and ``rsel`` the residuals it drives to 0 (all;
+    the slide-back rule fixes the twist and solves the loads and wheel rates only).
+    Updates and returns ``q, r, J, out, iters``."""
+    cs, rsl = np.flatnonzero(free), np.flatnonzero(rsel)
     N = q.shape[0]
-    r, J, out = _evaluate(ctx, q, active)
-    merit = np.sum(r * r, -1)
+    q, r, J, iters = q.copy(), r.copy(), J.copy(), iters.copy()
+    out = {k: _copy(v) for k, v in out.items()}
+    merit = np.sum(r[:, rsl] ** 2, -1)
     mu = np.full(N, 1e-8)
     alpha = np.ones(N)
-    conv = np.max(np.abs(r), -1) <= NEWTON_TOL
-    todo = todo & ~conv
-    vmax = 2.0 * (ctx.w_ref * ctx.R[:, 0] + 1.0)
+    todo = todo & ~(np.max(np.abs(r[:, rsl]), -1) <= NEWTON_TOL)
+    vmax = ctx.w_ref * ctx.R[:, 0] + 10.0 * ctx.v_eps  # largest twist change per step [m/s]
     stall = np.zeros(N, dtype=np.int64)
+    rows_prev, sub = None, None
     for _ in range(MAX_ITER):
-        if not todo.any():
+        rows = np.flatnonzero(todo)
+        if len(rows) == 0:
             break
-        JtJ = np.swapaxes(J, 1, 2) @ J
+        if rows_prev is None or not np.array_equal(rows, rows_prev):
+            sub = ctx if len(rows) == N else ctx.take(rows)
+            rows_prev = rows
+        Js, rs = J[rows][:, rsl][:, :, cs], r[rows][:, rsl]
+        JtJ = np.swapaxes(Js, 1, 2) @ Js
         diag = np.einsum("nii->ni", JtJ)
         D = diag + 1e-12 * np.max(diag, -1, keepdims=True) + 1e-300
-        A = JtJ + (mu[:, None] * D)[..., None] * np.eye(12)
-        g = np.einsum("nij,ni->nj", J, r)
-        dq = -np.linalg.solve(A, g[..., None])[..., 0]
+        A = JtJ + (mu[rows, None] * D)[..., None] * np.eye(len(cs))
+        g = np.einsum("nij,ni->nj", Js, rs)
+        dq = np.zeros((len(rows), 12))
+        dq[:, cs] = -np.linalg.solve(A, g[..., None])[..., 0]
         # keep a step within a bounded velocity change
-        sp = np.linalg.norm(dq[:, :2], axis=-1)
-        dq = dq * np.minimum(1.0, vmax / np.maximum(sp, 1e-300))[:, None]
-        dq = np.where(todo[:, None], dq * alpha[:, None], 0.0)
-        qt = q + dq
-        rt, Jt, outt = _evaluate(ctx, qt, active)
-        mt = np.sum(rt * rt, -1)
-        ok = todo & np.isfinite(mt) & (mt < merit)
-        tiny = ok & (mt > merit * (1.0 - 1e-6))  # accepted, but no real progress
-        iters = iters + todo
-        q = np.where(ok[:, None], qt, q)
-        r = np.where(ok[:, None], rt, r)
-        J = np.where(ok[:, None, None], Jt, J)
-        out = {k: _where_rows(ok, outt[k], out[k]) for k in out}
-        merit = np.where(ok, mt, merit)
+        sp = np.maximum(np.linalg.norm(dq[:, :2], axis=-1), np.abs(dq[:, 2]) * sub.L)
+        dq = dq * np.minimum(1.0, vmax[rows] / np.maximum(sp, 1e-300))[:, None] * alpha[rows, None]
+        qt = q[rows] + dq
+        rt, Jt, outt = _evaluate(sub, qt, active[rows])
+        mt = np.sum(rt[:, rsl] ** 2, -1)
+        ok = np.isfinite(mt) & (mt < merit[rows])
+        tiny = ok & (mt > merit[rows] * (1.0 - 1e-6))  # accepted, but no real progress
+        iters[rows] += 1
+        acc = rows[ok]
+        q[acc], r[acc], J[acc], merit[acc] = qt[ok], rt[ok], Jt[ok], mt[ok]
+        for k in out:
+            out[k] = _set_rows(out[k], acc, outt[k], ok)
         # accepted: a fuller Newton step next; rejected: backtrack (halve) and damp more
-        mu = np.where(ok, np.maximum(mu / 4.0, 1e-12), mu * 2.0)
-        alpha = np.where(ok, np.minimum(alpha * 2.0, 1.0), alpha * 0.5)
-        stall = np.where(ok & ~tiny, 0, stall + todo)
-        conv = np.max(np.abs(r), -1) <= NEWTON_TOL
+        mu[rows] = np.where(ok, np.maximum(mu[rows] / 4.0, 1e-12), mu[rows] * 2.0)
+        alpha[rows] = np.where(ok, np.minimum(alpha[rows] * 2.0, 1.0), alpha[rows] * 0.5)
+        stall[rows] = np.where(ok & ~tiny, 0, stall[rows] + 1)
+        conv = np.max(np.abs(r[:, rsl]), -1) <= NEWTON_TOL
         # converged, or no progress possible any more (a least-squares minimum: no equilibrium)
         todo = todo & ~conv & (stall < 20)
-    return q, r, out, iters
+    return q, r, J, out, iters
+
+
+def _copy(a):
+    if isinstance(a, np.ndarray):
+        return a.copy()
+    return type(a)(**{k: _copy(getattr(a, k)) for k in a.__dataclass_fields__})
+
+
+def _set_rows(full, rows, part, ok):
+    """``full`` with its rows ``rows`` set to ``part[ok]`` (arrays in place; dataclasses rebuilt)."""
+    if isinstance(full, np.ndarray):
+        full[rows] = part[ok]
+        return full
+    return type(full)(
+        **{k: _set_rows(getattr(full, k), rows, getattr(part, k), ok) for k in full.__dataclass_fields__}
+    )
 
 
 def _where_rows(ok, a, b):
@@ -372,14 +417,29 @@ def _where_rows(ok, a, b):
 
 
 def solve_coupled(
-    pl, soil, R, b, g, mass, omega_cmd, motors: MotorLimits, v_eps, w_ref, q0, active0, slide_speed
+    pl,
+    soil,
+    R,
+    b,
+    g,
+    mass,
+    omega_cmd,
+    motors: MotorLimits,
+    v_eps,
+    w_ref,
+    q0,
+    active0,
+    slide_speed,
+    Fn0=None,
 ) -> CoupledSolution:
     """Solve the coupled model for every row; see the module docstring.
 
     ``pl`` a :class:`.stepper.Placement` (N rows); ``soil`` SoilBatch (N, 6); ``R``, ``b``,
     ``g`` (N, 1); ``mass`` (N,) kg; ``omega_cmd`` (N, 6) rad/s; ``w_ref`` (N,) rad/s (the
     motors' scale, the max wheel rate); ``q0`` (N, 12) the start; ``active0`` (N, 6) bool
-    the initial lift-off set; ``slide_speed`` [m/s] the slide-back speed.
+    the initial lift-off set; ``slide_speed`` [m/s] the slide-back speed; ``Fn0`` (N, 6)
+    the weight's statics loads: a row that does not converge from ``q0`` is solved again
+    from rest (twist 0, the multipliers that best fit ``Fn0``, the commanded rates).
     """
     ctx = _Ctx(pl, soil, R, b, g, mass, omega_cmd, motors, v_eps, w_ref)
     N = q0.shape[0]
@@ -387,35 +447,98 @@ def solve_coupled(
     q = q0.copy()
     iters = np.zeros(N, dtype=np.int64)
     todo = np.ones(N, dtype=bool)
+    r, J, out = _evaluate(ctx, q, active)
     for _ in range(7):
-        q, r, out, iters = _lm(ctx, q, active, todo, iters)
+        q, r, J, out, iters = _lm(ctx, q, r, J, out, active, todo, iters)
         Fn = out["Fn"]
         fn = np.where(active, Fn, np.inf)
         worst = np.argmin(fn, -1)
         pulls = np.take_along_axis(fn, worst[:, None], -1)[:, 0] < -1e-9 * ctx.mg
-        todo = pulls & todo
+        # lift-off only from a converged solution (an unconverged iterate's loads mean nothing)
+        solved = np.max(np.abs(r), -1) <= LIMIT_TOL
+        todo = pulls & todo & solved
         if not todo.any():
             break
         drop = np.zeros_like(active)
         np.put_along_axis(drop, worst[:, None], True, -1)
         active = active & ~(drop & todo[:, None])
+        rows = np.flatnonzero(todo)
+        rr, Jr, outr = _evaluate(ctx.take(rows), q[rows], active[rows])
+        r[rows], J[rows] = rr, Jr
+        ok = np.ones(len(rows), dtype=bool)
+        out = {k: _set_rows(out[k], rows, outr[k], ok) for k in out}
     res = np.max(np.abs(r), -1)
+    if Fn0 is not None and np.any(res > LIMIT_TOL):
+        # second start, from rest (a warm start on a saturated plateau can lead Newton astray)
+        bad = np.flatnonzero(res > LIMIT_TOL)
+        sub = ctx.take(bad)
+        qb = np.zeros((len(bad), 12))
+        qb[:, 3:6] = fit_multipliers(sub.G, Fn0[bad], active0[bad])
+        qb[:, 6:] = sub.cmd
+        ab = active0[bad].copy()
+        itb = np.zeros(len(bad), dtype=np.int64)
+        rb_, Jb, outb = _evaluate(sub, qb, ab)
+        qb, rb_, Jb, outb, itb = _lm(sub, qb, rb_, Jb, outb, ab, np.ones(len(bad), bool), itb)
+        better = np.max(np.abs(rb_), -1) < res[bad]
+        rows = bad[better]
+        q[rows], r[rows], J[rows], active[rows] = qb[better], rb_[better], Jb[better], ab[better]
+        out = {k: _set_rows(_copy(out[k]), rows, outb[k], better) for k in out}
+        iters = iters.copy()
+        iters[bad] += itb
+        res = np.max(np.abs(r), -1)
+    # one more (undamped) Newton step on the converged rows: the residual drops from the
+    # tolerance to rounding, so the solution no longer depends on the path that reached it
+    # (a row of a batch equals its own N = 1 solve to rounding)
+    pol = np.flatnonzero(res <= 1e-9)
+    if len(pol):
+        sub = ctx.take(pol)
+        Jp, rp = J[pol], r[pol]
+        JtJ = np.swapaxes(Jp, 1, 2) @ Jp
+        diag = np.einsum("nii->ni", JtJ)
+        A = JtJ + (1e-14 * diag + 1e-300)[..., None] * np.eye(12)
+        dq = -np.linalg.solve(A, np.einsum("nij,ni->nj", Jp, rp)[..., None])[..., 0]
+        qt = q[pol] + dq
+        rt, Jt, outt = _evaluate(sub, qt, active[pol])
+        ok = np.max(np.abs(rt), -1) <= res[pol]
+        rows = pol[ok]
+        q[rows], r[rows], J[rows] = qt[ok], rt[ok], Jt[ok]
+        out = {k: _set_rows(_copy(out[k]), rows, outt[k], ok) for k in out}
+        res = np.max(np.abs(r), -1)
     converged = res <= NEWTON_TOL
     limited = res > LIMIT_TOL
-    # slide-back rule where no equilibrium exists
-    Fin = out["F"] - np.einsum("nx,nx->n", out["F"], ctx.nz)[:, None] * ctx.nz  # in-plane unbalanced force
-    fmag = np.linalg.norm(Fin, axis=-1)
-    moving = limited & (fmag > LIMIT_TOL * ctx.mg)
-    dirn = Fin / np.maximum(fmag, 1e-300)[:, None]
-    vx = np.where(moving, slide_speed * np.einsum("nx,nx->n", dirn, ctx.bx), 0.0)
-    vy = np.where(moving, slide_speed * np.einsum("nx,nx->n", dirn, ctx.by), 0.0)
+    # slide-back rule where no equilibrium exists: the direction is that of the unbalanced
+    # in-plane force of the rover held at rest (twist 0; loads and wheel rates solved), so it
+    # does not depend on where Newton gave up; then the loads and rates at the slide twist
     q_out = q.copy()
-    q_out[limited, 0] = vx[limited]
-    q_out[limited, 1] = vy[limited]
-    q_out[limited, 2] = 0.0
-    if limited.any():
-        _, _, out_l = _evaluate(ctx, q_out, active, jac=False)
-        out = {k: _where_rows(limited, out_l[k], out[k]) for k in out}
+    lim_rows = np.flatnonzero(limited)
+    if len(lim_rows):
+        sub = ctx.take(lim_rows)
+        ql = q[lim_rows].copy()
+        ql[:, :3] = 0.0
+        active = active.copy()
+        active[lim_rows] = active0[lim_rows]  # the weight's lift-off set
+        act = active[lim_rows]
+        fix_x = np.arange(12) >= 3
+        it_l = iters[lim_rows]
+        for stage in range(2):
+            rl, Jl, outl = _evaluate(sub, ql, act)
+            ql, rl, Jl, outl, it_l = _lm(
+                sub, ql, rl, Jl, outl, act, np.ones(len(lim_rows), bool), it_l, fix_x, fix_x
+            )
+            if stage == 0:
+                F = outl["F"]
+                Fin = F - np.einsum("nx,nx->n", F, sub.nz)[:, None] * sub.nz
+                fmag = np.linalg.norm(Fin, axis=-1)
+                dirn = np.where(
+                    (fmag > LIMIT_TOL * sub.mg)[:, None], Fin / np.maximum(fmag, 1e-300)[:, None], 0.0
+                )
+                ql[:, 0] = slide_speed * np.einsum("nx,nx->n", dirn, sub.bx)
+                ql[:, 1] = slide_speed * np.einsum("nx,nx->n", dirn, sub.by)
+        q_out[lim_rows] = ql
+        iters = iters.copy()
+        iters[lim_rows] = it_l
+        ok = np.ones(len(lim_rows), dtype=bool)
+        out = {k: _set_rows(_copy(out[k]), lim_rows, outl[k], ok) for k in out}
     x = q_out[:, :3]
     V = x[:, :1] * ctx.bx + x[:, 1:2] * ctx.by
     Om = x[:, 2:3] * ctx.nz
@@ -446,6 +569,15 @@ def solve_coupled(
         iterations=iters,
         motor_limited=mlim & ~(ctx.cmd == 0),
     )
+
+
+def fit_multipliers(G, Fn, active):
+    """The multipliers ``lambda`` (N, 3) whose minimum-norm loads ``G^T lambda`` best fit
+    ``Fn`` (N, 6) over the ``active`` wheels (least squares)."""
+    Gm = G * active[:, None, :]
+    GG = Gm @ np.swapaxes(Gm, 1, 2)
+    GG = GG + 1e-12 * np.trace(GG, axis1=1, axis2=2)[:, None, None] * np.eye(3)
+    return np.linalg.solve(GG, (Gm @ Fn[..., None]))[..., 0]
 
 
 def energy_terms(sol: CoupledSolution, mass, g, radius, v_eps) -> dict[str, np.ndarray]:

@@ -34,7 +34,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ._kernels import contact_search, cross
-from .coupled import MotorLimits, solve_coupled
+from .coupled import MotorLimits, _Ctx, _where_rows, fit_multipliers, solve_coupled
 from .kinematics import SLIDE_SPEED
 from .rover import Rover, RoverBatch
 from .soil import Soil, SoilBatch
@@ -467,20 +467,10 @@ class RoverSim:
             q0[cold, 1] = np.sum(V * by[cold], -1)
             q0[cold, 2] = np.sum(Om * nz[cold], -1)
             # multipliers whose minimum-norm loads best fit the EDRES loads
-            p, n = pts[cold], pl.frames[cold, :, 0, :]
-            hub_r = np.linalg.norm((pl.hubs - pl.origin[:, None])[cold, :, :2], axis=-1)
-            L = np.maximum(np.max(hub_r, -1), 1e-3)
-            pn = cross(p, n)
-            Gm = np.stack(
-                [
-                    np.einsum("nwx,nx->nw", n, nz[cold]),
-                    np.einsum("nwx,nx->nw", pn, bx[cold]) / L[:, None],
-                    np.einsum("nwx,nx->nw", pn, by[cold]) / L[:, None],
-                ],
-                1,
-            ) * cf0.loaded[cold][:, None, :]
-            GG = Gm @ np.swapaxes(Gm, 1, 2) + 1e-12 * np.eye(3) * mg[cold, None, None] ** 0
-            q0[cold, 3:6] = np.linalg.solve(GG, (Gm @ ed.contacts.forces[..., 0][..., None]))[..., 0]
+            Gc = _Ctx(take_rows(pl, cold), None, rb.radius[idx[cold]][:, None], rb.width[idx[cold]][:, None],
+                      self.g[idx[cold]][:, None], rb.mass[idx[cold]], omega[cold], None, self.v_eps,
+                      rb.max_wheel_rate[idx[cold]]).G
+            q0[cold, 3:6] = fit_multipliers(Gc, ed.contacts.forces[..., 0], cf0.loaded[cold])
         keep = warm[:, None] & self._warm_mlim[idx] & (self._warm_cmd[idx] == omega)
         q0[:, 6:] = np.where(keep, q0[:, 6:], omega)
         soil = self._soil_batch.take(pl.soil_index)
@@ -498,6 +488,7 @@ class RoverSim:
             q0,
             cf0.loaded,
             self.slide_speed,
+            Fn0=cf0.forces[..., 0],
         )
         self._warm_q[idx] = sol.q
         self._warm_ok[idx] = True
@@ -546,11 +537,18 @@ class RoverSim:
         fixed = np.zeros((N, 6), dtype=bool)
         balanced = cf
         limited = np.zeros(N, dtype=bool)
+        # Each row iterates on its own: a row is done when it has no new saturation and its
+        # capacities were refreshed at least once; done rows are frozen, so a row's result
+        # never depends on its batch mates (it equals its own N = 1 evaluation).
+        done = np.zeros(N, dtype=bool)
         for it in range(self.traction_iters):
             sat = wr.saturated & cf.loaded
-            if not (sat & ~fixed).any() and (it > 1 or not fixed.any()):
-                break  # no new saturation, and the capacities were refreshed at least once
-            fixed = fixed | sat
+            done = done | (~(sat & ~fixed).any(-1) & ((it > 1) | ~fixed.any(-1)))
+            if done.all():
+                break
+            upd = ~done
+            cf_old, balanced_old, wr_old = cf, balanced, wr
+            fixed = fixed | (sat & upd[:, None])
             Fn = cf.forces[..., 0]
             Fs = np.hypot(wr.F_t_shear, wr.F_l_shear)
             cap = saturation_force(wr.xi, Fn, soil, R, b)
@@ -564,7 +562,7 @@ class RoverSim:
             fmask = fixed[..., None] & np.array([False, True, True])
             trial = solve_contact_forces(pts, pl.frames, wrench, pl.in_reach, fmask, fval)
             ok = trial.stable | ~balanced.stable  # infeasible: fall back to the balanced loads
-            limited = limited | ~ok
+            limited = limited | (~ok & upd)
             forces = np.where(
                 ok[:, None, None],
                 trial.forces,
@@ -598,6 +596,9 @@ class RoverSim:
                 self.slide_speed,
                 saturated=fixed & cf.loaded,
             )
+            cf = _where_rows(upd, cf, cf_old)
+            balanced = _where_rows(upd, balanced, balanced_old)
+            wr = _where_rows(upd, wr, wr_old)
         cf = replace(cf, stable=cf.stable & ~limited)
         n, t, l = pl.frames[..., 0, :], pl.frames[..., 1, :], pl.frames[..., 2, :]
         del n
