@@ -33,7 +33,8 @@ def _demo(args: argparse.Namespace) -> int:
         from .demo import policy_path
 
         policy = policy_path()
-    run_demo(out=args.out, seed=args.seed, progress=not args.no_progress, policy=policy)
+    kw = {} if args.model is None else {"model": args.model}
+    run_demo(out=args.out, seed=args.seed, progress=not args.no_progress, policy=policy, **kw)
     return 0
 
 
@@ -60,6 +61,12 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", default="demo.png", help="picture to write (default: demo.png)")
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--no-progress", action="store_true", help="no progress bar")
+    d.add_argument(
+        "--model",
+        choices=["edres", "coupled"],
+        default=None,
+        help="rover model (default: the env id's; the demo's id is -v0, EDRES)",
+    )
     d.add_argument(
         "--policy",
         nargs="?",

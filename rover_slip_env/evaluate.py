@@ -52,7 +52,7 @@ import shlex
 import sys
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from itertools import product
 from pathlib import Path
 from typing import Any
@@ -1087,7 +1087,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trace", default=None, help="scenario whose episode 0 is traced (default: the sets')")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plots", action="store_true", help="no PNG plots")
+    p.add_argument(
+        "--model",
+        choices=["edres", "coupled"],
+        default=None,
+        help="rover model for every scenario (env keyword 'model'; default: each env id's: -v0 EDRES, "
+        "-v1 coupled). Use a separate --out folder per model",
+    )
     return p
+
+
+def with_model(sets: Sequence[ScenarioSet], model: str) -> list[ScenarioSet]:
+    """The scenario sets with the env keyword ``model`` set on every scenario."""
+    out = []
+    for s in sets:
+        scs = tuple(replace(sc, env_kwargs={**sc.env_kwargs, "model": model}) for sc in s.scenarios)
+        out.append(replace(s, scenarios=scs))
+    return out
 
 
 def main(argv: Sequence[str] | None = None, prog: str = "rover-slip eval") -> int:
@@ -1104,6 +1120,8 @@ def main(argv: Sequence[str] | None = None, prog: str = "rover-slip eval") -> in
 
             paths = sorted(str(p) for p in (config_dir() / "scenarios").glob("*.toml"))
         sets = load_scenarios(paths)
+        if a.model is not None:
+            sets = with_model(sets, a.model)
         ctrls = split_specs(a.controllers) if a.controllers else ["open_loop", "slip_control"]
         if a.episodes is not None and a.episodes < 1:
             raise ValueError(f"--episodes {a.episodes} must be >= 1")

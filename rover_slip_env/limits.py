@@ -157,10 +157,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         action="store_true",
         help="61-sample rim search and 2 mm sub-steps: blocking heights independent of dt (slow)",
     )
-    a = p.parse_args(argv)
-    rows = traversability_limits(
-        a.rover, a.soils.split(",") if a.soils else None, g=a.g, sim_options=FINE if a.fine else None
+    p.add_argument(
+        "--model",
+        choices=["edres", "coupled"],
+        default="edres",
+        help="rover model: the paper's EDRES chain (default) or the coupled model of the -v1 envs",
     )
+    a = p.parse_args(argv)
+    opts = {**(FINE if a.fine else {}), "model": a.model}
+    rows = traversability_limits(a.rover, a.soils.split(",") if a.soils else None, g=a.g, sim_options=opts)
+    print(f"model: {a.model}")
     print(format_table(rows, a.rover))
     if a.json:
         Path(a.json).write_text(json.dumps([r.__dict__ for r in rows], indent=2))

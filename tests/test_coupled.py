@@ -326,3 +326,40 @@ def test_batched_equals_looped():
                     getattr(infos[k], name)[i], getattr(inf1, name)[0], rtol=1e-12, atol=1e-12
                 )
         np.testing.assert_allclose(st.pose[i], st1.pose[0], rtol=1e-12, atol=1e-12)
+
+
+# --- environments ------------------------------------------------------------------------
+
+
+def test_v1_envs_use_the_coupled_model_and_the_model_kwarg_overrides():
+    import gymnasium as gym
+
+    import rover_slip_env  # noqa: F401
+
+    assert gym.make("RoverSlip/SlopeClimb-v1").unwrapped.core.sim.model == "coupled"
+    assert gym.make("RoverSlip/SlopeClimb-v0").unwrapped.core.sim.model == "edres"
+    assert gym.make("RoverSlip/SlopeClimb-v0", model="coupled").unwrapped.core.sim.model == "coupled"
+    assert gym.make("RoverSlip/SlopeClimb-v1", model="edres").unwrapped.core.sim.model == "edres"
+    with pytest.raises(ValueError, match=r"model = 'bekker'.*allowed: \['edres', 'coupled'\]"):
+        gym.make("RoverSlip/SlopeClimb-v1", model="bekker")
+
+
+def test_v1_sensors_hold_the_wheel_torques_and_energy_is_motor_work():
+    import gymnasium as gym
+
+    env = gym.make("RoverSlip/FlatTraction-v1", obs_mode="sensors")
+    core = env.unwrapped.core
+    obs, _ = env.reset(seed=2)
+    assert obs.shape == (21,) and "wheel_torque" in core.obs_groups
+    sl = core.obs_groups["wheel_torque"]
+    ref_t = IARES.wheel_radius * IARES.mass * 9.81 / 6
+    sim = RoverSim(IARES, core.terrains, model="coupled", soils=core.sim.soils[-1])
+    st = core.state.copy()
+    a = np.array([1.0, 0.5, 1.0, 0.5, 1.0, 0.5], dtype=np.float32)
+    obs, _, _, _, info = env.step(a)
+    _, ref = sim.step(st, (a * IARES.max_wheel_rate)[None].astype(float), core.dt)
+    np.testing.assert_allclose(obs[sl], (ref.torque[0] / ref_t).astype(np.float32), rtol=1e-5, atol=1e-6)
+    assert info["energy"] == pytest.approx(
+        np.sum(np.abs(ref.torque[0] * ref.wheel_rate[0])) * core.dt, rel=1e-9
+    )
+    assert np.all(np.abs(obs[sl]) > 0.01)

@@ -48,8 +48,15 @@ def test_ids_registered_idempotently():
 
 # --- API checkers -------------------------------------------------------------------------
 
+# the coupled-model (-v1) ids cost ~10x an EDRES step: one of them in the default run, the
+# others in the slow run
+V1_DEFAULT = "RoverSlip/FlatTraction-v1"
+CHECK_IDS = [
+    i if i.endswith("-v0") or i == V1_DEFAULT else pytest.param(i, marks=pytest.mark.slow) for i in ENV_IDS
+]
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+
+@pytest.mark.parametrize("env_id", CHECK_IDS)
 def test_gymnasium_check_env(env_id):
     from gymnasium.utils.env_checker import check_env
 
@@ -60,7 +67,7 @@ def test_gymnasium_check_env(env_id):
     env.close()
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", CHECK_IDS)
 def test_sb3_check_env(env_id):
     pytest.importorskip("stable_baselines3")
     from stable_baselines3.common.env_checker import check_env
@@ -89,7 +96,7 @@ def test_check_env_modes(kw):
 # --- random steps: obs in space, finite (single env; the 10,000-step run uses the vector env)
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", CHECK_IDS)
 def test_random_steps_single(env_id):
     env = gym.make(env_id, max_episode_steps=30)
     env.action_space.seed(3)
@@ -143,7 +150,7 @@ def test_observations_fresh_float32():
 # --- rewards, termination -----------------------------------------------------------------
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", CHECK_IDS)
 def test_reward_is_sum_of_weighted_terms(env_id):
     weights = {"progress": 2.0, "energy": 0.3, "slip": 0.7, "sinkage": 0.11, "terminal": 5.0}
     env = gym.make(env_id, reward_weights=weights)

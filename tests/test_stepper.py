@@ -166,11 +166,17 @@ def _all_shipped():
 
 
 @pytest.mark.parametrize(
-    "N,steps",
-    [(400, 25), pytest.param(2000, 50, marks=pytest.mark.slow, id="100k")],
+    "N,steps,model",
+    [
+        (400, 25, "edres"),
+        (40, 10, "coupled"),
+        pytest.param(2000, 50, "edres", marks=pytest.mark.slow, id="100k"),
+        pytest.param(2000, 50, "coupled", marks=pytest.mark.slow, id="100k-coupled"),
+    ],
 )
-def test_robustness_random_steps_all_terrains_rovers_soils(N, steps):
-    """N rovers x steps with random rates, zeros and reversals (the slow case: 100,000)."""
+def test_robustness_random_steps_all_terrains_rovers_soils(N, steps, model):
+    """N rovers x steps with random rates, zeros and reversals (the slow case: 100,000), for
+    both rover models."""
     rng = np.random.default_rng(11)
     ters = _all_shipped()
     names = available_rovers()
@@ -178,7 +184,9 @@ def test_robustness_random_steps_all_terrains_rovers_soils(N, steps):
     soil_names = available_soils()
     soils = [None if i % 4 == 0 else load_soil(soil_names[i % len(soil_names)]) for i in range(N)]
     tidx = rng.integers(0, len(ters), N)
-    sim = RoverSim(rovers, ters, terrain_index=tidx, soils=soils, g=rng.choice([9.81, 3.711, 1.62], N))
+    sim = RoverSim(
+        rovers, ters, terrain_index=tidx, soils=soils, g=rng.choice([9.81, 3.711, 1.62], N), model=model
+    )
     x0 = np.array([ters[k].extent[0] for k in tidx]) + rng.uniform(1.5, 15.0, N)
     st = sim.initial_state(x=x0, y=rng.uniform(-2.5, 2.5, N), yaw=rng.uniform(-np.pi, np.pi, N))
     lim = sim.rover.max_wheel_rate[:, None]
@@ -192,7 +200,7 @@ def test_robustness_random_steps_all_terrains_rovers_soils(N, steps):
         elif mode == 3:
             rates[:, ::2] = 0.0
         st, info = sim.step(st, rates, float(rng.choice([0.1, 0.5, 1.0])))
-        for name in ("Fn", "Ft", "Fl", "slip", "lateral_slip", "sinkage", "R_r", "R_b", "twist"):
+        for name in ("Fn", "Ft", "Fl", "slip", "lateral_slip", "sinkage", "R_r", "R_b", "twist", "torque"):
             assert np.all(np.isfinite(getattr(info, name))), (k, name)
         assert np.all(np.isfinite(st.pose))
         assert np.all(np.abs(info.slip) <= 1.0)
@@ -270,3 +278,24 @@ def test_fine_options_make_blocking_independent_of_dt_and_speed():
     # the rear wheel's rim is at the edge: blocked by the last pair of wheels
     rear_rim = stops[0] + min(x for x, _ in rover.hub_xy) + rover.wheel_radius
     assert 3.95 < rear_rim < 4.05
+
+
+def test_edres_batch_rows_equal_their_own_single_runs():
+    """The traction-limited re-solve iterates row by row: a row of a batch equals its own
+    N = 1 evaluation to 1e-12, whatever its batch mates need (before, the loop stopped on the
+    batch as a whole, so a row kept re-solving while a mate still saturated)."""
+    ter = T.step(0.06, 0.6, size=(8.0, 6.0), cell_size=0.01, origin=(-4.0, -3.0))
+    xs = [0.0, 0.02, 0.04, 0.06, 0.08, -1.0]
+    rates = np.array(
+        [[3.5] * 6, [3.5, 3.5, 0.0, 0.0, 3.5, 3.5], [1.0] * 6, [3.5, 1.0] * 3, [3.5] * 6, [2.0] * 6]
+    )
+    sim = RoverSim([IARES] * len(xs), ter)
+    ev = sim.evaluate(sim.initial_state(x=xs), rates)
+    sat = ev.wheels.saturated.sum(-1)
+    assert sat.max() > 0 and len(set(sat.tolist())) > 1  # rows needing different re-solves
+    for i, x in enumerate(xs):
+        s1 = RoverSim(IARES, ter)
+        e1 = s1.evaluate(s1.initial_state(x=x), rates[i : i + 1])
+        np.testing.assert_allclose(ev.contacts.forces[i], e1.contacts.forces[0], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(ev.twist[i], e1.twist[0], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(ev.wheels.slip[i], e1.wheels.slip[0], rtol=1e-12, atol=1e-12)

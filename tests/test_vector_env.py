@@ -108,7 +108,22 @@ def _random_steps(env_id, total, n=200):
     envs.close()
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+V0_IDS = [i for i in ENV_IDS if i.endswith("-v0")]
+V1_IDS = [i for i in ENV_IDS if i.endswith("-v1")]
+
+
+@pytest.mark.parametrize(
+    "env_id", [*V0_IDS, *(pytest.param(i, marks=pytest.mark.slow) for i in V1_IDS)]
+)
 def test_10000_random_steps_obs_in_space_finite(env_id):
-    """The issue's 10,000 random steps per id, as 200 sub-envs x 50 steps of the batched stepper."""
+    """The issue's 10,000 random steps per id, as 200 sub-envs x 50 steps of the batched stepper
+    (the coupled-model -v1 ids, ~10x slower per step, in the slow run)."""
     _random_steps(env_id, 10_000)
+
+
+@pytest.mark.parametrize(
+    "env_id", ["RoverSlip/FlatTraction-v1", "RoverSlip/ObstacleCrossing-v1", "RoverSlip/Traverse-v1"]
+)
+def test_random_steps_v1_short(env_id):
+    """A short random run of the coupled model's ids in the default run (the 10,000 are slow)."""
+    _random_steps(env_id, 200)
