@@ -4,17 +4,21 @@ Public names (``shared/DESIGN.md`` section 7): :class:`Soil`, :func:`load_soil`,
 :func:`available_soils`, :func:`normal_force`, :func:`sinkage`,
 :func:`compaction_resistance`, :func:`bulldozing_resistance`, :func:`shear_force`,
 :func:`slip_from_shear`, :func:`slip_ratio`, :func:`hub_speed`, :func:`contact_forces`,
-:func:`single_wheel`.
+:func:`single_wheel`. Rover models: ``RoverSim(model="edres")`` (the paper's chain) and
+``RoverSim(model="coupled")`` (:mod:`.coupled`, with the forward per-wheel law
+:func:`wheel_forces`; ``docs/coupled-model.md``).
 """
 
 from . import terrain
+from .coupled import CoupledSolution, MotorLimits, energy_terms, motor_torque_limit, solve_coupled
 from .kinematics import SLIDE_SPEED, hub_speed, slip_ratio
 from .rover import DEFAULT_ROVER, WHEEL_NAMES, Rover, RoverBatch, RoverError, available_rovers, load_rover
 from .soil import DEFAULT_SOIL, GRAVITY, Soil, SoilBatch, SoilError, available_soils, load_soil
 from .statics import ContactForces, contact_forces, equilibrium_matrix, solve_contact_forces
-from .stepper import Evaluation, Placement, RoverSim, RoverState, StepInfo
+from .stepper import MODELS, Drive, Evaluation, Placement, RoverSim, RoverState, StepInfo
 from .terrain import Terrain, TerrainError, available_terrains, load_terrain
 from .wheel import SingleWheelResult, WheelResponse, single_wheel, wheel_response
+from .wheel_forward import V_EPS, WheelForces, smooth_sign, wheel_forces
 from .wheel_soil import (
     bekker_k,
     bulldozing_resistance,
@@ -41,6 +45,9 @@ __all__ = [
     "contact_forces",
     "contact_length",
     "ContactForces",
+    "CoupledSolution",
+    "Drive",
+    "energy_terms",
     "DEFAULT_ROVER",
     "DEFAULT_SOIL",
     "equilibrium_matrix",
@@ -51,6 +58,9 @@ __all__ = [
     "load_soil",
     "load_terrain",
     "max_shear",
+    "MODELS",
+    "motor_torque_limit",
+    "MotorLimits",
     "normal_force",
     "Placement",
     "resultant_slip_from_shear",
@@ -67,6 +77,8 @@ __all__ = [
     "SingleWheelResult",
     "sinkage",
     "SLIDE_SPEED",
+    "smooth_sign",
+    "solve_coupled",
     "slip_from_shear",
     "slip_ratio",
     "Soil",
@@ -77,7 +89,10 @@ __all__ = [
     "terrain",
     "Terrain",
     "TerrainError",
+    "V_EPS",
     "WHEEL_NAMES",
+    "wheel_forces",
+    "WheelForces",
     "wheel_response",
     "WheelResponse",
 ]

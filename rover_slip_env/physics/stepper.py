@@ -1,5 +1,9 @@
 """The EDRES locomotion loop for N rovers at once (DESIGN.md sections 1 and 4).
 
+``RoverSim(model="coupled")`` replaces the statics / inverse wheel law / twist fit of one
+evaluation by the kinematically coupled model of :mod:`.coupled` (placement, sub-steps and
+integration are shared); ``model="edres"`` (default) is the chain below.
+
 One :meth:`RoverSim.step` runs, for every rover of the batch::
 
     placement on the DEM -> contact_forces (statics, lift-off) -> wheel_response per wheel
