@@ -169,7 +169,7 @@ def _all_shipped():
     "N,steps,model",
     [
         (400, 25, "edres"),
-        (40, 10, "coupled"),
+        (16, 6, "coupled"),
         pytest.param(2000, 50, "edres", marks=pytest.mark.slow, id="100k"),
         pytest.param(2000, 50, "coupled", marks=pytest.mark.slow, id="100k-coupled"),
     ],

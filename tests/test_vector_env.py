@@ -16,6 +16,8 @@ from rover_slip_env.envs import ENV_IDS, RoverSlipVectorEnv
 def test_metadata_and_spaces():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        # Gymnasium's own notice that a -v1 exists (the coupled model) is expected for -v0
+        warnings.filterwarnings("ignore", ".*is out of date.*version `v1`", DeprecationWarning)
         envs = gym.make_vec("RoverSlip/FlatTraction-v0", num_envs=4)
     assert isinstance(envs.unwrapped, RoverSlipVectorEnv)
     assert envs.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
