@@ -166,7 +166,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     a = p.parse_args(argv)
     opts = {**(FINE if a.fine else {}), "model": a.model}
     rows = traversability_limits(a.rover, a.soils.split(",") if a.soils else None, g=a.g, sim_options=opts)
-    print(f"model: {a.model}")
+    if a.model != "edres":
+        print(f"model: {a.model}")
     print(format_table(rows, a.rover))
     if a.json:
         Path(a.json).write_text(json.dumps([r.__dict__ for r in rows], indent=2))
