@@ -58,17 +58,22 @@ Solution: damped Newton (Levenberg-Marquardt, Marquardt scaling) on the 12 resid
 scaled by ``M g`` (moments by ``M g L``). The Jacobian is analytic in the kinematics and the
 loads and uses forward differences of the wheel law in its four per-wheel inputs (one
 stacked call). Warm start: the rover's solution of its previous evaluation; cold start: the
-EDRES twist and loads (:meth:`.stepper.RoverSim` runs the EDRES chain for it). Converged:
-every scaled residual below ``NEWTON_TOL``.
+EDRES twist and loads (:meth:`.stepper.RoverSim` runs the EDRES chain for it); a row that
+does not converge is solved again from rest (twist 0, the weight's loads, the commanded
+rates). Converged: every scaled residual below ``NEWTON_TOL``; one undamped Newton step then
+polishes the converged rows to rounding, so a row's solution does not depend on the path
+(batched == looped to ~1e-13). Only the rows still iterating are evaluated.
 
 Where no equilibrium exists (the demand is beyond what the saturated soil can give: a slope
-steeper than the rover can hold, an edge the wheels cannot push over), Newton ends on the
-least-squares best point with an unbalanced in-plane force. Rule (documented departure:
-the quasi-static model has no inertia to accelerate): the rover slides along that
-unbalanced force at the sliding speed ``a`` (``slide_speed``, DESIGN's f_s(-1, 0) = a; a
-stall where the unbalanced force is below ``1e-6 M g``), with no yaw rate, the wheels
-turning at their solved rates; the forces reported are those of that motion (they do not
-balance), and ``traction_limited`` is set. It is also set where an equilibrium exists but
+steeper than the rover can hold, an edge the wheels cannot push over), Newton ends on a
+least-squares point with an unbalanced force (best residual above ``LIMIT_TOL`` M g). Rule
+(documented departure: the quasi-static model has no inertia to accelerate): the rover
+slides at the sliding speed ``a`` (``slide_speed``, DESIGN's f_s(-1, 0) = a), with no yaw
+rate, along the unbalanced in-plane force of the rover held at rest (twist 0, loads and
+wheel rates solved: a direction that does not depend on where Newton gave up; a stall where
+that force is below ``LIMIT_TOL`` M g); loads and wheel rates are then solved at the slide
+twist, the forces reported are those of that motion (they do not balance), and
+``traction_limited`` is set. It is also set where an equilibrium exists but
 the rover is stalled within the regularisation: every turning loaded wheel's hub is slower
 than ``v_eps``. This happens between the demand ``F(1) - R_r`` per wheel (where EDRES
 stalls) and ``F(1)``: a wheel spinning in place pays no compaction resistance, so the
