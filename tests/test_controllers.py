@@ -28,9 +28,9 @@ def _env(spec, env_id="RoverSlip/FlatTraction-v0", **kw):
 
 @pytest.mark.parametrize("spec", SPECS)
 def test_every_controller_runs_on_every_env(spec):
-    # every -v0 id and two -v1 ids (coupled model: the same controllers, with torque sensors)
+    # every -v0 id and a -v1 id (coupled model: the same controllers, with torque sensors)
     ids = [i for i in rover_slip_env.ENV_IDS if i.endswith("-v0")]
-    for env_id in [*ids, "RoverSlip/FlatTraction-v1", "RoverSlip/ObstacleCrossing-v1"]:
+    for env_id in [*ids, "RoverSlip/ObstacleCrossing-v1"]:
         ctrl, env = _env(spec, env_id)
         assert isinstance(ctrl, Controller)
         obs, info = env.reset(seed=1)

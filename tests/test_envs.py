@@ -54,6 +54,7 @@ V1_DEFAULT = "RoverSlip/FlatTraction-v1"
 CHECK_IDS = [
     i if i.endswith("-v0") or i == V1_DEFAULT else pytest.param(i, marks=pytest.mark.slow) for i in ENV_IDS
 ]
+V0_CHECK_SLOW_V1 = [i if i.endswith("-v0") else pytest.param(i, marks=pytest.mark.slow) for i in ENV_IDS]
 
 
 @pytest.mark.parametrize("env_id", CHECK_IDS)
@@ -67,7 +68,7 @@ def test_gymnasium_check_env(env_id):
     env.close()
 
 
-@pytest.mark.parametrize("env_id", CHECK_IDS)
+@pytest.mark.parametrize("env_id", V0_CHECK_SLOW_V1)
 def test_sb3_check_env(env_id):
     pytest.importorskip("stable_baselines3")
     from stable_baselines3.common.env_checker import check_env

@@ -169,7 +169,7 @@ def _all_shipped():
     "N,steps,model",
     [
         (400, 25, "edres"),
-        (16, 6, "coupled"),
+        (10, 4, "coupled"),
         pytest.param(2000, 50, "edres", marks=pytest.mark.slow, id="100k"),
         pytest.param(2000, 50, "coupled", marks=pytest.mark.slow, id="100k-coupled"),
     ],

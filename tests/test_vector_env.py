@@ -124,7 +124,12 @@ def test_10000_random_steps_obs_in_space_finite(env_id):
 
 
 @pytest.mark.parametrize(
-    "env_id", ["RoverSlip/FlatTraction-v1", "RoverSlip/ObstacleCrossing-v1", "RoverSlip/Traverse-v1"]
+    "env_id",
+    [
+        "RoverSlip/FlatTraction-v1",
+        "RoverSlip/ObstacleCrossing-v1",
+        pytest.param("RoverSlip/Traverse-v1", marks=pytest.mark.slow),
+    ],
 )
 def test_random_steps_v1_short(env_id):
     """A short random run of the coupled model's ids in the default run (the 10,000 are slow)."""
