@@ -132,7 +132,7 @@ def motor_torque_limit(omega, stall_torque, no_load_speed, power):
     its derivative in omega (broadcast; inf parameters mean unlimited)."""
     w = np.abs(np.asarray(omega, dtype=float))
     sg = np.sign(omega)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # tiny |omega|: P / omega^2
         frac = np.where(np.isinf(no_load_speed), 0.0, w / no_load_speed)
         lin = np.where(np.isinf(stall_torque), np.inf, stall_torque * np.maximum(1.0 - frac, 0.0))
         dlin = np.where(
