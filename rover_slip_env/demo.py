@@ -47,6 +47,7 @@ def run_demo(
     seed: int = 0,
     progress: bool = True,
     policy: str | Path | None = None,
+    trust_pickle: bool = False,
     **env_kwargs: Any,
 ) -> dict[str, Any]:
     """Run the demo episode; returns the summary (and writes the figure to ``out`` unless None).
@@ -55,6 +56,7 @@ def run_demo(
     stops earlier when it terminates. ``env_kwargs`` go to ``gymnasium.make``. ``policy``: an
     SB3 model zip (e.g. :func:`policy_path`); it then drives its own task (the env id and
     kwargs of the ``config.yml`` beside it) instead of full forward on the blocking step.
+    ``trust_pickle`` lets the policy load pickled files beside it (which runs code from them).
     """
     import gymnasium as gym
     from tqdm.auto import tqdm
@@ -69,7 +71,7 @@ def run_demo(
         env_kwargs = {**kw, **env_kwargs}
     env = gym.make(env_id, **env_kwargs)
     if policy is not None:
-        ctrl = make_controller(spec, env)
+        ctrl = make_controller(spec, env, trust_pickle=trust_pickle)
     core = env.unwrapped.core
     limit = steps if steps is not None else env.spec.max_episode_steps
     obs, info = env.reset(seed=seed)
@@ -233,6 +235,15 @@ def build_parser(prog: str = "rover-slip demo"):
         help="drive with an SB3 model .zip instead (no value: the shipped PPO slope-climbing policy; "
         "needs the train extra)",
     )
+    p.add_argument(
+        "--model",
+        choices=["edres", "coupled"],
+        default=None,
+        help="rover model (default: the env id's; the demo's id is -v0, EDRES)",
+    )
+    from .serialization import TRUST_PICKLE_HELP
+
+    p.add_argument("--trust-pickle", action="store_true", help=TRUST_PICKLE_HELP + " (--policy files)")
     return p
 
 
@@ -258,6 +269,8 @@ def main(argv=None, prog: str = "rover-slip demo") -> int:
             seed=a.seed,
             progress=not a.no_progress,
             policy=policy,
+            trust_pickle=a.trust_pickle,
+            **({} if a.model is None else {"model": a.model}),
         )
 
     return run(prog, go)

@@ -235,6 +235,12 @@ def build_parser(prog: str = "rover-slip limits") -> argparse.ArgumentParser:
         help="step-height grid in wheel radii: comma-separated values or start:stop:step (stop included)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--model",
+        choices=["edres", "coupled"],
+        default="edres",
+        help="rover model: the paper's EDRES chain or the coupled model of the -v1 envs",
+    )
     return p
 
 
@@ -268,9 +274,11 @@ def main(argv: Sequence[str] | None = None, prog: str = "rover-slip limits") -> 
             angles_deg=parse_grid(a.angles, "--angles"),
             heights_R=parse_grid(a.heights, "--heights", low=1e-9),
             g=a.g,
-            sim_options=FINE if a.fine else None,
+            sim_options={**(FINE if a.fine else {}), "model": a.model},
             progress=not a.no_progress,
         )
+        if a.model != "edres":
+            print(f"model: {a.model}")
         print(format_table(rows, a.rover))
         if a.json:
             write_text_atomic(Path(a.json), to_json(rows) + "\n")

@@ -34,19 +34,28 @@ def _run(env, actions, seed):
 
 def test_ids_registered_idempotently():
     assert rover_slip_env.ENV_IDS == ENV_IDS
-    assert len(ENV_IDS) == 6
+    assert len(ENV_IDS) == 12  # six tasks, each as -v0 (EDRES) and -v1 (coupled model)
     rover_slip_env.envs.register_envs()  # twice: no error, no duplicate warning
     for env_id in ENV_IDS:
         spec = gym.spec(env_id)
-        assert env_id.startswith("RoverSlip/") and env_id.endswith("-v0")
+        assert env_id.startswith("RoverSlip/") and env_id[-3:] in ("-v0", "-v1")
+        assert spec.kwargs["model"] == {"-v0": "edres", "-v1": "coupled"}[env_id[-3:]]
         assert spec.max_episode_steps is not None and spec.max_episode_steps > 0
         assert spec.vector_entry_point is not None
 
 
 # --- API checkers -------------------------------------------------------------------------
 
+# the coupled-model (-v1) ids cost ~10x an EDRES step: one of them in the default run, the
+# others in the slow run
+V1_DEFAULT = "RoverSlip/FlatTraction-v1"
+CHECK_IDS = [
+    i if i.endswith("-v0") or i == V1_DEFAULT else pytest.param(i, marks=pytest.mark.slow) for i in ENV_IDS
+]
+V0_CHECK_SLOW_V1 = [i if i.endswith("-v0") else pytest.param(i, marks=pytest.mark.slow) for i in ENV_IDS]
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+
+@pytest.mark.parametrize("env_id", CHECK_IDS)
 def test_gymnasium_check_env(env_id):
     from gymnasium.utils.env_checker import check_env
 
@@ -57,7 +66,7 @@ def test_gymnasium_check_env(env_id):
     env.close()
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", V0_CHECK_SLOW_V1)
 def test_sb3_check_env(env_id):
     pytest.importorskip("stable_baselines3")
     from stable_baselines3.common.env_checker import check_env
@@ -86,7 +95,7 @@ def test_check_env_modes(kw):
 # --- random steps: obs in space, finite (single env; the 10,000-step run uses the vector env)
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", CHECK_IDS)
 def test_random_steps_single(env_id):
     env = gym.make(env_id, max_episode_steps=30)
     env.action_space.seed(3)
@@ -140,7 +149,7 @@ def test_observations_fresh_float32():
 # --- rewards, termination -----------------------------------------------------------------
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", CHECK_IDS)
 def test_reward_is_sum_of_weighted_terms(env_id):
     weights = {"progress": 2.0, "energy": 0.3, "slip": 0.7, "sinkage": 0.11, "terminal": 5.0}
     env = gym.make(env_id, reward_weights=weights)

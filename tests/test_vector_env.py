@@ -16,6 +16,8 @@ from rover_slip_env.envs import ENV_IDS, RoverSlipVectorEnv
 def test_metadata_and_spaces():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        # Gymnasium's own notice that a -v1 exists (the coupled model) is expected for -v0
+        warnings.filterwarnings("ignore", ".*is out of date.*version `v1`", DeprecationWarning)
         envs = gym.make_vec("RoverSlip/FlatTraction-v0", num_envs=4)
     assert isinstance(envs.unwrapped, RoverSlipVectorEnv)
     assert envs.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
@@ -108,14 +110,31 @@ def _random_steps(env_id, total, n=200):
     envs.close()
 
 
-@pytest.mark.slow  # ~5 min on 2 cores for the six ids; the default run has the 2,000-step version
+V0_IDS = [i for i in ENV_IDS if i.endswith("-v0")]
+V1_IDS = [i for i in ENV_IDS if i.endswith("-v1")]
+
+
+@pytest.mark.slow  # ~5 min on 2 cores for the six -v0 ids (the -v1 ids ~10x slower per step)
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_10000_random_steps_obs_in_space_finite(env_id):
     """10,000 random steps per id, as 200 sub-envs x 50 steps of the batched stepper."""
     _random_steps(env_id, 10_000)
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", V0_IDS)
 def test_2000_random_steps_obs_in_space_finite(env_id):
     """The default run's version: 200 sub-envs x 10 steps of the batched stepper."""
     _random_steps(env_id, 2_000)
+
+
+@pytest.mark.parametrize(
+    "env_id",
+    [
+        "RoverSlip/FlatTraction-v1",
+        "RoverSlip/ObstacleCrossing-v1",
+        pytest.param("RoverSlip/Traverse-v1", marks=pytest.mark.slow),
+    ],
+)
+def test_random_steps_v1_short(env_id):
+    """A short random run of the coupled model's ids in the default run (the 10,000 are slow)."""
+    _random_steps(env_id, 200)

@@ -55,6 +55,7 @@ class RoverSlipVectorEnv(gym.vector.VectorEnv):
         task_options: Mapping[str, Any] | None = None,
         config: Mapping[str, Any] | None = None,
         sim_options: Mapping[str, Any] | None = None,
+        model: str | None = None,
         **unknown: Any,
     ):
         refuse_unknown_kwargs(type(self), unknown)
@@ -78,6 +79,7 @@ class RoverSlipVectorEnv(gym.vector.VectorEnv):
             task_options=task_options,
             config=config,
             sim_options=sim_options,
+            model=model,
         )
         self.num_envs = int(num_envs)
         self.metadata = {**type(self).metadata, "render_fps": max(1, round(1.0 / self.core.dt))}

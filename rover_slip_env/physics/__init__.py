@@ -6,10 +6,13 @@ Public names (``docs/physics.md`` section 7): :class:`Soil`, :func:`load_soil`,
 :func:`slip_from_shear`, :func:`slip_ratio`, :func:`hub_speed`, :func:`contact_forces`,
 :func:`single_wheel`; the Wong-Reece stress law (:mod:`.wong_reece`,
 :func:`wong_reece_wheel_forces`, :func:`wong_reece_single_wheel`, ``single_wheel(law=...)``)
-and the soil fit :func:`fit_soil` (:mod:`.fit`).
+and the soil fit :func:`fit_soil` (:mod:`.fit`). Rover models: ``RoverSim(model="edres")``
+(the paper's chain) and ``RoverSim(model="coupled")`` (:mod:`.coupled`, with the forward
+per-wheel law :func:`wheel_forces`; ``docs/coupled-model.md``).
 """
 
 from . import terrain
+from .coupled import CoupledSolution, MotorLimits, energy_terms, motor_torque_limit, solve_coupled
 from .fit import FitResult, check_wheel_table, fit_soil
 from .kinematics import SLIDE_SPEED, hub_speed, slip_ratio
 from .rover import DEFAULT_ROVER, WHEEL_NAMES, Rover, RoverBatch, RoverError, available_rovers, load_rover
@@ -25,9 +28,10 @@ from .soil import (
     load_soil,
 )
 from .statics import ContactForces, contact_forces, equilibrium_matrix, solve_contact_forces
-from .stepper import Evaluation, Placement, RoverSim, RoverState, StepInfo
+from .stepper import MODELS, Drive, Evaluation, Placement, RoverSim, RoverState, StepInfo
 from .terrain import Terrain, TerrainError, available_terrains, load_terrain
 from .wheel import SingleWheelResult, WheelResponse, single_wheel, wheel_response
+from .wheel_forward import V_EPS, WheelForces, smooth_sign, wheel_forces
 from .wheel_soil import (
     bekker_k,
     bulldozing_resistance,
@@ -60,6 +64,9 @@ __all__ = [
     "contact_forces",
     "contact_length",
     "ContactForces",
+    "CoupledSolution",
+    "Drive",
+    "energy_terms",
     "DEFAULT_ROVER",
     "DEFAULT_SOIL",
     "equilibrium_matrix",
@@ -79,6 +86,9 @@ __all__ = [
     "load_soil",
     "load_terrain",
     "max_shear",
+    "MODELS",
+    "motor_torque_limit",
+    "MotorLimits",
     "normal_force",
     "Placement",
     "resultant_slip_from_shear",
@@ -95,6 +105,8 @@ __all__ = [
     "SingleWheelResult",
     "sinkage",
     "SLIDE_SPEED",
+    "smooth_sign",
+    "solve_coupled",
     "slip_from_shear",
     "slip_ratio",
     "Soil",
@@ -105,7 +117,10 @@ __all__ = [
     "terrain",
     "Terrain",
     "TerrainError",
+    "V_EPS",
     "WHEEL_NAMES",
+    "wheel_forces",
+    "WheelForces",
     "wheel_response",
     "WheelResponse",
 ]
