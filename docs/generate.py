@@ -85,10 +85,10 @@ def _task_options() -> str:
     return "\n".join(lines)
 
 
-def _obs(mode: str):
+def _obs(mode: str, torques: bool = False):
     from rover_slip_env.envs import observation_table
 
-    return lambda: observation_table(mode)
+    return lambda: observation_table(mode, torques=torques)
 
 
 SECTIONS = {
@@ -98,6 +98,7 @@ SECTIONS = {
     "task-options": _task_options,
     "obs-state": _obs("state"),
     "obs-sensors": _obs("sensors"),
+    "obs-sensors-v1": _obs("sensors", torques=True),
     "obs-dict": _obs("dict"),
 }
 
