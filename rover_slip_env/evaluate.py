@@ -1182,15 +1182,16 @@ def write_plots(rows: list[dict[str, str]], out: Path, trace_dir: Path | None = 
     if panels:
         from matplotlib.lines import Line2D
 
-        ncol = min(3, len(panels) + 1)
-        nrow = math.ceil((len(panels) + 1) / ncol)
-        fig, axes = plt.subplots(nrow, ncol, figsize=(4.0 * ncol, 2.9 * nrow), squeeze=False)
-        soils_all: list[str] = []
+        # the panels fill the grid row by row; the legend takes a spare cell of the last row if
+        # there is one, else a margin on the right (never a row of its own: no empty half)
+        ncol = min(3, len(panels))
+        nrow = math.ceil(len(panels) / ncol)
+        spare = nrow * ncol > len(panels)
+        width = 4.0 * ncol + (0.0 if spare else 2.4)
+        fig, axes = plt.subplots(nrow, ncol, figsize=(width, 2.9 * nrow), squeeze=False)
+        soils_all = _ordered(r["_p"].get("soil", r["soil"]) for _t, _x, sub in panels for r in sub)
         for ax, (title, xk, sub) in zip(axes.flat, panels, strict=False):
             soils = _ordered(r["_p"].get("soil", r["soil"]) for r in sub)
-            for soil in soils:
-                if soil not in soils_all:
-                    soils_all.append(soil)
             xs_all = [float(r["_p"][xk]) for r in sub]
             span = (max(xs_all) - min(xs_all)) or 1.0
             for soil in soils:
@@ -1203,9 +1204,11 @@ def write_plots(rows: list[dict[str, str]], out: Path, trace_dir: Path | None = 
                     if not pts:
                         continue
                     xs = sorted(pts)
-                    # small horizontal and vertical offsets keep coinciding curves visible
-                    off = (ci - (len(ctrls) - 1) / 2) * 0.015 * span
-                    voff = (ci - (len(ctrls) - 1) / 2) * 0.012 + (si - 1) * 0.004
+                    # horizontal and vertical offsets (by controller and by soil) keep coinciding
+                    # curves visible side by side instead of one hidden under another
+                    dc, ds = ci - (len(ctrls) - 1) / 2, si - (len(soils_all) - 1) / 2
+                    off = (dc * 0.015 + ds * 0.01) * span
+                    voff = dc * 0.012 + ds * 0.03
                     ax.plot(
                         [x + off for x in xs],
                         [np.mean(pts[x]) + voff for x in xs],
@@ -1221,7 +1224,6 @@ def write_plots(rows: list[dict[str, str]], out: Path, trace_dir: Path | None = 
             ax.set_ylim(-0.08, 1.08)
             ax.tick_params(labelsize=7)
             ax.grid(alpha=0.3)
-        leg_ax = list(axes.flat)[len(panels)]
         for ax in list(axes.flat)[len(panels) :]:
             ax.axis("off")
         handles = [Line2D([], [], color=f"C{i}", linewidth=3, label=s) for i, s in enumerate(soils_all)]
@@ -1237,10 +1239,13 @@ def write_plots(rows: list[dict[str, str]], out: Path, trace_dir: Path | None = 
             )
             for ci, c in enumerate(ctrls)
         ]
-        leg_ax.legend(
-            handles=handles, loc="center", fontsize=8, title="soil (colour) / controller", frameon=False
-        )
-        fig.tight_layout()
+        legend = dict(handles=handles, fontsize=8, title="soil (colour) / controller", frameon=False)
+        if spare:
+            list(axes.flat)[len(panels)].legend(loc="center", **legend)
+            fig.tight_layout()
+        else:
+            fig.tight_layout(rect=(0.0, 0.0, 1.0 - 2.4 / width, 1.0))
+            fig.legend(loc="center right", **legend)
         p = out / "success.png"
         _savefig(fig, p)
         plt.close(fig)
