@@ -1,4 +1,5 @@
-"""EDRES vs the coupled model on flat dry sand (IARES, g = 9.81): the issue-10 table.
+"""EDRES vs the coupled model on flat dry sand (IARES, g = 9.81): forces, slips, twist, torques
+and energy per metre for equal rates, a left/right split, a locked middle pair and a turn in place.
 
     python examples/compare_models.py            # the table (markdown)
     python examples/compare_models.py --timing   # also: cost of a step, N = 1 and N = 1024

@@ -14,11 +14,19 @@ from __future__ import annotations
 
 import sys
 import threading
+import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
 EXIT_USER_ERROR = 2
+
+
+#: Gymnasium warns on ``make`` of any id for which a newer version is registered. The ``-v0``
+#: ids are the paper's EDRES model, kept on purpose beside the coupled ``-v1`` ids (see
+#: docs/envs.md, version history): the project's own commands do not repeat that warning on
+#: every run (library users still get Gymnasium's warning).
+V0_WARNING = r".*RoverSlip/\S+-v0 is out of date"
 
 
 class UserError(ValueError):
@@ -37,7 +45,9 @@ def user_error_types() -> tuple[type[BaseException], ...]:
 def run(prog: str, fn: Callable[[], int | None], extra: tuple[type[BaseException], ...] = ()) -> int:
     """Call ``fn()``; a user error becomes one line on stderr and exit code 2."""
     try:
-        return int(fn() or 0)
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=V0_WARNING, category=DeprecationWarning)
+            return int(fn() or 0)
     except user_error_types() + tuple(extra) as e:
         msg = str(e) if not isinstance(e, OSError) or not e.filename else f"{e.strerror}: {e.filename}"
         print(f"{prog}: error: {msg}", file=sys.stderr)

@@ -3,7 +3,7 @@ import pytest
 
 from rover_slip_env.physics import Soil, load_soil
 
-R_REF = 0.1  # m, DESIGN.md check-value wheel
+R_REF = 0.1  # m, the check-value wheel of docs/physics.md
 B_REF = 0.1  # m
 
 

@@ -1,4 +1,4 @@
-"""The physics package never imports gymnasium (DESIGN.md section 7)."""
+"""The physics package never imports gymnasium (docs/physics.md, conventions)."""
 
 import ast
 import pathlib

@@ -367,11 +367,11 @@ def test_v1_sensors_hold_the_wheel_torques_and_energy_is_motor_work():
 
 def test_eval_limits_demo_accept_the_model():
     from rover_slip_env import evaluate as E
-    from rover_slip_env.cli import build_parser
+    from rover_slip_env.demo import build_parser
 
     assert E.build_parser().parse_args(["--model", "coupled"]).model == "coupled"
     sets = E.with_model(E.load_scenarios(["blocking"]), "coupled")
     assert all(sc.env_kwargs["model"] == "coupled" for s in sets for sc in s.scenarios)
-    assert build_parser().parse_args(["demo", "--model", "coupled"]).model == "coupled"
+    assert build_parser().parse_args(["--model", "coupled"]).model == "coupled"
     with pytest.raises(SystemExit):
         E.build_parser().parse_args(["--model", "wong"])

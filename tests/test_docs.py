@@ -48,8 +48,6 @@ def test_tools_doc_lists_every_subcommand_and_option():
                     assert f"`{opt}" in text, (build, opt)
 
 
-#: pages written in parallel with this one; they exist once merged (then drop them from here)
-PARALLEL = {"coupled-model.md", "stress-law.md", "reliability.md", "scaling-out.md"}
 
 
 def test_links_to_repository_files_resolve():
@@ -58,6 +56,6 @@ def test_links_to_repository_files_resolve():
         for target in re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", md.read_text()):
             if "://" in target:
                 continue
-            if not (md.parent / target).exists() and Path(target).name not in PARALLEL:
+            if not (md.parent / target).exists():
                 missing.append(f"{md.relative_to(ROOT)} -> {target}")
     assert not missing, missing

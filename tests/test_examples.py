@@ -29,6 +29,7 @@ def test_every_example_is_tested():
         "custom_controller.py",
         "soil_randomisation.py",
         "record_video.py",
+        "compare_models.py",
     }
     assert {p.name for p in EXAMPLES.glob("*.py")} == tested
 
@@ -82,3 +83,23 @@ def test_ppo_vector(monkeypatch, tmp_path, capsys):
     run_example("ppo_vector.py", args, monkeypatch, tmp_path)
     assert out.is_file() and (out.parent / "vecnormalize.pkl").is_file()
     assert "native vector env, 2 envs): 64 steps" in capsys.readouterr().out
+
+
+def test_compare_models(monkeypatch, tmp_path, capsys):
+    """The two rover models' table: equal rates agree; in the coupled model a left/right split
+    costs energy and a locked middle pair brakes, where EDRES sees neither."""
+    run_example("compare_models.py", [], monkeypatch, tmp_path)
+    rows = {}
+    for ln in capsys.readouterr().out.splitlines():
+        cells = [c.strip() for c in ln.strip().strip("|").split("|")]
+        if len(cells) == 11 and cells[0] in ("edres", "coupled"):
+            rows[cells[0], cells[1]] = cells
+    assert len(rows) == 10
+    for case in ("all w", "all 3w / 2"):  # slip, v_x and energy/m: the same in both models
+        assert [rows["edres", case][i] for i in (5, 6, 9)] == [rows["coupled", case][i] for i in (5, 6, 9)]
+    split, equal = float(rows["coupled", "left w, right 0.5 w"][9]), float(rows["coupled", "all w"][9])
+    assert split >= 1.1 * equal
+    assert rows["edres", "left w, right 0.5 w"][9] == rows["edres", "all w"][9]
+    # locked middle pair: EDRES keeps 2/3 of the speed, the coupled rover is braked by them
+    v = {m: float(rows[m, "middle pair at 0"][6]) for m in ("edres", "coupled")}
+    assert v["coupled"] <= 0.6 * v["edres"]

@@ -44,7 +44,7 @@ def test_rig_monotone_and_lateral_force_opposes_slip_angle(dry_sand):
 
 @pytest.mark.parametrize("soil_name", ["dry_sand", "wong_lete_sand", "lunar_nominal"])
 def test_rig_forward_and_rover_inverse_agree(soil_name):
-    """DESIGN.md section 3: the rover's inverse on the rig's forces gives back its motion."""
+    """docs/physics.md section 3: the rover's inverse on the rig's forces gives back its motion."""
     soil = load_soil(soil_name)
     s = np.concatenate([np.linspace(-0.89, -0.01, 30), np.linspace(0.01, 0.95, 30)])[:, None]
     beta = np.array([0.0, 3.0, -10.0, 25.0])[None, :]

@@ -1,4 +1,4 @@
-"""The wheel-soil closed forms against DESIGN.md's check values and independent numerics."""
+"""The wheel-soil closed forms against the published check values (docs/physics.md) and independent numerics."""
 
 import numpy as np
 import pytest
@@ -22,7 +22,7 @@ from rover_slip_env.physics import (
     slip_from_shear,
 )
 
-R = B = 0.1  # m, the check-value wheel of DESIGN.md section 5
+R = B = 0.1  # m, the check-value wheel of docs/physics.md
 
 
 def test_check_values_design_section_5(dry_sand):
@@ -38,7 +38,7 @@ def test_check_values_design_section_5(dry_sand):
 def test_check_values_drawbar_pull_row(dry_sand):
     s = np.array([0.1, 0.2, 0.4, 0.6, 1.0])
     dpw = single_wheel(dry_sand, R, B, 100.0, s, 0.0, 9.81).drawbar_pull / 100.0
-    # DESIGN.md prints three decimals (-0.017 carries only two significant digits), so the
+    # the check values are printed with three decimals (-0.017 carries only two significant digits), so the
     # check is agreement to the printed digits: |error| < half a unit in the last place
     np.testing.assert_array_equal(np.round(dpw, 3), [-0.119, -0.017, 0.107, 0.175, 0.240])
     np.testing.assert_allclose(dpw, [-0.119, -0.017, 0.107, 0.175, 0.240], rtol=0, atol=5e-4)

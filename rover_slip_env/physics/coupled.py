@@ -68,7 +68,7 @@ Where no equilibrium exists (the demand is beyond what the saturated soil can gi
 steeper than the rover can hold, an edge the wheels cannot push over), Newton ends on a
 least-squares point with an unbalanced force (best residual above ``LIMIT_TOL`` M g). Rule
 (documented departure: the quasi-static model has no inertia to accelerate): the rover
-slides at the sliding speed ``a`` (``slide_speed``, DESIGN's f_s(-1, 0) = a), with no yaw
+slides at the sliding speed ``a`` (``slide_speed``, the paper's f_s(-1, 0) = a, docs/physics.md), with no yaw
 rate, along the unbalanced in-plane force of the rover held at rest (twist 0, loads and
 wheel rates solved: a direction that does not depend on where Newton gave up; a stall where
 that force is below ``LIMIT_TOL`` M g); loads and wheel rates are then solved at the slide

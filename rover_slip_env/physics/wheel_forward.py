@@ -58,7 +58,7 @@ patch integral of :func:`.wheel_soil.shear_force`, ``F = F_m h(sigma l_c / K)``,
 exactly (driving ``s = 1 - v/(R omega)``, braking ``s = R omega / v - 1``), so the
 single-wheel rig (:func:`.wheel.single_wheel`) and this law give the same forces; below
 ``v_eps`` (a wheel at rest on a rover at rest) the shear grows linearly from 0 instead of
-jumping. ``sigma`` is capped at 1 (the EDRES saturation ``F(1, xi)``: DESIGN.md section 2):
+jumping. ``sigma`` is capped at 1 (the EDRES saturation ``F(1, xi)``: docs/physics.md section 2):
 a wheel spinning in place, or driven forward while the hub slides back, gives the most the
 soil can. The reported slip is ``s = clip(sgn (R omega - v_t) / ref, -1, 1)``, ``sgn`` the
 sign of ``R omega`` (of ``v_t`` for a wheel at rest).
