@@ -48,8 +48,6 @@ def test_tools_doc_lists_every_subcommand_and_option():
                     assert f"`{opt}" in text, (build, opt)
 
 
-
-
 def test_links_to_repository_files_resolve():
     missing = []
     for md in [ROOT / "README.md", *DOCS.glob("*.md")]:

@@ -1,4 +1,4 @@
-"""The wheel-soil closed forms against the published check values (docs/physics.md) and independent numerics."""
+"""The wheel-soil closed forms against the check values of docs/physics.md and independent numerics."""
 
 import numpy as np
 import pytest
