@@ -81,8 +81,11 @@ rover creeps at less than ``v_eps`` with its wheels at ``sigma`` just below 1.
 
 Energy balance (identity of the equilibrium; tested): with ``P_motor = sum tau_i omega_i``,
 ``P_motor = D_slip + D_compaction + D_bulldozing + dE_pot/dt + P_normal``, where
-``D_slip = sum Ft_shear (R omega - v_t) - Fl_shear v_l``,
-``D_compaction = sum R_r sat(v_t / v_eps) v_t``, ``D_bulldozing = sum R_b sat(v_l/v_eps) v_l``,
+``D_slip = sum tau omega - Ft_shear v_t - Fl_shear v_l`` (first-order law: ``tau = R Ft_shear``,
+so this is ``Ft_shear (R omega - v_t) - Fl_shear v_l``), ``D_compaction = sum (Ft_shear - Ft)
+v_t`` (first order: ``R_r sat(v_t / v_eps) v_t``), ``D_bulldozing = sum (Fl_shear - Fl) v_l``
+(first order: ``R_b sat(v_l/v_eps) v_l``); the stress law's meanings of these fields:
+:class:`.wong_reece.WongReeceWheelForces`,
 ``dE_pot/dt = M g V . z_world``, ``P_normal = -sum Fn_i v_n`` (work against tilted contact
 normals; 0 on planar ground). See :func:`energy_terms`.
 """
@@ -94,8 +97,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._kernels import cross
-from .soil import PARAMS, SoilBatch
-from .wheel_forward import WheelForces, smooth_sign, wheel_forces
+from .soil import _BATCH_FIELDS, SoilBatch
+from .wheel_forward import WheelForces, wheel_forces
 
 __all__ = [
     "NEWTON_TOL",
@@ -218,7 +221,7 @@ class _Ctx:
                 v = MotorLimits(v.stall_torque[rows], v.no_load_speed[rows], v.power[rows])
             elif isinstance(v, SoilBatch):
                 v = SoilBatch(
-                    **{p: getattr(v, p)[rows] if getattr(v, p).ndim else getattr(v, p) for p in PARAMS}
+                    **{p: getattr(v, p)[rows] if getattr(v, p).ndim else getattr(v, p) for p in _BATCH_FIELDS}
                 )
             setattr(new, k, v)
         return new
@@ -588,16 +591,21 @@ def fit_multipliers(G, Fn, active):
 def energy_terms(sol: CoupledSolution, mass, g, radius, v_eps) -> dict[str, np.ndarray]:
     """The power balance of a solution [W] per rover (N,): ``motor`` = sum tau omega and the
     terms that must add up to it, ``slip``, ``compaction``, ``bulldozing``, ``potential``,
-    ``normal`` (module docstring)."""
+    ``normal`` (module docstring). The terms add up to ``motor`` exactly when
+    ``sum_i (Ft v_t + Fl v_l + Fn v_n) = M g V . z_world`` (the rigid-body power of the contact
+    forces balances the weight's: the equilibrium), for either wheel-soil law; ``radius`` and
+    ``v_eps`` are no longer needed (kept for the callers)."""
     w = sol.wheels
     vn, vt, vl = sol.v_contact[..., 0], sol.v_contact[..., 1], sol.v_contact[..., 2]
-    rim = np.asarray(radius, dtype=float).reshape(-1, 1) * sol.omega
     ld = sol.loaded
     return {
         "motor": np.sum(w.torque * sol.omega * ld, -1),
-        "slip": np.sum((w.Ft_shear * (rim - vt) - w.Fl_shear * vl) * ld, -1),
-        "compaction": np.sum(w.R_r * smooth_sign(vt / v_eps) * vt * ld, -1),
-        "bulldozing": np.sum(w.R_b * smooth_sign(vl / v_eps) * vl * ld, -1),
+        # law-independent forms (wheel_forward / WongReeceWheelForces): first order, torque =
+        # R Ft_shear, Ft_shear - Ft = R_r sat(v_t / v_eps), Fl_shear - Fl = R_b sat(v_l / v_eps);
+        # stress law, torque = R^2 b int tau_t, Ft_shear - Ft = d R_r, Fl_shear - Fl = side wall
+        "slip": np.sum((w.torque * sol.omega - w.Ft_shear * vt - w.Fl_shear * vl) * ld, -1),
+        "compaction": np.sum((w.Ft_shear - w.Ft) * vt * ld, -1),
+        "bulldozing": np.sum((w.Fl_shear - w.Fl) * vl * ld, -1),
         "potential": np.asarray(mass, dtype=float) * np.asarray(g, dtype=float) * sol.twist[:, 2],
         "normal": -np.sum(sol.forces[..., 0] * vn, -1),
     }

@@ -279,7 +279,7 @@ class SoilBatch:
     gathers per-wheel soils from an integer label array of any shape.
     """
 
-    __slots__ = PARAMS + tuple(WR_PARAMS) + ("side_wall", "phi", "tan_phi", "K_p")
+    __slots__ = PARAMS + tuple(WR_PARAMS) + ("side_wall", "law", "phi", "tan_phi", "K_p")
 
     def __init__(self, **arrays: Any) -> None:
         for p in PARAMS:
@@ -288,6 +288,12 @@ class SoilBatch:
         for p, default in WR_PARAMS.items():
             object.__setattr__(self, p, np.asarray(arrays.get(p, default), dtype=float))
         object.__setattr__(self, "side_wall", np.asarray(arrays.get("side_wall", True), dtype=bool))
+        # the wheel-soil law of each entry (str array); the forward law dispatches on it per row
+        law = np.asarray(arrays.get("law", "bekker_janosi"), dtype=str)
+        bad = sorted(set(np.unique(law).tolist()) - set(LAWS))
+        if bad:
+            raise SoilError(f"SoilBatch: field 'law' = {bad[0]!r} is not one of {list(LAWS)}")
+        object.__setattr__(self, "law", law)
         phi = np.radians(self.phi_deg)
         object.__setattr__(self, "phi", phi)
         object.__setattr__(self, "tan_phi", np.tan(phi))
@@ -319,7 +325,7 @@ class SoilBatch:
         return f"SoilBatch(shape={self.shape})"
 
 
-_BATCH_FIELDS = PARAMS + tuple(WR_PARAMS) + ("side_wall",)
+_BATCH_FIELDS = PARAMS + tuple(WR_PARAMS) + ("side_wall", "law")
 
 
 def _soil_batch_from_arrays(arrays: dict) -> SoilBatch:

@@ -81,7 +81,7 @@ import numpy as np
 
 from .wheel_soil import bulldozing_resistance, compaction_resistance, shear_force, sinkage
 
-__all__ = ["V_EPS", "WheelForces", "wheel_forces", "smooth_sign"]
+__all__ = ["V_EPS", "WheelForces", "wheel_forces", "smooth_sign", "contact_slip"]
 
 #: Default regularisation speed v_eps [m/s] of the coupled model: 1 % of IARES's nominal
 #: 0.10 m/s (assumed; below it slip is measured against v_eps instead of the wheel's speeds).
@@ -114,9 +114,67 @@ def smooth_sign(x) -> np.ndarray:
     return xc * (3.0 - xc * xc) / 2.0
 
 
+def contact_slip(v_t, v_l, rim_speed, v_eps):
+    """Slip kinematics of the contact shared by both laws (module docstring): returns
+    ``(ref, d_t, d_l, dn, sigma, lateral_slip, slip_angle, saturated)`` with ``ref =
+    max(|R omega|, |v_t|, v_eps)``, ``d = (R omega - v_t, -v_l)`` the soil's slide under the
+    rim, ``dn = |d|``, ``sigma = min(dn / ref, 1)``, ``lateral_slip = clip(d_l / ref, -1, 1)``,
+    ``slip_angle = atan(v_l / max(|v_t|, v_eps))``, ``saturated = dn >= ref``."""
+    v_t = np.asarray(v_t, dtype=float)
+    v_l = np.asarray(v_l, dtype=float)
+    rim = np.asarray(rim_speed, dtype=float)
+    ve = np.asarray(v_eps, dtype=float)
+    ref = np.maximum(np.maximum(np.abs(rim), np.abs(v_t)), ve)
+    dt_, dl_ = rim - v_t, -v_l
+    dn = np.hypot(dt_, dl_)
+    sig = np.minimum(dn / ref, 1.0)
+    lat = np.clip(dl_ / ref, -1.0, 1.0)
+    beta = np.arctan(v_l / np.maximum(np.abs(v_t), ve))
+    return ref, dt_, dl_, dn, sig, lat, beta, dn >= ref
+
+
 def wheel_forces(soil, radius, width, Fn, v_t, v_l, rim_speed, g=9.81, v_eps=V_EPS) -> WheelForces:
     """Soil forces on wheels at load ``Fn`` [N] whose hubs move at ``(v_t, v_l)`` [m/s] with
-    rim speed ``R omega`` [m/s]; the interface contract is in the module docstring."""
+    rim speed ``R omega`` [m/s]; the interface contract is in the module docstring.
+
+    The ONE dispatch on the wheel-soil law: each entry runs the law its soil selects
+    (``soil.law``): ``"bekker_janosi"`` this module's first-order law,
+    ``"wong_reece"`` :func:`.wong_reece.wong_reece_wheel_forces` (its fields' meanings under
+    that law: :class:`.wong_reece.WongReeceWheelForces`). A ``SoilBatch`` may mix the laws:
+    each law is computed on its own entries and the results are scattered into one
+    :class:`WheelForces` of the broadcast shape."""
+    law = np.asarray(getattr(soil, "law", "bekker_janosi"))
+    if not np.any(law == "wong_reece"):
+        return _first_order(soil, radius, width, Fn, v_t, v_l, rim_speed, g, v_eps)
+    from .wong_reece import wong_reece_wheel_forces
+
+    def wr(so, *a):
+        r = wong_reece_wheel_forces(so, *a)
+        return WheelForces(**{k: getattr(r, k) for k in WheelForces.__dataclass_fields__})
+
+    if np.all(law == "wong_reece"):
+        return wr(soil, radius, width, Fn, v_t, v_l, rim_speed, g, v_eps)
+    # mixed batch: broadcast everything, run each law on its entries, scatter
+    from .soil import _BATCH_FIELDS, SoilBatch
+
+    args = [np.asarray(a, dtype=float) for a in (radius, width, Fn, v_t, v_l, rim_speed, g, v_eps)]
+    shape = np.broadcast_shapes(soil.shape, *(a.shape for a in args))
+    lawb = np.broadcast_to(law, shape)
+    out = None
+    for name, fn in (("bekker_janosi", _first_order), ("wong_reece", wr)):
+        m = lawb == name
+        sub = SoilBatch(**{p: np.broadcast_to(getattr(soil, p), shape)[m] for p in _BATCH_FIELDS})
+        r = fn(sub, *(np.broadcast_to(a, shape)[m] for a in args))
+        if out is None:
+            fields = WheelForces.__dataclass_fields__
+            out = {k: np.zeros(shape, np.asarray(getattr(r, k)).dtype) for k in fields}
+        for k in out:
+            out[k][m] = getattr(r, k)
+    return WheelForces(**out)
+
+
+def _first_order(soil, radius, width, Fn, v_t, v_l, rim_speed, g=9.81, v_eps=V_EPS) -> WheelForces:
+    """The Bekker-Janosi first-order law (module docstring)."""
     Fn = np.maximum(np.asarray(Fn, dtype=float), 0.0)
     v_t = np.asarray(v_t, dtype=float)
     v_l = np.asarray(v_l, dtype=float)
@@ -128,10 +186,7 @@ def wheel_forces(soil, radius, width, Fn, v_t, v_l, rim_speed, g=9.81, v_eps=V_E
     z = sinkage(Fn, soil, R, b)
     Rr = compaction_resistance(z, soil, R, b)
     Rb = bulldozing_resistance(z, soil, R, b, g)
-    ref = np.maximum(np.maximum(np.abs(rim), np.abs(v_t)), ve)
-    dt_, dl_ = rim - v_t, -v_l
-    dn = np.hypot(dt_, dl_)
-    sig = np.minimum(dn / ref, 1.0)
+    ref, dt_, dl_, dn, sig, lat, beta, sat = contact_slip(v_t, v_l, rim, ve)
     F = shear_force(sig, 0.0, Fn, soil, R, b)  # F_m h(sigma l_c / K)
     pos = dn > 0
     unit = np.where(pos, 1.0 / np.where(pos, dn, 1.0), 0.0)
@@ -143,8 +198,6 @@ def wheel_forces(soil, radius, width, Fn, v_t, v_l, rim_speed, g=9.81, v_eps=V_E
     Fl = Fls - Rb * smooth_sign(v_l / ve)
     sgn = np.where(rim != 0, np.sign(rim), np.sign(v_t))
     slip = np.where(loaded, np.clip(sgn * dt_ / ref, -1.0, 1.0), 0.0)
-    lat = np.where(loaded, np.clip(dl_ / ref, -1.0, 1.0), 0.0)
-    beta = np.arctan(v_l / np.maximum(np.abs(v_t), ve))
     return WheelForces(
         Ft=Ft,
         Fl=Fl,
@@ -154,9 +207,9 @@ def wheel_forces(soil, radius, width, Fn, v_t, v_l, rim_speed, g=9.81, v_eps=V_E
         sinkage=np.where(loaded, z, 0.0),
         slip=slip,
         slip_angle=beta,
-        lateral_slip=lat,
+        lateral_slip=np.where(loaded, lat, 0.0),
         sigma=np.where(loaded, sig, 0.0),
-        saturated=loaded & (dn >= ref),
+        saturated=loaded & sat,
         R_r=Rr,
         R_b=Rb,
     )

@@ -89,6 +89,8 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
+from .wheel_forward import WheelForces, contact_slip
+
 __all__ = [
     "ORDER",
     "WongReeceWheelForces",
@@ -140,6 +142,8 @@ _OUT = (
     "iterations",
     "resistance",
     "sigma_int",
+    "side_wall_full",
+    "direction",
 )
 _NOUT = len(_OUT)
 
@@ -413,30 +417,49 @@ def _kernel(
         out[i, 12] = it
         out[i, 13] = rr
         out[i, 14] = ss
+        out[i, 15] = fs if D1[i] > 0.0 else 0.0
+        out[i, 16] = d
 
 
 @dataclass(frozen=True)
-class WongReeceWheelForces:
+class WongReeceWheelForces(WheelForces):
     """Output of :func:`wong_reece_wheel_forces` (arrays of the broadcast input shape).
 
-    The first six fields are the coupled rover model's ``WheelForces``; the rest are
-    diagnostics of the stress law.
+    It IS a :class:`.wheel_forward.WheelForces` (every field the coupled rover model reads),
+    with these meanings under the stress law (``d = +-1`` the travel direction of the
+    mirrored frame, module docstring; integrals over the contact arc):
+
+    * ``Ft`` = ``R b int (tau_t cos theta - sigma sin theta)``: the net soil force along t
+      (drawbar pull); ``Ft_shear`` = ``R b int tau_t cos theta`` (the shear stresses' part)
+      and ``R_r`` = ``R b int sigma sin theta`` (the normal stresses' drag, "compaction
+      resistance"; inside the stress integral, not a separate term), so
+      ``Ft = Ft_shear - d R_r`` exactly (the first-order law has ``sat(v_t / v_eps)`` for d);
+    * ``Fl`` = ``Fl_shear - R_b v_l / max(|v_l|, v_eps)``: ``Fl_shear = R b int tau_l``,
+      ``R_b`` >= 0 the full side-wall bulldozing force at this sinkage (0 when
+      ``side_wall`` is off); the signed part of Fl is the ``side_wall`` diagnostic;
+    * ``torque`` = ``R^2 b int tau_t``: the axle torque. It is NOT ``R Ft_shear``: the
+      shear's moment about the axle includes the part ``tau_t (1 - cos theta)``, and the
+      normal stresses' moment (they pass through the axle for a rigid rim) is zero;
+    * ``slip`` the travel-direction slip ``d (R omega - v_t) / ref`` (as ``slip_ratio``);
+      ``slip_angle``, ``lateral_slip``, ``sigma``, ``saturated`` the kinematic quantities of
+      :func:`.wheel_forward.contact_slip`, as in the first-order law (``saturated`` is
+      kinematic here: the rim slides at least as fast as the reference speed; the Janosi
+      stress only tends to its limit);
+    * power: the contact dissipates ``torque omega - Ft v_t - Fl v_l`` (hub on planar
+      ground) = ``[torque omega - Ft_shear v_t - Fl_shear v_l]`` (shear on the local slip
+      velocity, ``R b int tau_t (R omega - v_t cos theta) - Fl_shear v_l``) +
+      ``(Ft_shear - Ft) v_t`` (normal stresses, ``d R_r v_t``) + ``(Fl_shear - Fl) v_l``
+      (side wall); :func:`.coupled.energy_terms` uses these law-independent forms.
+
+    For a wheel with ``Fn <= 0`` every field above is 0. The rest are diagnostics.
     """
 
-    Ft: np.ndarray  # N, soil force on the wheel along t (net: drawbar pull)
-    Fl: np.ndarray  # N, soil force along l (shear + side wall)
-    torque: np.ndarray  # N m, axle torque (positive driving)
-    sinkage: np.ndarray  # m, z = R (1 - cos theta_f)
-    # -, d (R omega - v_t) / max(|R omega|, |v_t|, v_eps) in [-1, 1], d = the travel direction:
-    # positive when the rim outruns the hub (driving) either way round, as ``slip_ratio``
-    slip: np.ndarray
-    slip_angle: np.ndarray  # rad, atan2(v_l, |v_t|)
     Fn: np.ndarray  # N, normal force the stresses carry (= the load when converged)
     theta_f: np.ndarray  # rad, entry angle
     theta_r: np.ndarray  # rad, exit angle (<= 0)
     theta_m: np.ndarray  # rad, angle of maximum normal stress
-    side_wall: np.ndarray  # N, side-wall bulldozing part of Fl
-    compaction_resistance: np.ndarray  # N, R b int sigma sin(theta): the normal stress's drag
+    side_wall: np.ndarray  # N, side-wall bulldozing part of Fl (signed)
+    compaction_resistance: np.ndarray  # N, R b int sigma sin(theta) (= R_r)
     n: np.ndarray  # -, sinkage exponent at this slip
     converged: np.ndarray  # bool, sinkage solve met its tolerance
     iterations: np.ndarray  # int, evaluations of the load integral
@@ -529,19 +552,31 @@ def _run(soil, radius, width, Fn, zin, v_t, v_l, rim_speed, g, v_eps, given_z, s
     col = {name: out[:, i].reshape(shape) for i, name in enumerate(_OUT)}
     vt_b = np.broadcast_to(base["vt"], shape)
     vl_b = np.broadcast_to(base["vl"], shape)
+    loaded = np.broadcast_to(base["W"], shape) > 0 if not given_z else col["sinkage"] > 0
+    _, _, _, _, sig, lat, beta, sat = contact_slip(
+        vt_b, vl_b, np.broadcast_to(base["Vr"], shape), np.broadcast_to(base["veps"], shape)
+    )
+    Rr = col["resistance"]
     return WongReeceWheelForces(
         Ft=col["Ft"],
         Fl=col["Fl"],
+        Ft_shear=col["Ft"] + col["direction"] * Rr,
+        Fl_shear=col["Fl"] - col["side_wall"],
         torque=col["torque"],
         sinkage=col["sinkage"],
-        slip=col["slip"],
-        slip_angle=np.arctan2(vl_b, np.abs(vt_b)),
+        slip=np.where(loaded, col["slip"], 0.0),
+        slip_angle=beta,
+        lateral_slip=np.where(loaded, lat, 0.0),
+        sigma=np.where(loaded, sig, 0.0),
+        saturated=loaded & sat,
+        R_r=Rr,
+        R_b=col["side_wall_full"],
         Fn=col["Fz"],
         theta_f=col["theta_f"],
         theta_r=col["theta_r"],
         theta_m=col["theta_m"],
         side_wall=col["side_wall"],
-        compaction_resistance=col["resistance"],
+        compaction_resistance=Rr,
         n=col["n"],
         converged=col["converged"] > 0.5,
         iterations=col["iterations"].astype(int),
