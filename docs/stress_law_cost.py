@@ -8,6 +8,12 @@ Wong-Reece forward law ``wong_reece_wheel_forces`` on the same wheels (loads fro
 rim speed R omega from the wheel rates, hub velocity from the step's slips). The estimated
 rover step on the stress law replaces each first-order wheel-law call the step makes (counted:
 one per sub-step and per traction-limited re-solve) by one stress-law call at the full batch.
+
+``--coupled`` instead measures the coupled rover model itself (``RoverSim(model="coupled")``,
+issue 14b), the same run on both laws: IARES on flat ground on the fitted K10 sand
+(``k10_sand_wong_reece``) and on the same soil with ``law = "bekker_janosi"`` (its Bekker
+fields on the first-order law), rates 0.5-1 w_max, a warm-started ``RoverSim.step`` (dt 0.5 s),
+interleaved medians, at N = 1 and N = ``--rovers``.
 """
 
 from __future__ import annotations
@@ -42,7 +48,10 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--rovers", type=int, default=1024)
     ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--coupled", action="store_true", help="time the coupled model's step on both laws")
     args = ap.parse_args(argv)
+    if args.coupled:
+        return coupled_cost(args.rovers, args.repeats)
     n = args.rovers
     rover = load_rover("iares")
     soil = load_soil("dry_sand")
@@ -115,6 +124,38 @@ def main(argv=None):
     res["estimated_step_ratio"] = est / med["step"]
     est_w = med["step"] + k_calls * (med["wr_forward_warm"] - med["bj_inverse"])
     res["estimated_step_ratio_warm_start"] = est_w / med["step"]
+    print(json.dumps(res, indent=2))
+
+
+def coupled_cost(n_max, repeats):
+    """Coupled-model step on the stress law vs the first-order law (module docstring)."""
+    rover = load_rover("iares")
+    wr = load_soil("k10_sand_wong_reece")
+    laws = {"wong_reece": wr, "bekker_janosi": wr.replace(law="bekker_janosi")}
+    ter = terrain.flat(size=(400.0, 40.0), cell_size=0.1, origin=(-5.0, -20.0))
+    res = {}
+    for n in sorted({1, n_max}):
+        rng = np.random.default_rng(0)
+        rates = rng.uniform(0.5, 1.0, (n, 6)) * rover.max_wheel_rate
+        sims, states, t = {}, {}, {}
+        for law, soil in laws.items():
+            sim = RoverSim([rover] * n, ter, soils=soil, model="coupled")
+            st = sim.initial_state(y=np.linspace(-15, 15, n))
+            st, info = sim.step(st, rates, 0.5)  # warm-up (compiles) and the warm start
+            sims[law], states[law], t[law] = sim, st, []
+            res[f"N{n}_{law}_newton_iterations_warm_step"] = int(
+                sim.step(st, rates, 0.5)[1].newton_iterations.max()
+            )
+            res[f"N{n}_{law}_traction_limited"] = int(info.traction_limited.sum())
+        for _ in range(repeats):  # interleaved
+            for law in laws:
+                sim, st0 = sims[law], states[law]
+                t[law].append(_median(lambda sim=sim, st0=st0, r=rates: sim.step(st0, r, 0.5), 1))
+        for law in laws:
+            res[f"N{n}_{law}_step_ms"] = 1e3 * float(np.median(t[law]))
+        res[f"N{n}_ratio_wong_reece_over_bekker_janosi"] = float(
+            np.median(t["wong_reece"]) / np.median(t["bekker_janosi"])
+        )
     print(json.dumps(res, indent=2))
 
 

@@ -244,10 +244,26 @@ def _evaluate(ctx: _Ctx, q, active, jac=True):
         vts = stack(vt, 2, _FD_V)
         vls = stack(vl, 3, _FD_V)
         rims = stack(rim, 4, _FD_V)
-        wf = wheel_forces(ctx.soil, ctx.R, ctx.b, np.where(active, Fs, 0.0), vts, vls, rims, ctx.g, ctx.v_eps)
-        Ft_all, Fl_all, tau_all = wf.Ft, wf.Fl, wf.torque
-        Ft, Fl, tau = Ft_all[0], Fl_all[0], tau_all[0]
-        base = WheelForces(**{k: getattr(wf, k)[0] for k in WheelForces.__dataclass_fields__})
+        Fs = np.where(active, Fs, 0.0)
+        base = wheel_forces(ctx.soil, ctx.R, ctx.b, Fs[0], vts[0], vls[0], rims[0], ctx.g, ctx.v_eps)
+        # the four perturbed evaluations start the stress law's sinkage solve at the base
+        # sinkage (about half its load-integral evaluations; the first-order law ignores it)
+        pert = wheel_forces(
+            ctx.soil,
+            ctx.R,
+            ctx.b,
+            Fs[1:],
+            vts[1:],
+            vls[1:],
+            rims[1:],
+            ctx.g,
+            ctx.v_eps,
+            sinkage_guess=base.sinkage,
+        )
+        Ft_all, Fl_all, tau_all = (
+            np.concatenate([getattr(base, k)[None], getattr(pert, k)]) for k in ("Ft", "Fl", "torque")
+        )
+        Ft, Fl, tau = base.Ft, base.Fl, base.torque
         steps = [None, hF, _FD_V, _FD_V, _FD_V]
 
         def d(a, k):

@@ -133,7 +133,9 @@ def contact_slip(v_t, v_l, rim_speed, v_eps):
     return ref, dt_, dl_, dn, sig, lat, beta, dn >= ref
 
 
-def wheel_forces(soil, radius, width, Fn, v_t, v_l, rim_speed, g=9.81, v_eps=V_EPS) -> WheelForces:
+def wheel_forces(
+    soil, radius, width, Fn, v_t, v_l, rim_speed, g=9.81, v_eps=V_EPS, *, sinkage_guess=None
+) -> WheelForces:
     """Soil forces on wheels at load ``Fn`` [N] whose hubs move at ``(v_t, v_l)`` [m/s] with
     rim speed ``R omega`` [m/s]; the interface contract is in the module docstring.
 
@@ -142,14 +144,17 @@ def wheel_forces(soil, radius, width, Fn, v_t, v_l, rim_speed, g=9.81, v_eps=V_E
     ``"wong_reece"`` :func:`.wong_reece.wong_reece_wheel_forces` (its fields' meanings under
     that law: :class:`.wong_reece.WongReeceWheelForces`). A ``SoilBatch`` may mix the laws:
     each law is computed on its own entries and the results are scattered into one
-    :class:`WheelForces` of the broadcast shape."""
+    :class:`WheelForces` of the broadcast shape. ``sinkage_guess`` [m] (optional, broadcast):
+    a start for the stress law's load-to-sinkage solve (e.g. the unperturbed sinkage for the
+    solver's finite-difference stack); it changes the iteration count only (the first-order
+    sinkage is closed-form and ignores it)."""
     law = np.asarray(getattr(soil, "law", "bekker_janosi"))
     if not np.any(law == "wong_reece"):
         return _first_order(soil, radius, width, Fn, v_t, v_l, rim_speed, g, v_eps)
     from .wong_reece import wong_reece_wheel_forces
 
-    def wr(so, *a):
-        r = wong_reece_wheel_forces(so, *a)
+    def wr(so, *a, guess=sinkage_guess):
+        r = wong_reece_wheel_forces(so, *a, sinkage_guess=guess)
         return WheelForces(**{k: getattr(r, k) for k in WheelForces.__dataclass_fields__})
 
     if np.all(law == "wong_reece"):
@@ -161,10 +166,15 @@ def wheel_forces(soil, radius, width, Fn, v_t, v_l, rim_speed, g=9.81, v_eps=V_E
     shape = np.broadcast_shapes(soil.shape, *(a.shape for a in args))
     lawb = np.broadcast_to(law, shape)
     out = None
-    for name, fn in (("bekker_janosi", _first_order), ("wong_reece", wr)):
+    guess = None if sinkage_guess is None else np.asarray(sinkage_guess, dtype=float)
+    for name in ("bekker_janosi", "wong_reece"):
         m = lawb == name
         sub = SoilBatch(**{p: np.broadcast_to(getattr(soil, p), shape)[m] for p in _BATCH_FIELDS})
-        r = fn(sub, *(np.broadcast_to(a, shape)[m] for a in args))
+        a = [np.broadcast_to(x, shape)[m] for x in args]
+        if name == "wong_reece":
+            r = wr(sub, *a, guess=None if guess is None else np.broadcast_to(guess, shape)[m])
+        else:
+            r = _first_order(sub, *a)
         if out is None:
             fields = WheelForces.__dataclass_fields__
             out = {k: np.zeros(shape, np.asarray(getattr(r, k)).dtype) for k in fields}
