@@ -33,7 +33,9 @@ Equations
 2. Forward wheel-soil law per loaded wheel: ``(Ft_i, Fl_i, tau_i) = wheel_forces(Fn_i, v_t,
    v_l, R omega_i; v_eps)``: shear from the slip, compaction resistance ``R_r`` opposing
    the hub's motion over the ground, lateral bulldozing ``R_b`` smooth in ``v_l``, axle
-   torque ``tau_i = R Ft_shear_i`` (see :mod:`.wheel_forward`).
+   torque ``tau_i = R Ft_shear_i`` (see :mod:`.wheel_forward`). Each wheel runs the law its
+   soil selects (``soil.law``; the stress law's forces, torque and sinkage:
+   :mod:`.wong_reece`), through the one dispatch in :func:`.wheel_forward.wheel_forces`.
 3. Normal loads, minimum norm: ``Fn = G^T lambda`` over the loaded wheels, ``G`` the 3 x 6
    block of the equilibrium matrix (:func:`.statics.equilibrium_matrix`) for the Fn columns
    and the out-of-plane rows (force along n_z, moments about b_x and b_y). Given the shear

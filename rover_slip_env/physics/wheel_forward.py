@@ -40,9 +40,18 @@ match it to plug into the coupled rover model)
   - ``sigma`` [-] the resultant slip of the contact, ``saturated`` (bool) where the shear
     is at the soil's limit (``sigma >= 1``).
 
-  The energy balance the rover model checks requires exactly: shear power
-  ``Ft_shear (rim - v_t) - Fl_shear v_l >= 0`` (dissipated in the contact), compaction
-  power ``R_r sat(v_t / v_eps) v_t >= 0`` and bulldozing power ``R_b sat(v_l / v_eps) v_l >= 0``.
+  The energy balance of the rover model (:func:`.coupled.energy_terms`) uses law-independent
+  forms: shear power ``torque omega - Ft_shear v_t - Fl_shear v_l`` (here ``Ft_shear (rim -
+  v_t) - Fl_shear v_l >= 0``), compaction ``(Ft_shear - Ft) v_t`` (here ``R_r sat(v_t /
+  v_eps) v_t >= 0``) and bulldozing ``(Fl_shear - Fl) v_l`` (here ``R_b sat(v_l / v_eps) v_l
+  >= 0``).
+
+Laws. :func:`wheel_forces` is the one dispatch on ``soil.law``: ``"bekker_janosi"`` runs the
+first-order law below, ``"wong_reece"`` the stress law
+(:func:`.wong_reece.wong_reece_wheel_forces`, whose result class
+:class:`.wong_reece.WongReeceWheelForces` is a :class:`WheelForces` and documents each field's
+meaning under that law: e.g. ``torque = R^2 b int tau_t``, not ``R Ft_shear``, and
+``Ft = Ft_shear - d R_r`` with ``d`` the travel direction). A ``SoilBatch`` may mix them.
 
 Kinematics and regularisation (Bekker-Janosi implementation)
 ------------------------------------------------------------
