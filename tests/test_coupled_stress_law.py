@@ -68,7 +68,9 @@ def test_stress_law_result_fills_the_wheel_forces_contract():
     r = wong_reece_wheel_forces(K10WR, 0.1, 0.1, Fn, vt, vl, rim, 9.81, ve)
     assert isinstance(r, WheelForces) and isinstance(r, WongReeceWheelForces)
     d = np.where(np.abs(rim) >= np.abs(vt), np.where(rim < 0, -1.0, 1.0), np.sign(vt))
-    np.testing.assert_allclose(r.Ft, r.Ft_shear - d * r.R_r, rtol=0, atol=1e-12)
+    out = np.abs(rim + vt) >= ve  # outside the blend band of the travel direction
+    assert out.sum() >= 20 and not out[0, 0]
+    np.testing.assert_allclose(r.Ft[out], (r.Ft_shear - d * r.R_r)[out], rtol=0, atol=1e-12)
     np.testing.assert_allclose(r.Fl, r.Fl_shear - r.R_b * vl / np.maximum(np.abs(vl), ve), rtol=0, atol=1e-12)
     assert np.all(r.R_r >= 0) and np.all(r.R_b >= 0)
     off = Fn <= 0
@@ -80,6 +82,34 @@ def test_stress_law_result_fills_the_wheel_forces_contract():
     drive = (~off) & (rim > 0) & (vt > 0) & (vt < rim)
     assert drive.any() and np.all(r.torque[drive] > 0.1 * r.Ft_shear[drive])
     assert np.all(np.abs(r.torque[drive] - 0.1 * r.Ft_shear[drive]) > 0)
+
+
+def test_stress_law_forces_continuous_where_the_travel_direction_switches():
+    """A held wheel (R omega = 0) whose hub passes through rest, and a wheel spun backwards at
+    its hub's forward speed: Ft continuous (steps of 1e-6 v_eps change it by < 1e-4 R_r), 0 at
+    the symmetric point, the one-frame value outside the band."""
+    ve = 1e-3
+    for rim0 in (0.0, -0.05):
+        vt = -rim0 + ve * np.array([-2.0, -1.0, -1e-6, 0.0, 1e-6, 1.0, 2.0])
+        r = wong_reece_wheel_forces(K10WR, 0.1, 0.1, 245.25, vt, 0.0, rim0, 9.81, ve)
+        rr = r.R_r[3]
+        assert abs(r.Ft[4] - r.Ft[2]) < 1e-4 * rr and abs(r.Ft[3] - 0.5 * (r.Ft[2] + r.Ft[4])) < 1e-4 * rr
+        np.testing.assert_allclose(r.Ft[[0, 1]], r.Ft_shear[[0, 1]] + r.R_r[[0, 1]], rtol=1e-12)
+        np.testing.assert_allclose(r.Ft[[5, 6]], r.Ft_shear[[5, 6]] - r.R_r[[5, 6]], rtol=1e-12)
+        assert np.all(np.diff(r.Ft[1:6]) < 0)  # across the band: the blend, monotone
+        if rim0 == 0:  # a held wheel: constant beyond the band (skidding at s = -1)
+            assert np.all(np.diff(r.Ft) <= 0)
+    assert wong_reece_wheel_forces(K10WR, 0.1, 0.1, 245.25, 0.0, 0.0, 0.0).Ft == 0
+
+
+def test_held_rover_on_flat_stress_law_soil_rests():
+    """Wheels held (rates 0) on flat ground after driving: the rover rests, not traction-limited
+    (before the blend of the travel direction it slid back at the sliding speed)."""
+    sim = RoverSim(IARES, _flat(), model="coupled", soils=K10WR)
+    st, _ = sim.step(sim.initial_state(0.0, 0.0, 0.0), np.full((1, 6), 2.0), 0.5)
+    ev = sim.evaluate(st, np.zeros((1, 6)))
+    assert not ev.traction_limited[0]
+    assert np.abs(ev.twist[0]).max() < 1e-9 and np.abs(ev.wheels.Ft[0]).max() < 1e-9 * IARES.mass * 9.81
 
 
 def test_equal_rates_on_flat_stress_law_soil_slip_is_the_single_wheel_dp_zero_root():

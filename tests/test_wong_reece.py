@@ -35,13 +35,20 @@ R10, B10 = 0.058, 0.05  # K10 wheel
 # ------------------------------------------------------------------ independent reference
 
 
-def _reference(soil, R, b, z, vt, vl, Vr, g=9.81, veps=1e-3, direction="displacement"):
+def _reference(soil, R, b, z, vt, vl, Vr, g=9.81, veps=1e-3, direction="displacement", d=None):
     """(Fz, Ft, Fl, torque) at sinkage z, from the module docstring's equations, by quad."""
-    d = 1.0
-    if abs(Vr) >= abs(vt):
-        d = -1.0 if Vr < 0 else 1.0
-    elif vt < 0:
-        d = -1.0
+    if d is None:
+        x = (Vr + vt) / veps
+        if abs(x) < 1.0:  # |R omega + v_t| < v_eps: the C1 blend of both travel directions
+            w = 0.5 * (1.0 + x * (3.0 - x * x) / 2.0)
+            hi = _reference(soil, R, b, z, vt, vl, Vr, g, veps, direction, d=1.0)
+            lo = _reference(soil, R, b, z, vt, vl, Vr, g, veps, direction, d=-1.0)
+            return tuple(w * a + (1.0 - w) * c for a, c in zip(hi, lo, strict=True))
+        d = 1.0
+        if abs(Vr) >= abs(vt):
+            d = -1.0 if Vr < 0 else 1.0
+        elif vt < 0:
+            d = -1.0
     Vr, vt = d * Vr, d * vt
     ref = max(abs(Vr), abs(vt), veps)
     s = min(max((Vr - vt) / ref, -1.0), 1.0)
@@ -193,7 +200,11 @@ def test_standstill_reversal_and_side_wall_signs():
     st = wong_reece_wheel_forces(soil, R10, B10, 20.0, 0.0, 0.0, 0.0)
     assert np.isfinite([st.Ft, st.Fl, st.torque, st.sinkage]).all()
     assert st.slip == 0 and st.torque == 0 and st.Fl == 0
-    np.testing.assert_allclose(st.Ft, -st.compaction_resistance, rtol=1e-12)  # no shear at rest
+    # no shear at rest, and the normal stresses' drag of the two travel directions cancels
+    # (the C1 blend over |R omega + v_t| < v_eps); just outside the band it is -R_r
+    assert st.Ft == 0 and st.compaction_resistance > 0
+    mv = wong_reece_wheel_forces(soil, R10, B10, 20.0, 1e-3, 0.0, 1e-3)
+    assert mv.Ft < 0 and mv.Ft == pytest.approx(mv.Ft_shear - mv.compaction_resistance, rel=1e-12)
     fwd = wong_reece_wheel_forces(soil, R10, B10, 20.0, 0.07, 0.02, 0.1)
     back = wong_reece_wheel_forces(soil, R10, B10, 20.0, -0.07, 0.02, -0.1)
     np.testing.assert_allclose([back.Ft, back.torque], [-fwd.Ft, -fwd.torque], rtol=1e-12)

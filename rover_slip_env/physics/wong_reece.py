@@ -89,7 +89,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from .wheel_forward import WheelForces, contact_slip
+from .wheel_forward import WheelForces, contact_slip, smooth_sign
 
 __all__ = [
     "ORDER",
@@ -267,18 +267,22 @@ def _kernel(
     lam,
     D1,
     D2,
+    dforce,
     given_z,
     mode,
     U,
     WU,
     out,
 ):
-    """Per-wheel Wong-Reece law over flat arrays (all length N); writes ``out`` (N, _NOUT)."""
+    """Per-wheel Wong-Reece law over flat arrays (all length N); writes ``out`` (N, _NOUT).
+    ``dforce[i]`` = +-1 imposes the travel direction of the mirrored frame, 0 picks it."""
     N = R.shape[0]
     for i in range(N):
         # mirrored frame: the contact's front on the side the wheel travels
         d = 1.0
-        if abs(Vr0[i]) >= abs(vt0[i]):
+        if dforce[i] != 0.0:
+            d = dforce[i]
+        elif abs(Vr0[i]) >= abs(vt0[i]):
             if Vr0[i] < 0.0:
                 d = -1.0
         elif vt0[i] < 0.0:
@@ -433,7 +437,11 @@ class WongReeceWheelForces(WheelForces):
       (drawbar pull); ``Ft_shear`` = ``R b int tau_t cos theta`` (the shear stresses' part)
       and ``R_r`` = ``R b int sigma sin theta`` (the normal stresses' drag, "compaction
       resistance"; inside the stress integral, not a separate term), so
-      ``Ft = Ft_shear - d R_r`` exactly (the first-order law has ``sat(v_t / v_eps)`` for d);
+      ``Ft = Ft_shear - d R_r`` exactly (the first-order law has ``sat(v_t / v_eps)`` for d).
+      Where ``|R omega + v_t| < v_eps`` (``d`` would switch: e.g. a held wheel at rest) every
+      field is the C1 blend ``w X(d=+1) + (1 - w) X(d=-1)``, ``w = (1 + sat((R omega + v_t) /
+      v_eps)) / 2`` (``Ft_shear`` the blend of each frame's shear part), so the forces are
+      continuous there (DEPARTURE: the paper has no such band);
     * ``Fl`` = ``Fl_shear - R_b v_l / max(|v_l|, v_eps)``: ``Fl_shear = R b int tau_l``,
       ``R_b`` >= 0 the full side-wall bulldozing force at this sinkage (0 when
       ``side_wall`` is off); the signed part of Fl is the ``side_wall`` diagnostic;
@@ -517,38 +525,43 @@ def _run(soil, radius, width, Fn, zin, v_t, v_l, rim_speed, g, v_eps, given_z, s
         raise ValueError("radius and width must be > 0 m")
     if np.any(flat["veps"] <= 0):
         raise ValueError("v_eps must be > 0 m/s (it keeps the slip regular at standstill)")
-    kk = flat["k_c"] / flat["b"] + flat["k_phi"]
-    n_el = flat["R"].size
-    out = np.empty((n_el, _NOUT))
-    _kernel(
-        flat["R"],
-        flat["b"],
-        flat["W"],
-        flat["zin"],
-        flat["Vr"],
-        flat["vt"],
-        flat["vl"],
-        flat["veps"],
-        flat["g"],
-        flat["c"],
-        flat["tphi"],
-        flat["rho"],
-        kk,
-        flat["K"],
-        flat["a0"],
-        flat["a1d"],
-        flat["a1b"],
-        flat["n0"],
-        flat["n1d"],
-        flat["n1b"],
-        flat["lam"],
-        flat["D1"],
-        flat["D2"],
-        bool(given_z),
-        _DIRECTIONS[shear_direction],
-        *_nodes(order),
-        out,
-    )
+    names = ("R", "b", "W", "zin", "Vr", "vt", "vl", "veps", "g", "c", "tphi", "rho")
+    names2 = ("K", "a0", "a1d", "a1b", "n0", "n1d", "n1b", "lam", "D1", "D2")
+    flat["kk"] = flat["k_c"] / flat["b"] + flat["k_phi"]
+
+    def call(sel, dforce):
+        f = {k: flat[k] if sel is None else flat[k][sel] for k in names + ("kk",) + names2}
+        out = np.empty((f["R"].size, _NOUT))
+        _kernel(
+            *(f[k] for k in names),
+            f["kk"],
+            *(f[k] for k in names2),
+            np.broadcast_to(float(dforce), f["R"].shape).copy() if dforce else np.zeros(f["R"].size),
+            bool(given_z),
+            _DIRECTIONS[shear_direction],
+            *_nodes(order),
+            out,
+        )
+        return out
+
+    out = call(None, 0)
+    i_ft, i_d, i_rr = _OUT.index("Ft"), _OUT.index("direction"), _OUT.index("resistance")
+    ft_shear = out[:, i_ft] + out[:, i_d] * out[:, i_rr]
+    # Travel direction d = sign(R omega + v_t) (the sign of the larger of the two). Where
+    # |R omega + v_t| < v_eps (the hub and the rim about equally fast in opposite directions,
+    # e.g. a held wheel at rest) the result is the C1 blend of both frames with the weight
+    # (1 + sat((R omega + v_t) / v_eps)) / 2, so the forces do not jump by 2 R_r there.
+    x = (flat["Vr"] + flat["vt"]) / flat["veps"]
+    band = np.flatnonzero(np.abs(x) < 1.0)
+    if band.size:
+        wgt = 0.5 * (1.0 + smooth_sign(x[band]))[:, None]
+        hi, lo = call(band, 1), call(band, -1)
+        blend = wgt * hi + (1.0 - wgt) * lo
+        ft_shear[band] = (wgt * (hi[:, i_ft] + hi[:, i_rr]) + (1.0 - wgt) * (lo[:, i_ft] - lo[:, i_rr]))[:, 0]
+        i_conv, i_it = _OUT.index("converged"), _OUT.index("iterations")
+        blend[:, i_conv] = np.minimum(hi[:, i_conv], lo[:, i_conv])
+        blend[:, i_it] = hi[:, i_it] + lo[:, i_it]
+        out[band] = blend
     col = {name: out[:, i].reshape(shape) for i, name in enumerate(_OUT)}
     vt_b = np.broadcast_to(base["vt"], shape)
     vl_b = np.broadcast_to(base["vl"], shape)
@@ -560,7 +573,7 @@ def _run(soil, radius, width, Fn, zin, v_t, v_l, rim_speed, g, v_eps, given_z, s
     return WongReeceWheelForces(
         Ft=col["Ft"],
         Fl=col["Fl"],
-        Ft_shear=col["Ft"] + col["direction"] * Rr,
+        Ft_shear=ft_shear.reshape(shape),
         Fl_shear=col["Fl"] - col["side_wall"],
         torque=col["torque"],
         sinkage=col["sinkage"],
