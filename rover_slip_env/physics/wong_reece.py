@@ -65,7 +65,10 @@ wheel on average. Loads above ``Fz(pi/2)`` give ``theta_f = pi/2`` and ``converg
 
 Motion direction. The contact's front is on the side the wheel travels: the sign of the
 larger of ``R omega`` and ``v_t`` (positive at standstill). The law is evaluated in that
-mirrored frame and Ft and the torque are mirrored back.
+mirrored frame and Ft and the torque are mirrored back. DEPARTURE: where
+``|R omega + v_t| < v_eps`` (the direction would switch, e.g. a held wheel whose hub passes
+rest, and Ft would jump by about 2 R_r) every output is the C1 blend of both frames,
+``w X(+1) + (1 - w) X(-1)``, ``w = (1 + sat((R omega + v_t) / v_eps)) / 2``.
 
 Use in the rover models. The EDRES rover model (:class:`~.stepper.RoverSim`) inverts the
 wheel law (statics forces -> slip); this law is forward (kinematics -> forces) and is NOT
