@@ -64,7 +64,7 @@ from .physics import (
     single_wheel,
     sinkage,
 )
-from .physics.fit import FitResult, check_wheel_table, fit_soil
+from .physics.fit import UNITS, FitResult, check_wheel_table, fit_soil
 
 __all__ = [
     "write_report",
@@ -108,15 +108,6 @@ FIT_SPEC = (
     ("K", True, 5e-4, 0.1, 1.0),
     ("n", False, 0.3, 1.6, 0.3),
 )
-UNITS = {
-    "c": "Pa",
-    "phi_deg": "deg",
-    "rho": "kg/m^3",
-    "n": "-",
-    "k_c": "N/m^(n+1)",
-    "k_phi": "N/m^(n+2)",
-    "K": "m",
-}
 
 
 # ------------------------------------------------------------------------------------ helpers
@@ -535,7 +526,7 @@ def _fit_json(k10: dict[str, Any]) -> dict[str, Any]:
         "bounds": {name: [spec[name][2], spec[name][3]] for name in k10["fitted_names"]},
         "at_bounds": [name for name, _, _ in k10["at_bounds"]],
         "soil": fitted.params(),
-        "units": UNITS,
+        "units": {p: UNITS[p] for p in ("c", "phi_deg", "rho", "n", "k_c", "k_phi", "K")},
         "rmse_driving_N": k10["stats"]["fitted"]["rmse_driving_N"],
         "rmse_braking_N": k10["stats"]["fitted"]["rmse_braking_N"],
         "rmse_all_N": k10["stats"]["fitted"]["rmse_all_N"],
@@ -632,21 +623,6 @@ def fitted_soil_toml(fit: FitResult, data_path: str | Path, command: str) -> str
         f'law = "{fit.law}"',
         "",
     ]
-    units = {
-        "c": "Pa",
-        "phi_deg": "deg",
-        "rho": "kg/m^3",
-        "n": "-",
-        "k_c": "N/m^(n+1)",
-        "k_phi": "N/m^(n+2)",
-        "K": "m",
-        "a0": "-",
-        "a1": "-",
-        "a1_brake": "-",
-        "n1": "-",
-        "n1_brake": "-",
-        "exit_ratio": "-",
-    }
     for p, v in {
         **soil.params(),
         **{k: v for k, v in soil.law_params().items() if k not in ("law", "side_wall")},
@@ -659,7 +635,7 @@ def fitted_soil_toml(fit: FitResult, data_path: str | Path, command: str) -> str
             how = "fixed: K10 rig sand"
         else:
             how = "fixed in the fit"
-        L.append(f"{p} = {float(v)!r}  # {units[p]}, {how}" + ("  # ASSUMED" if p in fixed_assumed else ""))
+        L.append(f"{p} = {float(v)!r}  # {UNITS[p]}, {how}" + ("  # ASSUMED" if p in fixed_assumed else ""))
     L.append(f"side_wall = {'true' if soil.side_wall else 'false'}  # side-wall bulldozing on")
     return "\n".join(L) + "\n"
 
@@ -797,10 +773,8 @@ def _laws_markdown(
         a("")
         a("| parameter | value | std error | unit |")
         a("|---|---|---|---|")
-        from .physics.fit import UNITS as FU
-
         for p in f.names:
-            a(f"| {p} | {f.values[p]:.4g} | {f.stderr[p]:.2g} | {FU.get(p, '')} |")
+            a(f"| {p} | {f.values[p]:.4g} | {f.stderr[p]:.2g} | {UNITS.get(p, '')} |")
         a("")
         pairs = sorted(
             (
