@@ -30,6 +30,7 @@ def main(argv=None) -> None:
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     import rover_slip_env  # noqa: F401
+    from rover_slip_env.serialization import save_vecnormalize_stats
     from train import make_vec_env  # the SB3 adapter of the native vector env
 
     venv, kind = make_vec_env(a.env, a.n_envs, {"obs_mode": "sensors"})
@@ -38,7 +39,9 @@ def main(argv=None) -> None:
     model.learn(total_timesteps=a.steps)
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     model.save(a.out)
-    venv.save(str(Path(a.out).with_name("vecnormalize.pkl")))
+    # the normalisation statistics beside the model, pickle-free (what train.py and the
+    # evaluation's ppo:PATH controller read)
+    save_vecnormalize_stats(venv, Path(a.out).with_name("vecnormalize.npz"))
     print(f"PPO on {a.env} ({kind} vector env, {a.n_envs} envs): {model.num_timesteps} steps, saved {a.out}")
     venv.close()
 

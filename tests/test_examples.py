@@ -81,7 +81,10 @@ def test_ppo_vector(monkeypatch, tmp_path, capsys):
     out = tmp_path / "ppo" / "m.zip"
     args = ["--n-envs", "2", "--steps", "64", "--n-steps", "32", "--out", str(out)]
     run_example("ppo_vector.py", args, monkeypatch, tmp_path)
-    assert out.is_file() and (out.parent / "vecnormalize.pkl").is_file()
+    assert out.is_file() and not (out.parent / "vecnormalize.pkl").exists()
+    from rover_slip_env.serialization import load_vecnormalize_stats
+
+    load_vecnormalize_stats(out.parent / "vecnormalize.npz")  # pickle-free statistics beside the model
     assert "native vector env, 2 envs): 64 steps" in capsys.readouterr().out
 
 

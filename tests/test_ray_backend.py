@@ -387,9 +387,14 @@ def test_two_trial_sweep_writes_two_complete_run_folders(tmp_path):
     runs = sorted((logs / "ppo").iterdir())
     assert [p.name for p in runs] == ["RoverSlip-FlatTraction-v0_s0", "RoverSlip-FlatTraction-v0_s1"]
     for seed, run in enumerate(runs):  # what a local train.py run writes
-        for f in ("model.zip", "vecnormalize.pkl", "config.yml", "evaluations.npz", "monitor.csv"):
+        for f in ("model.zip", "vecnormalize.npz", "config.yml", "evaluations.npz", "monitor.csv"):
             assert (run / f).exists(), (run, f)
-        for f in ("best/best_model.zip", "best/vecnormalize.pkl", "checkpoints/rl_model_2048_steps.zip"):
+        for f in (
+            "best/best_model.zip",
+            "best/vecnormalize.npz",
+            "checkpoints/rl_model_2048_steps.zip",
+            "checkpoints/rl_model_vecnormalize_2048_steps.npz",
+        ):
             assert (run / f).exists(), (run, f)
         cfg = yaml.safe_load((run / "config.yml").read_text())
         assert cfg["status"] == "finished" and cfg["num_timesteps"] == 2048 and cfg["seed"] == seed

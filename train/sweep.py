@@ -7,7 +7,7 @@
 
 Each trial is one Ray task (one CPU) that runs ``train/train.py`` as a SUBPROCESS, so every
 run folder is exactly what a local ``train/train.py`` run writes (model.zip,
-vecnormalize.pkl, config.yml, best/, checkpoints/, evaluations.npz, monitor.csv, tb/), under
+vecnormalize.npz, config.yml, best/, checkpoints/, evaluations.npz, monitor.csv, tb/), under
 ``<log-folder>/<algo>/<run name>``, run name ``<env tag>[_g<k>]_s<seed>`` (``_g<k>``: grid
 point k). The subprocess's output goes to ``<log-folder>/sweep/logs/<run name>.log``.
 
