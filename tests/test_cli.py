@@ -138,15 +138,21 @@ def test_demo_bar_ends_at_the_steps_run_when_the_episode_ends_early(capsys):
     assert f"{s['steps']}/{s['steps']} " in last and "100%" in last, last
 
 
-def test_limits_small_run_table_and_json(tmp_path, capsys):
+def _limits_rows(tmp_path, capsys, heights):
+    """``rover-slip limits`` on dry sand and MarsSim sand, slopes 0 and 10 deg: the JSON rows by
+    soil, after checking the table and that the JSON is JSON (null, not NaN, beyond the grid)."""
     js = tmp_path / "out" / "limits.json"
-    argv = ["limits", "--soils", "dry_sand,marssim_sand", "--angles", "0,10", "--heights", "0.25"]
+    argv = ["limits", "--soils", "dry_sand,marssim_sand", "--angles", "0,10", "--heights", heights]
     assert cli.main(argv + ["--json", str(js), "--no-progress"]) == 0
     text = capsys.readouterr().out
     assert "| dry_sand | 9.81 |" in text and "> grid" in text
     raw = js.read_text()
     assert "NaN" not in raw
-    rows = {r["soil"]: r for r in json.loads(raw)}
+    return {r["soil"]: r for r in json.loads(raw)}
+
+
+def test_limits_small_run_table_and_json(tmp_path, capsys):
+    rows = _limits_rows(tmp_path, capsys, "0.25")
     # dry sand stalls between 0 and 10 deg (IARES stops near 8 deg at 9.81 m/s^2);
     # marssim_sand at Mars gravity climbs 10 deg: beyond the grid is null; both climb 0.25 R
     assert rows["dry_sand"]["critical_slope_deg"] == 10.0
@@ -158,14 +164,7 @@ def test_limits_small_run_table_and_json(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_limits_run_with_a_blocking_step(tmp_path, capsys):
-    js = tmp_path / "out" / "limits.json"
-    argv = ["limits", "--soils", "dry_sand,marssim_sand", "--angles", "0,10", "--heights", "0.25,1.5"]
-    assert cli.main(argv + ["--json", str(js), "--no-progress"]) == 0
-    text = capsys.readouterr().out
-    assert "| dry_sand | 9.81 |" in text and "> grid" in text
-    raw = js.read_text()
-    assert "NaN" not in raw
-    rows = {r["soil"]: r for r in json.loads(raw)}
+    rows = _limits_rows(tmp_path, capsys, "0.25,1.5")
     # dry sand stalls between 0 and 10 deg (a slope of ~8 deg stops IARES at 9.81 m/s^2) and
     # is blocked by a step of 1.5 R; marssim_sand at Mars gravity climbs 10 deg and 1.5 R:
     # beyond the grid is null
