@@ -45,9 +45,9 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib  # type: ignore[no-redef]
 
-from .._resources import terrain_dir
-from ._kernels import bilinear as _kernel_bilinear
-from .soil import PARAMS, Soil, SoilBatch, SoilError, load_soil
+from ..._resources import terrain_dir
+from .._kernels import bilinear as _kernel_bilinear
+from ..soil import PARAMS, Soil, SoilBatch, SoilError, load_soil
 
 __all__ = [
     "Terrain",
