@@ -280,15 +280,9 @@ class RoverSim:
             raise ValueError(f"terrain_index must be (N={N},) ints in [0, {len(self.world) - 1}], got {ti!r}")
         self.terrain_index = ti.copy()
         for k in np.unique(ti):
-            t = self.world.terrains[k]
-            L, W = self._span(k)
             for i in np.flatnonzero(ti == k):
-                fl, fw = self.rover.rovers[i].footprint
-                if max(fl, fw) > min(L, W):
-                    raise ValueError(
-                        f"terrain {getattr(t, 'name', k)!r} ({L:.3g} m x {W:.3g} m) is smaller than rover "
-                        f"{self.rover.rovers[i].name!r} ({fl:.3g} m x {fw:.3g} m)"
-                    )
+                r = self.rover.rovers[i]
+                self.world.terrains[k].require_size(*r.footprint, any_heading=True, rover=r.name)
         self._g = np.broadcast_to(np.asarray(g, dtype=float), (N,)).copy()
         if np.any(~np.isfinite(self._g)) or np.any(self._g <= 0):
             raise ValueError(f"g must be finite and > 0 m/s^2, got {g!r}")
@@ -320,11 +314,6 @@ class RoverSim:
         self.set_soils(soils)
 
     # --- parameters -----------------------------------------------------------------------
-    def _span(self, k):
-        ny, nx = self.world.shape[k]
-        c = self.world.cell[k]
-        return (nx - 1) * c, (ny - 1) * c
-
     @property
     def g(self) -> np.ndarray:
         """(N,) gravity [m/s^2], read-only (use :meth:`set_gravity`)."""

@@ -14,6 +14,7 @@ import numpy as np
 
 from ._kernels import bilinear
 from .soil import SoilBatch
+from .terrain.grid import grid_extent, inside_extent, node_index
 
 __all__ = ["TerrainStack"]
 
@@ -69,16 +70,17 @@ class TerrainStack:
         return self.height_and_gradient(k, x, y)[0]
 
     def inside(self, k, x, y, margin=0.0):
+        """Whether (x, y) lie on terrain k's node grid, ``margin`` m inside its edges
+        (:func:`.terrain.grid.inside_extent`, as :meth:`Terrain.contains`)."""
         k = np.asarray(k)
-        x0, y0 = self.origin[k, 0], self.origin[k, 1]
-        x1 = x0 + (self.shape[k, 1] - 1) * self.cell[k]
-        y1 = y0 + (self.shape[k, 0] - 1) * self.cell[k]
-        return (x >= x0 + margin) & (x <= x1 - margin) & (y >= y0 + margin) & (y <= y1 - margin)
+        o, n = self.origin[k], self.shape[k]
+        ext = grid_extent(o[..., 0], o[..., 1], self.cell[k], n[..., 0], n[..., 1])
+        return inside_extent(x, y, ext, margin)
 
     def soil_label(self, k, x, y):
-        """Global soil index (into ``soils``) of the nearest cell."""
+        """Global soil index (into ``soils``) of the nearest node, rounded half up as
+        :meth:`Terrain.soil_label` (:func:`.terrain.grid.node_index`)."""
         k, x, y = np.broadcast_arrays(np.asarray(k), np.asarray(x, dtype=float), np.asarray(y, dtype=float))
-        cell = self.cell[k]
-        i = np.clip(np.rint((x - self.origin[k, 0]) / cell), 0, self.shape[k, 1] - 1).astype(np.int64)
-        j = np.clip(np.rint((y - self.origin[k, 1]) / cell), 0, self.shape[k, 0] - 1).astype(np.int64)
+        i = node_index(x, self.origin[k, 0], self.cell[k], self.shape[k, 1])
+        j = node_index(y, self.origin[k, 1], self.cell[k], self.shape[k, 0])
         return self.labels[k, j, i]
