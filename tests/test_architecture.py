@@ -8,7 +8,7 @@ import rover_slip_env.physics as physics
 
 def test_physics_modules_do_not_import_gymnasium():
     folder = pathlib.Path(physics.__file__).parent
-    files = sorted(folder.glob("*.py"))
+    files = sorted(folder.rglob("*.py"))  # the terrain subpackage too
     assert len(files) >= 8
     for path in files:
         tree = ast.parse(path.read_text())

@@ -349,7 +349,8 @@ class Terrain:
     @property
     def grid(self) -> GridSpec:
         """This terrain's node grid as a :class:`GridSpec` (same nodes: ``grid.shape ==
-        shape``, ``grid.origin == origin``)."""
+        shape``, ``grid.origin == origin``; its ``size`` is the node span :attr:`size`, which
+        is the requested size rounded up to whole cells)."""
         return GridSpec(size=self.size, cell_size=self.cell_size, origin=self.origin)
 
     @property
