@@ -88,3 +88,17 @@ def _soils_tuple(soils: Any, what: str = "soils") -> tuple[Soil, ...]:
     if not out:
         raise TerrainError(f"field {what!r} is empty; give at least one soil")
     return out
+
+
+def _cell_size(value: Any, where: str) -> float:
+    """A grid's ``cell_size`` (m): a finite number > 0 within ``TERRAIN_BOUNDS["cell_size"]``."""
+    cell = _positive(value, f"{where}: field 'cell_size'")
+    return _in_bounds("cell_size", cell, f"{where}: field 'cell_size'")
+
+
+def _origin(value: Any, where: str) -> tuple[float, float]:
+    """A grid's ``origin`` (x0, y0) (m), each within ``TERRAIN_BOUNDS["origin"]``."""
+    x0, y0 = _pair(value, f"{where}: field 'origin'")
+    for v, k in ((x0, "origin[0]"), (y0, "origin[1]")):
+        _in_bounds("origin", v, f"{where}: field '{k}'")
+    return x0, y0

@@ -32,8 +32,9 @@ from ..soil import Soil, SoilBatch
 from ._checks import (
     TERRAIN_BOUNDS,
     TerrainError,
+    _cell_size,
     _check_nodes,
-    _in_bounds,
+    _origin,
     _pair,
     _positive,
     _readonly,
@@ -154,17 +155,14 @@ class GridSpec:
     origin: tuple[float, float] | None = None  # m, (x0, y0)
 
     def __post_init__(self) -> None:
-        cell = _positive(self.cell_size, "GridSpec: field 'cell_size'")
-        _in_bounds("cell_size", cell, "GridSpec: field 'cell_size'")
+        cell = _cell_size(self.cell_size, "GridSpec")
         length, width = _pair(self.size, "GridSpec: field 'size'", positive=True)
         nxf, nyf = math.ceil(length / cell - 1e-9) + 1, math.ceil(width / cell - 1e-9) + 1
         _check_nodes(nyf, nxf, f"GridSpec: field 'size' = {[length, width]!r} m at cell_size = {cell:g} m")
         if self.origin is None:
             origin = (0.0, -(nyf - 1) * cell / 2)
         else:
-            origin = _pair(self.origin, "GridSpec: field 'origin'")
-            for v, k in zip(origin, ("origin[0]", "origin[1]"), strict=True):
-                _in_bounds("origin", v, f"GridSpec: field '{k}'")
+            origin = _origin(self.origin, "GridSpec")
         object.__setattr__(self, "cell_size", cell)
         object.__setattr__(self, "size", (length, width))
         object.__setattr__(self, "origin", origin)
@@ -205,6 +203,55 @@ class GridSpec:
     def ys(self) -> np.ndarray:
         """y of the node rows, (ny,) [m]."""
         return self.origin[1] + self.cell_size * np.arange(self.shape[0])  # type: ignore[index]
+
+
+def _check_height_values(h: np.ndarray, x0: float, y0: float, cell: float, where: str) -> None:
+    """Refuse non-finite heights (naming the first node and how to fill) and heights outside
+    ``TERRAIN_BOUNDS["heights"]``."""
+    bad = ~np.isfinite(h)
+    if bad.any():
+        j, i = np.argwhere(bad)[0]
+        raise TerrainError(
+            f"{where}: field 'heights' has {int(bad.sum())} non-finite value(s) of {h.size} "
+            f"(first at row j={j}, column i={i}, i.e. x={x0 + i * cell:g} m, "
+            f"y={y0 + j * cell:g} m, value {h[j, i]}); fill them first, e.g. with "
+            "fill_nodata(heights, 'mean' | 'min' | 'nearest' | height), or when reading a "
+            "DEM with load_asc(path, nodata='fill_mean' | 'fill_min' | 'fill_nearest' | height)"
+        )
+    lo_h, hi_h, _u = TERRAIN_BOUNDS["heights"]
+    out = (h < lo_h) | (h > hi_h)
+    if out.any():
+        j, i = np.argwhere(out)[0]
+        raise TerrainError(
+            f"{where}: field 'heights' = {float(h[j, i])!r} (row j={j}, column i={i}; "
+            f"{int(out.sum())} such value(s)) is outside the allowed range [{lo_h:g}, {hi_h:g}] m"
+        )
+
+
+def _check_labels(
+    soil_labels: Any, shape: tuple[int, ...], soils: tuple[Soil, ...], where: str
+) -> np.ndarray:
+    """The soil map as int32 (default all 0): the heights' shape, integers, each a soil index."""
+    if soil_labels is None:
+        return np.zeros(shape, dtype=np.int32)
+    raw = np.asarray(soil_labels)
+    if raw.shape != shape:
+        raise TerrainError(
+            f"{where}: field 'soil_labels' has shape {raw.shape}; it must match heights {shape}"
+        )
+    if raw.dtype == bool or not (
+        np.issubdtype(raw.dtype, np.integer)
+        or (np.issubdtype(raw.dtype, np.floating) and np.all(raw == np.round(raw)))
+    ):
+        raise TerrainError(f"{where}: field 'soil_labels' must hold integers, got dtype {raw.dtype}")
+    labels = raw.astype(np.int32)
+    lo, hi = int(labels.min()), int(labels.max())
+    if lo < 0 or hi >= len(soils):
+        raise TerrainError(
+            f"{where}: field 'soil_labels' holds labels {lo}..{hi}; allowed range(0, "
+            f"{len(soils)}) for the {len(soils)} soil(s) {[s.name for s in soils]}"
+        )
+    return labels
 
 
 @dataclass(frozen=True, eq=False, repr=False)
@@ -250,51 +297,12 @@ class Terrain:
                 f"{where}: field 'heights' has shape {h.shape}; it must be 2-D (ny, nx) with "
                 "ny >= 2 and nx >= 2"
             )
-        cell = _positive(self.cell_size, f"{where}: field 'cell_size'")
-        x0, y0 = _pair(self.origin, f"{where}: field 'origin'")
-        _in_bounds("cell_size", cell, f"{where}: field 'cell_size'")
-        for v, k in ((x0, "origin[0]"), (y0, "origin[1]")):
-            _in_bounds("origin", v, f"{where}: field '{k}'")
+        cell = _cell_size(self.cell_size, where)
+        x0, y0 = _origin(self.origin, where)
         _check_nodes(h.shape[0], h.shape[1], f"{where}: field 'heights'")
-        bad = ~np.isfinite(h)
-        if bad.any():
-            j, i = np.argwhere(bad)[0]
-            raise TerrainError(
-                f"{where}: field 'heights' has {int(bad.sum())} non-finite value(s) of {h.size} "
-                f"(first at row j={j}, column i={i}, i.e. x={x0 + i * cell:g} m, "
-                f"y={y0 + j * cell:g} m, value {h[j, i]}); fill them first, e.g. with "
-                "fill_nodata(heights, 'mean' | 'min' | 'nearest' | height), or when reading a "
-                "DEM with load_asc(path, nodata='fill_mean' | 'fill_min' | 'fill_nearest' | height)"
-            )
-        lo_h, hi_h, _u = TERRAIN_BOUNDS["heights"]
-        out = (h < lo_h) | (h > hi_h)
-        if out.any():
-            j, i = np.argwhere(out)[0]
-            raise TerrainError(
-                f"{where}: field 'heights' = {float(h[j, i])!r} (row j={j}, column i={i}; "
-                f"{int(out.sum())} such value(s)) is outside the allowed range [{lo_h:g}, {hi_h:g}] m"
-            )
+        _check_height_values(h, x0, y0, cell, where)
         soils = _soils_tuple(self.soils, f"{where}: soils")
-        if self.soil_labels is None:
-            labels = np.zeros(h.shape, dtype=np.int32)
-        else:
-            raw = np.asarray(self.soil_labels)
-            if raw.shape != h.shape:
-                raise TerrainError(
-                    f"{where}: field 'soil_labels' has shape {raw.shape}; it must match heights {h.shape}"
-                )
-            if raw.dtype == bool or not (
-                np.issubdtype(raw.dtype, np.integer)
-                or (np.issubdtype(raw.dtype, np.floating) and np.all(raw == np.round(raw)))
-            ):
-                raise TerrainError(f"{where}: field 'soil_labels' must hold integers, got dtype {raw.dtype}")
-            labels = raw.astype(np.int32)
-            lo, hi = int(labels.min()), int(labels.max())
-            if lo < 0 or hi >= len(soils):
-                raise TerrainError(
-                    f"{where}: field 'soil_labels' holds labels {lo}..{hi}; allowed range(0, "
-                    f"{len(soils)}) for the {len(soils)} soil(s) {[s.name for s in soils]}"
-                )
+        labels = _check_labels(self.soil_labels, h.shape, soils, where)
         object.__setattr__(self, "heights", _readonly(h))
         object.__setattr__(self, "cell_size", cell)
         object.__setattr__(self, "origin", (x0, y0))
