@@ -24,8 +24,8 @@ from __future__ import annotations
 import argparse
 import time
 
-from rover_slip_env import evaluate as ev
-from rover_slip_env import evaluate_ray as er
+from rover_slip_env.tools import evaluate as ev
+from rover_slip_env.tools import evaluate_ray as er
 
 
 def main() -> None:

@@ -4,7 +4,7 @@
 
 A controller is any class with ``name``, ``obs_mode``, ``action_mode``, ``bind(env)``,
 ``reset(info, obs)`` and ``act(obs)`` (:class:`rover_slip_env.controllers.Controller`).
-Registering it in ``CONTROLLERS`` lets :func:`rover_slip_env.evaluate.evaluate` build it from
+Registering it in ``CONTROLLERS`` lets :func:`rover_slip_env.tools.evaluate.evaluate` build it from
 its name, so it meets the same scenarios and episode seeds as the reference controllers.
 (With ``workers > 1`` the worker processes import the controller afresh: put the class in an
 importable module that registers it on import.)
@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from rover_slip_env.controllers import CONTROLLERS
-from rover_slip_env.evaluate import evaluate, load_scenarios
+from rover_slip_env.tools.evaluate import evaluate, load_scenarios
 
 
 class GoalSeeker:

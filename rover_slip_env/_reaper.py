@@ -1,7 +1,7 @@
 """Stops a local Ray instance's processes when the driver that started it dies (Linux).
 
 Run as a script (``python _reaper.py``, no package import) by
-:mod:`rover_slip_env.evaluate_ray` with a pipe on its stdin: the driver writes ``pid
+:mod:`rover_slip_env.tools.evaluate_ray` with a pipe on its stdin: the driver writes ``pid
 starttime`` lines (its Ray descendants, from ``/proc``: only processes started after
 ``ray.init`` began and recognised by :func:`is_ray`); when the pipe closes (the driver
 ended: normally, after ``ray.shutdown()``, or killed outright) every listed process still

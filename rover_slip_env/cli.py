@@ -22,7 +22,7 @@ from ._cli import EXIT_USER_ERROR
 #: name -> (module, function, one-line help). The function is ``main(argv, prog) -> int``.
 COMMANDS: dict[str, tuple[str, str, str]] = {
     "demo": (
-        "rover_slip_env.demo",
+        "rover_slip_env.tools.demo",
         "main",
         "drive the default blocking scenario (or a policy): progress bar, summary, picture",
     ),
@@ -32,17 +32,17 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "wheel-soil validation report: markdown + PNG plots, model vs measured K10 wheel data",
     ),
     "limits": (
-        "rover_slip_env.limits",
+        "rover_slip_env.tools.limits",
         "main",
         "critical slope and blocking step height of a rover per soil (table, optional JSON)",
     ),
     "eval": (
-        "rover_slip_env.evaluate",
+        "rover_slip_env.tools.evaluate",
         "main",
         "evaluate controllers and policies on scenario sets (CSV, summary, plots)",
     ),
     "bench": (
-        "rover_slip_env.bench",
+        "rover_slip_env.tools.bench",
         "main",
         "throughput benchmark: single env, vector env, raw stepper, memory, start-up",
     ),
@@ -132,7 +132,7 @@ def run_command(name: str, argv: Sequence[str]) -> int:
         return EXIT_USER_ERROR
 
 
-# --- validate (its report code lives in rover_slip_env.validate) -------------------------
+# --- validate (its report code lives in rover_slip_env.tools.validate) -------------------------
 def build_validate_parser(prog: str = "rover-slip validate") -> argparse.ArgumentParser:
     p = subcommand_parser(
         prog,
@@ -166,7 +166,7 @@ def validate_main(argv: Sequence[str] | None = None, prog: str = "rover-slip val
         from pathlib import Path
 
         from ._cli import UserError, busy
-        from .validate import write_report
+        from .tools.validate import write_report
 
         if a.data is not None and not Path(a.data).is_file():
             raise UserError(f"--data {a.data!r}: no such file (expected a measured single-wheel CSV)")

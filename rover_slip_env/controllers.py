@@ -1,7 +1,7 @@
 """Reference controllers and trained policies behind one small interface.
 
 Every controller (a hand-written reference law or a Stable-Baselines3 policy) is driven the
-same way by :mod:`rover_slip_env.evaluate`::
+same way by :mod:`rover_slip_env.tools.evaluate`::
 
     ctrl = make_controller("slip_control+heading")          # no env needed yet
     env = gym.make(env_id, obs_mode=ctrl.obs_mode, action_mode=ctrl.action_mode)

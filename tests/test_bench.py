@@ -2,7 +2,7 @@
 
 import json
 
-from rover_slip_env.bench import format_table, main, run_benchmark
+from rover_slip_env.tools.bench import format_table, main, run_benchmark
 
 
 def test_benchmark_tiny_configuration(tmp_path):

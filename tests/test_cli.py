@@ -60,7 +60,7 @@ def test_every_subcommand_has_help_with_defaults(name, capsys):
 
 
 def test_every_option_of_our_parsers_has_help_and_the_shared_formatter():
-    from rover_slip_env import bench, demo, limits
+    from rover_slip_env.tools import bench, demo, limits
 
     for build in (demo.build_parser, limits.build_parser, bench.build_parser, cli.build_validate_parser):
         p = build()
@@ -121,14 +121,14 @@ def test_demo_small_run_writes_the_picture(capsys, tmp_path):
 
 
 def test_demo_default_output_is_under_results(tmp_path, monkeypatch):
-    from rover_slip_env.demo import DEFAULT_OUT, build_parser
+    from rover_slip_env.tools.demo import DEFAULT_OUT, build_parser
 
     assert build_parser().parse_args([]).out == DEFAULT_OUT
     assert Path(DEFAULT_OUT).parts[0] == "results"
 
 
 def test_demo_bar_ends_at_the_steps_run_when_the_episode_ends_early(capsys):
-    from rover_slip_env.demo import run_demo
+    from rover_slip_env.tools.demo import run_demo
 
     # a step right in front of the start and a short immobilisation window: blocked early
     s = run_demo(out=None, progress=True, immobilised_time=1.0, task_options={"step_x": 2.7})

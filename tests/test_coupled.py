@@ -366,8 +366,8 @@ def test_v1_sensors_hold_the_wheel_torques_and_energy_is_motor_work():
 
 
 def test_eval_limits_demo_accept_the_model():
-    from rover_slip_env import evaluate as E
-    from rover_slip_env.demo import build_parser
+    from rover_slip_env.tools import evaluate as E
+    from rover_slip_env.tools.demo import build_parser
 
     assert E.build_parser().parse_args(["--model", "coupled"]).model == "coupled"
     sets = E.with_model(E.load_scenarios(["blocking"]), "coupled")

@@ -36,7 +36,8 @@ def test_every_env_keyword_and_id_is_documented():
 
 
 def test_tools_doc_lists_every_subcommand_and_option():
-    from rover_slip_env import bench, cli, demo, limits
+    from rover_slip_env import cli
+    from rover_slip_env.tools import bench, demo, limits
 
     text = (DOCS / "tools.md").read_text()
     for name in cli.COMMANDS:

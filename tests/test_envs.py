@@ -418,7 +418,7 @@ def test_record_video_with_render_extra(tmp_path):
 
 def test_demo_runs_blocked_and_saves_figure(tmp_path, capsys):
     pytest.importorskip("matplotlib")
-    from rover_slip_env.demo import run_demo
+    from rover_slip_env.tools.demo import run_demo
 
     s = run_demo(tmp_path / "demo.png", progress=False)
     assert s["blocked"] and s["rover"] == "iares" and s["soil"] == "dry_sand"

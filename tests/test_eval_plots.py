@@ -30,7 +30,7 @@ def _rows(rovers):
 def test_success_plot_has_one_row_per_three_panels(tmp_path, n_panels, n_rows):
     from matplotlib.image import imread
 
-    from rover_slip_env.evaluate import write_plots
+    from rover_slip_env.tools.evaluate import write_plots
 
     (p,) = write_plots(_rows([f"rover{i}" for i in range(n_panels)]), tmp_path)
     h, w = imread(p).shape[:2]

@@ -6,7 +6,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from rover_slip_env.evaluate import (
+from rover_slip_env.tools.evaluate import (
     COLUMNS,
     episode_seed,
     evaluate,

@@ -96,7 +96,7 @@ def file_case(name, text_or_bytes, loader):
 
 
 def scenario_file(body):
-    from rover_slip_env.evaluate import load_scenario_set
+    from rover_slip_env.tools.evaluate import load_scenario_set
 
     text = 'env_id = "RoverSlip/FlatTraction-v0"\n' + body
     return file_case("hostile_set.toml", "[[scenario]]\n" + text, load_scenario_set)
@@ -209,7 +209,7 @@ CASES = [
         file_case(
             "bin.toml",
             b"\xff\xfe\x00\x81",
-            lambda p: __import__("rover_slip_env.evaluate", fromlist=["x"]).load_scenario_set(p),
+            lambda p: __import__("rover_slip_env.tools.evaluate", fromlist=["x"]).load_scenario_set(p),
         ),
         ["bin.toml"],
     ),  # fmt: skip
@@ -291,8 +291,8 @@ def _hostile_zip(src: Path, dst: Path, marker: Path, key: str) -> None:
 def test_hostile_pickle_beside_a_model_is_not_loaded_without_trust(tmp_path):
     pytest.importorskip("stable_baselines3")
     from rover_slip_env.controllers import make_controller
-    from rover_slip_env.evaluate import main
     from rover_slip_env.serialization import PickleRefused
+    from rover_slip_env.tools.evaluate import main
 
     marker = tmp_path / "PWNED"
     d = tmp_path / "m"
@@ -324,7 +324,7 @@ def test_hostile_pickle_beside_a_model_is_not_loaded_without_trust(tmp_path):
 def test_shipped_policy_is_pickle_free_and_loaded_once_per_process(tmp_path, monkeypatch):
     pytest.importorskip("stable_baselines3")
     from rover_slip_env import controllers
-    from rover_slip_env.evaluate import evaluate, load_scenario_set
+    from rover_slip_env.tools.evaluate import evaluate, load_scenario_set
 
     assert not list(POLICY.glob("*.pkl"))
     calls = []
@@ -346,7 +346,7 @@ def test_shipped_policy_is_pickle_free_and_loaded_once_per_process(tmp_path, mon
 
 # --- the evaluation CSV --------------------------------------------------------------------------
 def _row(**kw):
-    from rover_slip_env.evaluate import COLUMNS
+    from rover_slip_env.tools.evaluate import COLUMNS
 
     r = dict.fromkeys(COLUMNS, "0")
     r.update(scenario="s", controller="c", episode="0", scenario_hash="h")
@@ -358,7 +358,7 @@ def test_csv_quoted_newlines_are_data_only_a_truncated_last_record_is_dropped(tm
     import csv
     import io
 
-    from rover_slip_env.evaluate import COLUMNS, read_rows
+    from rover_slip_env.tools.evaluate import COLUMNS, read_rows
 
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
@@ -402,7 +402,7 @@ def test_atomic_write_keeps_the_old_file_when_interrupted(tmp_path):
 
 
 def test_eval_refuses_dir_as_scenarios_and_file_as_out(tmp_path, capsys):
-    from rover_slip_env.evaluate import main
+    from rover_slip_env.tools.evaluate import main
 
     (tmp_path / "f").write_text("x")
     assert main(["--scenarios", str(tmp_path), "--no-progress"]) == 2
@@ -460,7 +460,7 @@ def _alive(pid: int) -> bool:
 def test_killing_only_the_parent_leaves_no_worker(tmp_path):
     code = textwrap.dedent(f"""
         import sys
-        from rover_slip_env.evaluate import main
+        from rover_slip_env.tools.evaluate import main
         sys.exit(main(["--scenarios", {str(ROOT / "configs/scenarios/slopes.toml")!r},
                        "--controllers", "open_loop,slip_control", "--episodes", "50",
                        "--workers", "2", "--out", {str(tmp_path / "out")!r}, "--no-progress", "--no-plots"]))

@@ -22,9 +22,9 @@ from pathlib import Path
 import pytest
 
 from rover_slip_env import _reaper
-from rover_slip_env import evaluate_ray as er
 from rover_slip_env._cli import UserError
-from rover_slip_env.evaluate import COLUMNS, _job, evaluate, load_scenarios, main, read_rows
+from rover_slip_env.tools import evaluate_ray as er
+from rover_slip_env.tools.evaluate import COLUMNS, _job, evaluate, load_scenarios, main, read_rows
 
 try:
     ray = er.import_ray()
@@ -97,9 +97,9 @@ def test_missing_extra_is_one_line_naming_it(small, tmp_path, monkeypatch, capsy
 
 def test_ray_is_not_imported_unless_chosen(tmp_path):
     code = (
-        "import sys, rover_slip_env, rover_slip_env.cli, rover_slip_env.evaluate, "
-        "rover_slip_env.evaluate_ray\n"
-        "from rover_slip_env.evaluate import evaluate, load_scenarios\n"
+        "import sys, rover_slip_env, rover_slip_env.cli, rover_slip_env.tools.evaluate, "
+        "rover_slip_env.tools.evaluate_ray\n"
+        "from rover_slip_env.tools.evaluate import evaluate, load_scenarios\n"
         f"evaluate(load_scenarios([{str(tmp_path / 's.toml')!r}]), ['open_loop'], {str(tmp_path / 'o')!r}, "
         "episodes=1, max_steps=2, workers=1, progress=False, plots=False)\n"
         "assert 'ray' not in sys.modules, 'ray imported'\n"

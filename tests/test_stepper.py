@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from rover_slip_env.limits import slope_progress, step_crossing
 from rover_slip_env.physics import (
     RoverSim,
     available_rovers,
@@ -15,6 +14,7 @@ from rover_slip_env.physics import (
     single_wheel,
 )
 from rover_slip_env.physics import terrain as T
+from rover_slip_env.tools.limits import slope_progress, step_crossing
 
 IARES = load_rover("iares")
 
@@ -262,7 +262,7 @@ def test_substeps_keep_a_long_step_from_jumping_an_edge():
 def test_fine_options_make_blocking_independent_of_dt_and_speed():
     """With limits.FINE (61-sample rim search, 2 mm sub-steps) a rover stops at the same
     place in front of a blocking step whatever its step length and wheel speed."""
-    from rover_slip_env.limits import FINE
+    from rover_slip_env.tools.limits import FINE
 
     rover = load_rover("exomader")
     ter = T.step(0.5 * rover.wheel_radius, 4.0, size=(6.0, 3.0), cell_size=0.01, origin=(2.0, -1.5))

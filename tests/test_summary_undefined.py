@@ -1,7 +1,7 @@
 """Per-metre figures of the evaluation summary are undefined ('-') when nothing moved, never a
 large number from dividing by a vanishing distance."""
 
-from rover_slip_env.evaluate import MIN_MEAN_DISTANCE, _agg, _line
+from rover_slip_env.tools.evaluate import MIN_MEAN_DISTANCE, _agg, _line
 
 
 def _row(distance_m, energy_J=55.0):

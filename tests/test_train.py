@@ -338,7 +338,7 @@ def test_shipped_policy_loads_and_runs():
 def test_demo_with_the_shipped_policy_drives_its_own_task(tmp_path):
     pytest.importorskip("stable_baselines3")
     pytest.importorskip("matplotlib")
-    from rover_slip_env.demo import policy_path, run_demo
+    from rover_slip_env.tools.demo import policy_path, run_demo
 
     if not policy_path().is_file():
         pytest.skip("no policy shipped")

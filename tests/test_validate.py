@@ -12,7 +12,7 @@ import pytest
 pytest.importorskip("matplotlib")
 
 from rover_slip_env.physics import available_soils, load_soil, single_wheel  # noqa: E402
-from rover_slip_env.validate import default_data_path, write_report  # noqa: E402
+from rover_slip_env.tools.validate import default_data_path, write_report  # noqa: E402
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

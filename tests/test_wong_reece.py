@@ -27,7 +27,7 @@ from rover_slip_env.physics import (
 )
 from rover_slip_env.physics.fit import read_wheel_csv
 from rover_slip_env.physics.wong_reece import side_wall_coefficients
-from rover_slip_env.validate import default_data_path
+from rover_slip_env.tools.validate import default_data_path
 
 R10, B10 = 0.058, 0.05  # K10 wheel
 
@@ -458,7 +458,7 @@ def test_fit_uses_lateral_rows_when_the_table_has_slip_angles(k10, tmp_path):
     f = fit_soil(d, law="wong_reece", free=["K"], priors=False, base=true.replace(K=0.02))
     assert f.values["K"] == pytest.approx(true.K, rel=1e-4)
     assert f.rmse["lateral_N"] < 1e-4
-    from rover_slip_env.validate import _plot_law_fits
+    from rover_slip_env.tools.validate import _plot_law_fits
 
     names = _plot_law_fits({"wong_reece": f}, check_wheel_table(d), tmp_path)
     assert "laws_lateral_vs_slip_angle.png" in names and (tmp_path / names[-1]).stat().st_size > 10_000

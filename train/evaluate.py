@@ -11,13 +11,13 @@ staged as ``<out>/staged_model/``, the statistics converted to a pickle-free
 algorithm comes from the ``config.yml`` beside the model or the zoo's ``<log>/<algo>/`` folder
 (``--algo`` overrides).
 
-This only builds the command line of ``rover-slip eval`` (:func:`rover_slip_env.evaluate.main`)
+This only builds the command line of ``rover-slip eval`` (:func:`rover_slip_env.tools.evaluate.main`)
 with the model as ``<algo>:<path>``: the same scenario files, episode seeds, metrics and
 summary as the reference controllers; the ``vecnormalize.npz`` beside the model is applied by
 the harness's SB3 controller. Nothing is unpickled unless ``--trust-pickle`` is given
 (unpickling a file runs code from it). User errors are one line, exit code 2.
 
-``--wait MINUTES``: if ``rover_slip_env.evaluate`` cannot be imported yet (a checkout where the
+``--wait MINUTES``: if ``rover_slip_env.tools.evaluate`` cannot be imported yet (a checkout where the
 harness is still being written or installed), retry every ``--poll`` seconds for up to MINUTES
 instead of failing at once; 0 (the default) fails at once.
 """
@@ -98,13 +98,13 @@ def resolve_model(
 
 
 def harness(wait_minutes: float = 0.0, poll_s: float = 180.0):
-    """Import ``rover_slip_env.evaluate``, polling for up to ``wait_minutes`` if it is missing."""
+    """Import ``rover_slip_env.tools.evaluate``, polling for up to ``wait_minutes`` if it is missing."""
     deadline = time.monotonic() + 60.0 * wait_minutes
     while True:
         try:
-            return importlib.import_module("rover_slip_env.evaluate")
+            return importlib.import_module("rover_slip_env.tools.evaluate")
         except ModuleNotFoundError as e:
-            if e.name not in ("rover_slip_env.evaluate",) or time.monotonic() >= deadline:
+            if e.name not in ("rover_slip_env.tools.evaluate",) or time.monotonic() >= deadline:
                 raise
             print(f"train/evaluate.py: {e.name} not there yet; retrying in {poll_s:.0f} s", file=sys.stderr)
             time.sleep(poll_s)
@@ -153,8 +153,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-plots", action="store_true")
     p.add_argument(
         "--wait", type=float, default=0.0, metavar="MINUTES",
-        help="if the harness module rover_slip_env.evaluate cannot be imported yet (a checkout where it "
-        "is still being written or installed), keep retrying for up to MINUTES instead of failing at "
+        help="if the harness module rover_slip_env.tools.evaluate cannot be imported yet (a checkout where "
+        "it is still being written or installed), keep retrying for up to MINUTES instead of failing at "
         "once (default 0: fail at once)",
     )  # fmt: skip
     p.add_argument(

@@ -375,7 +375,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     trials = plan(args)  # validated before Ray starts
     from tqdm.auto import tqdm
 
-    from rover_slip_env import evaluate_ray as er
+    from rover_slip_env.tools import evaluate_ray as er
 
     ray = er.import_ray(local=args.address is None)
     owned, reaper = er._connect(ray, args.address, args.workers or os.cpu_count() or 1)

@@ -5,8 +5,8 @@
     rover-slip eval --scenarios blocking --backend ray                      # a local Ray instance
     rover-slip eval --scenarios blocking --backend ray --address HEAD:6379  # a running cluster
 
-Each (scenario, controller, episode) job of :func:`rover_slip_env.evaluate.evaluate` becomes
-one Ray task running :func:`rover_slip_env.evaluate.run_episode` (the same function the local
+Each (scenario, controller, episode) job of :func:`rover_slip_env.tools.evaluate.evaluate` becomes
+one Ray task running :func:`rover_slip_env.tools.evaluate.run_episode` (the same function the local
 pool runs, so the rows are the same). The driver keeps a bounded window of tasks in flight,
 takes results as they finish (``ray.wait``) and hands each to the harness's ``record``, so the
 driver alone appends to ``episodes.csv``, row by row and fsync'd, with the local backend's
@@ -46,7 +46,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from ._cli import UserError
+from .._cli import UserError
 
 __all__ = ["MAX_RETRIES", "THREAD_ENV", "check_backend", "import_ray", "run_jobs", "task_options"]
 
@@ -112,7 +112,7 @@ class _Reaper:
     def __init__(self):
         import subprocess
 
-        from . import _reaper
+        from .. import _reaper
 
         self.mod = _reaper
         self.proc = None
@@ -200,7 +200,7 @@ def _connect(ray, address: str | None, num_cpus: int):
 
         warnings.warn(
             f"the local Ray instance listens on {gcs}, not on the loopback address: ray was imported "
-            "before rover_slip_env.evaluate_ray could set RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0",
+            "before rover_slip_env.tools.evaluate_ray could set RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0",
             RuntimeWarning,
             stacklevel=3,
         )

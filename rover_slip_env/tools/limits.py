@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ._cli import UserError, run, write_text_atomic
-from .physics import RoverSim, available_soils, load_rover, load_soil
-from .physics import terrain as T
+from .._cli import UserError, run, write_text_atomic
+from ..physics import RoverSim, available_soils, load_rover, load_soil
+from ..physics import terrain as T
 
 __all__ = [
     "LimitResult",
@@ -206,7 +206,7 @@ def _names(text: str | None, what: str) -> list[str] | None:
 
 
 def build_parser(prog: str = "rover-slip limits") -> argparse.ArgumentParser:
-    from .cli import subcommand_parser
+    from ..cli import subcommand_parser
 
     p = subcommand_parser(prog, __doc__.split("\n\n")[0].rstrip(".") + " (10-25 s of CPU per rover).")
     p.add_argument("--rover", default="iares", help="rover name (configs/rovers) or TOML path")
@@ -290,4 +290,4 @@ def main(argv: Sequence[str] | None = None, prog: str = "rover-slip limits") -> 
 if __name__ == "__main__":  # pragma: no cover
     import sys
 
-    sys.exit(main(prog="python -m rover_slip_env.limits"))
+    sys.exit(main(prog="python -m rover_slip_env.tools.limits"))

@@ -22,7 +22,7 @@ ENV_ID = "RoverSlip/ObstacleCrossing-v0"
 
 def policy_path() -> Path:
     """The PPO traction policy shipped with the package (``assets/policy/model.zip``)."""
-    return Path(__file__).resolve().parent / "assets" / "policy" / "model.zip"
+    return Path(__file__).resolve().parent.parent / "assets" / "policy" / "model.zip"
 
 
 def _policy_setup(policy: str | Path) -> tuple[str, str, dict]:
@@ -65,7 +65,7 @@ def run_demo(
 
     env_id, ctrl = ENV_ID, None
     if policy is not None:
-        from .controllers import make_controller
+        from ..controllers import make_controller
 
         spec, env_id, kw = _policy_setup(policy)
         env_kwargs = {**kw, **env_kwargs}
@@ -153,7 +153,7 @@ def _figure(out, env, t, xs, zs, slip, sink, summary):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from .physics import WHEEL_NAMES
+    from ..physics import WHEEL_NAMES
 
     core = env.unwrapped.core
     d = core.render_data(0)
@@ -211,7 +211,7 @@ def _figure(out, env, t, xs, zs, slip, sink, summary):
 
 
 def build_parser(prog: str = "rover-slip demo"):
-    from .cli import subcommand_parser
+    from ..cli import subcommand_parser
 
     p = subcommand_parser(
         prog,
@@ -241,14 +241,14 @@ def build_parser(prog: str = "rover-slip demo"):
         default=None,
         help="rover model (default: the env id's; the demo's id is -v0, EDRES)",
     )
-    from .serialization import TRUST_PICKLE_HELP
+    from ..serialization import TRUST_PICKLE_HELP
 
     p.add_argument("--trust-pickle", action="store_true", help=TRUST_PICKLE_HELP + " (--policy files)")
     return p
 
 
 def main(argv=None, prog: str = "rover-slip demo") -> int:
-    from ._cli import UserError, run
+    from .._cli import UserError, run
 
     a = build_parser(prog).parse_args(argv)
 
@@ -279,4 +279,4 @@ def main(argv=None, prog: str = "rover-slip demo") -> int:
 if __name__ == "__main__":  # pragma: no cover
     import sys
 
-    sys.exit(main(prog="python -m rover_slip_env.demo"))
+    sys.exit(main(prog="python -m rover_slip_env.tools.demo"))

@@ -1,4 +1,4 @@
-"""``rover-slip bench`` (or ``python -m rover_slip_env.bench``): throughput on this machine.
+"""``rover-slip bench`` (or ``python -m rover_slip_env.tools.bench``): throughput on this machine.
 
 Measures, in one run, with warm-up and the median over repeats:
 
@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._cli import UserError, run, write_text_atomic
+from .._cli import UserError, run, write_text_atomic
 
 DEFAULT_ENV = "RoverSlip/FlatTraction-v0"
 
@@ -93,7 +93,7 @@ def vector_env_rate(env_id: str, n_envs: int, steps: int, repeats: int) -> float
 
 
 def raw_stepper_rate(n_rovers: int, steps: int, repeats: int, dt: float = 0.5) -> float:
-    from .physics import RoverSim, load_rover, terrain
+    from ..physics import RoverSim, load_rover, terrain
 
     rover = load_rover("iares")
     ter = terrain.flat(size=(400.0, 40.0), cell_size=0.1, origin=(-5.0, -20.0))
@@ -265,7 +265,7 @@ def _env_ids(text: str | None) -> list[str] | None:
 
 
 def build_parser(prog: str = "rover-slip bench") -> argparse.ArgumentParser:
-    from .cli import subcommand_parser
+    from ..cli import subcommand_parser
 
     p = subcommand_parser(
         prog,
@@ -316,4 +316,4 @@ def main(argv: Sequence[str] | None = None, prog: str = "rover-slip bench") -> i
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main(prog="python -m rover_slip_env.bench"))
+    sys.exit(main(prog="python -m rover_slip_env.tools.bench"))

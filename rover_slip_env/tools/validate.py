@@ -47,9 +47,9 @@ from typing import Any
 import numpy as np
 from scipy import integrate, optimize
 
-from . import __version__
-from ._resources import config_dir
-from .physics import (
+from .. import __version__
+from .._resources import config_dir
+from ..physics import (
     DEFAULT_SOIL,
     LAWS,
     Soil,
@@ -64,7 +64,7 @@ from .physics import (
     single_wheel,
     sinkage,
 )
-from .physics.fit import UNITS, FitResult, check_wheel_table, fit_soil
+from ..physics.fit import UNITS, FitResult, check_wheel_table, fit_soil
 
 __all__ = [
     "write_report",
@@ -577,7 +577,7 @@ def lateral_plausibility(
     bulldozing) term of the law."""
     W, beta, s = LATERAL_CHECK["load_N"], LATERAL_CHECK["slip_angle_deg"], LATERAL_CHECK["slip"]
     if law == "wong_reece":
-        from .physics import wong_reece_single_wheel
+        from ..physics import wong_reece_single_wheel
 
         r = wong_reece_single_wheel(soil, radius, width, W, s, beta, g)
         area, sig = float(r.contact_area), float(r.normal_stress_integral)

@@ -18,7 +18,7 @@ with seed ``S`` resets its env with ``episode_seed(S, k) =
 int(numpy.random.SeedSequence([S, k]).generate_state(1)[0])`` (a 32-bit integer), the same
 for every controller (paired comparisons), so a run is reproducible from the scenario
 seeds alone. ``--backend ray [--address ADDR]`` runs the jobs as Ray tasks instead, on a
-local Ray instance or a running cluster (:mod:`rover_slip_env.evaluate_ray`: the same rows,
+local Ray instance or a running cluster (:mod:`rover_slip_env.tools.evaluate_ray`: the same rows,
 the same CSV, written by the driver alone).
 
 Outputs under ``--out``: ``episodes.csv`` (one row per episode, appended and flushed as each
@@ -80,7 +80,7 @@ __all__ = [
 ]
 
 CSV_NAME = "episodes.csv"
-#: where the episodes run: the local process pool, or Ray (rover_slip_env.evaluate_ray)
+#: where the episodes run: the local process pool, or Ray (rover_slip_env.tools.evaluate_ray)
 BACKENDS = ("local", "ray")
 
 #: CSV columns, in order.
@@ -214,7 +214,7 @@ def _check_keys(d: Mapping[str, Any], allowed: Sequence[str], where: str) -> Non
 
 
 def _check_env(env_id: str, where: str) -> None:
-    from . import ENV_IDS
+    from .. import ENV_IDS
 
     if env_id not in ENV_IDS:
         raise _err(where, f"env_id {env_id!r} is not a RoverSlip env; available: {', '.join(ENV_IDS)}")
@@ -261,7 +261,7 @@ def _substitute(template: str, values: Mapping[str, Any], where: str) -> str:
 
 
 def _apply_axes(env_id: str, kwargs: dict[str, Any], point: Mapping[str, Any], where: str) -> dict[str, Any]:
-    from .physics import load_rover
+    from ..physics import load_rover
 
     kw = json.loads(json.dumps(kwargs))  # deep copy of plain TOML data
     topts = dict(kw.get("task_options", {}))
@@ -295,7 +295,7 @@ def resolve_set_path(spec: str | Path) -> Path:
         raise FileNotFoundError(f"scenario set {str(spec)!r} is a folder; give a scenario-set .toml file")
     if p.exists():
         return p
-    from ._resources import config_dir
+    from .._resources import config_dir
 
     shipped = config_dir() / "scenarios" / f"{p.stem}.toml"
     if p.suffix in ("", ".toml") and p.parent == Path(".") and shipped.exists():
@@ -512,7 +512,7 @@ def run_episode(
     """Run one episode; returns its CSV row (strings) and, with ``trace``, per-step records.
     An SB3 model is loaded once per process (and reused for its next episodes);
     ``trust_pickle`` allows its pickled files (runs code from them)."""
-    from .controllers import make_controller
+    from ..controllers import make_controller
 
     ctrl = make_controller(controller, trust_pickle=trust_pickle, cache=True)
     env = make_env(scenario, ctrl.obs_mode, ctrl.action_mode)
@@ -702,7 +702,7 @@ def read_rows(path: str | Path, repair: bool = True) -> list[dict[str, str]]:
     if not text or _HEADER_LINE.startswith(text):
         # empty, or a header cut short (a kill while an older version wrote it)
         if text and repair:
-            from .serialization import atomic_write
+            from ..serialization import atomic_write
 
             atomic_write(path, "")
         return []
@@ -743,7 +743,7 @@ def read_rows(path: str | Path, repair: bool = True) -> list[dict[str, str]]:
             )
         rows.append(dict(zip(COLUMNS, rec, strict=True)))
     if truncated and repair:
-        from .serialization import atomic_write
+        from ..serialization import atomic_write
 
         atomic_write(path, text[:keep_end])
     return rows
@@ -753,7 +753,7 @@ def ensure_header(path: str | Path) -> Path:
     """Create the episodes CSV with its header, atomically, if it is missing or empty."""
     path = Path(path)
     if not path.exists() or path.stat().st_size == 0:
-        from .serialization import atomic_write
+        from ..serialization import atomic_write
 
         atomic_write(path, _HEADER_LINE)
     return path
@@ -834,7 +834,7 @@ def evaluate(
     controllers load pickled files (which runs code from them)."""
     from tqdm.auto import tqdm
 
-    from .controllers import make_controller
+    from ..controllers import make_controller
 
     if backend not in BACKENDS:
         raise ValueError(f"backend {backend!r} is not one of {', '.join(BACKENDS)}")
@@ -887,7 +887,7 @@ def evaluate(
                 keys = sorted({k for r in recs for k in r}, key=lambda k: (k not in recs[0], k))
                 import io
 
-                from .serialization import atomic_write
+                from ..serialization import atomic_write
 
                 buf = io.StringIO()
                 tw = csv.DictWriter(buf, fieldnames=keys, lineterminator="\n")
@@ -1137,7 +1137,7 @@ def write_summary(rows: list[dict[str, str]], path: str | Path, command: str | N
         "",
         summary_tables(rows),
     ]
-    from .serialization import atomic_write
+    from ..serialization import atomic_write
 
     atomic_write(path, "\n".join(text))
     return path
@@ -1145,7 +1145,7 @@ def write_summary(rows: list[dict[str, str]], path: str | Path, command: str | N
 
 # --- plots ------------------------------------------------------------------------------
 def _savefig(fig, path: Path) -> None:
-    from .serialization import atomic_path
+    from ..serialization import atomic_path
 
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=80, format="png")
@@ -1298,7 +1298,7 @@ def write_plots(rows: list[dict[str, str]], out: Path, trace_dir: Path | None = 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="rover-slip eval",
-        description="Evaluate controllers on scenario sets (see rover_slip_env.evaluate).",
+        description="Evaluate controllers on scenario sets (see rover_slip_env.tools.evaluate).",
     )
     p.add_argument(
         "--scenarios",
@@ -1334,7 +1334,7 @@ def build_parser() -> argparse.ArgumentParser:
         "of --workers CPUs bound to 127.0.0.1",
     )
 
-    from .serialization import TRUST_PICKLE_HELP
+    from ..serialization import TRUST_PICKLE_HELP
 
     p.add_argument("--trust-pickle", action="store_true", help=TRUST_PICKLE_HELP + " (ppo:PATH models)")
     p.add_argument(
@@ -1358,7 +1358,7 @@ def with_model(sets: Sequence[ScenarioSet], model: str) -> list[ScenarioSet]:
 
 def main(argv: Sequence[str] | None = None, prog: str = "rover-slip eval") -> int:
     """The ``rover-slip eval`` command (``prog`` only names it in the summary)."""
-    from .controllers import split_specs
+    from ..controllers import split_specs
 
     argv = list(sys.argv[1:] if argv is None else argv)
     a = build_parser().parse_args(argv)
@@ -1366,7 +1366,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "rover-slip eval") -> in
         if a.scenarios:
             paths = [s for item in a.scenarios for s in item.split(",") if s.strip()]
         else:
-            from ._resources import config_dir
+            from .._resources import config_dir
 
             paths = sorted(str(p) for p in (config_dir() / "scenarios").glob("*.toml"))
         sets = load_scenarios(paths)
@@ -1404,4 +1404,4 @@ def main(argv: Sequence[str] | None = None, prog: str = "rover-slip eval") -> in
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main(prog="python -m rover_slip_env.evaluate"))
+    sys.exit(main(prog="python -m rover_slip_env.tools.evaluate"))
