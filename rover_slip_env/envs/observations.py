@@ -172,3 +172,48 @@ def observation_table(obs_mode: str = "state", bounds: Bounds | None = None, tor
             "Bounds: " + "; ".join(notes) + ". R wheel radius, w_max max wheel rate, a the sliding speed."
         )
     return "\n".join(lines)
+
+
+def _wrap(a):
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def _heading(roll, pitch, yaw):
+    return [roll[:, None], pitch[:, None], np.sin(yaw)[:, None], np.cos(yaw)[:, None]]
+
+
+def _goal(rel, yaw):
+    """Distance and bearing (relative to the heading, left positive) of the vectors ``rel``."""
+    return [np.linalg.norm(rel, axis=-1)[:, None], _wrap(np.arctan2(rel[:, 1], rel[:, 0]) - yaw)[:, None]]
+
+
+def state_observation(roll, pitch, yaw, v_body, rel_goal, rates, slip, lateral_slip, sinkage, loads):
+    """(N, 40) float64 rows of the ``state`` layout from per-row arrays: attitude [rad], yaw
+    [rad], body velocity (N, 3), goal vector (N, 2) m, normalised wheel rates, slips,
+    sinkage [m] and normalised normal loads (N, 6) each."""
+    parts = [*_heading(roll, pitch, yaw), v_body, *_goal(rel_goal, yaw), rates, slip, lateral_slip]
+    return np.concatenate(parts + [sinkage, loads], axis=-1)
+
+
+def sensors_observation(roll, pitch, yaw, rates, vo, rel_odometry, torques=None):
+    """Rows of the ``sensors`` layout: IMU attitude and yaw [rad], normalised encoder rates
+    (N, 6), visual-odometry velocity (N, 3), the odometry's goal vector (N, 2) m, and with
+    ``torques`` (N, 6) the normalised axle torques (coupled model)."""
+    parts = [*_heading(roll, pitch, yaw), rates, vo, *_goal(rel_odometry, yaw)]
+    return np.concatenate(parts + ([] if torques is None else [torques]), axis=-1)
+
+
+def vo_velocity(v_body, noise, std, rel, yaw_std):
+    """Visual-odometry reading: ``v_body`` (N, 3) plus ``noise`` (N, 3) standard normals
+    scaled by ``std + rel |v|`` [m/s] (v_x, v_y) and ``yaw_std`` [rad/s] (yaw rate)."""
+    sd = np.empty_like(v_body)
+    sd[:, :2] = std + rel * np.abs(v_body[:, :2])
+    sd[:, 2] = yaw_std
+    return v_body + sd * noise
+
+
+def clip_observation(x, low, high):
+    """(float32 x clipped into [low, high], (N,) bool: some value was outside)."""
+    x = x.astype(np.float32)
+    clipped = np.any((x < low) | (x > high), axis=-1)
+    return np.clip(x, low, high), clipped

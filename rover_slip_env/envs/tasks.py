@@ -1,9 +1,13 @@
-"""Tasks: what an episode is (terrain, soil, start and goal draws) and how progress counts.
+"""Tasks: what an episode is (terrain, soil, start and goal draws), how progress counts and
+when it succeeds (panda-gym's Task/Robot split: the task knows goals, the core the rover).
 
-A task is small: it builds its candidate terrains once, at construction (so that the
-batched stepper holds them all and a reset only switches an index), and draws an
-:class:`Episode` at reset from the env's ``np_random``. Observations, rewards and
-termination are task-agnostic and live in :mod:`.core`.
+A task builds its candidate terrains once, at construction (so that the batched stepper
+holds them all and a reset only switches an index), and draws an :class:`Episode` at reset
+from the env's ``np_random``. During an episode the core asks it for the step's progress
+(:meth:`Task.progress`) and for the waypoint advance and success (:meth:`Task.advance`);
+both are plain functions on per-row arrays (:func:`progress_distance`, :func:`progress_path`,
+:func:`advance_waypoints`). Observations, reward weighting and failures live in :mod:`.core`
+and :mod:`.rewards`.
 
 Progress (the ``progress`` reward term, m per step):
 
@@ -27,7 +31,7 @@ from ..physics import Soil, available_soils, load_soil
 from ..physics.terrain import Terrain, flat, load_terrain, slope, step
 from .randomization import check_reachable, randomize_soil, validate_ranges
 
-__all__ = ["Episode", "Task", "TASKS", "make_task"]
+__all__ = ["Episode", "Task", "TASKS", "advance_waypoints", "make_task", "progress_distance", "progress_path"]
 
 
 @dataclass(frozen=True)
@@ -58,6 +62,38 @@ def resolve_soil(soil: Any) -> Soil | None:
     if soil is None or isinstance(soil, Soil):
         return soil
     return load_soil(soil)
+
+
+def progress_distance(old, new, wp):
+    """(N,) m: decrease of the horizontal distance to the waypoint ``wp`` (N, 2) from the
+    position ``old`` to ``new`` (N, 2)."""
+    return np.linalg.norm(wp - old, axis=-1) - np.linalg.norm(wp - new, axis=-1)
+
+
+def progress_path(old, new, wp, seg0):
+    """(N,) m: advance from ``old`` to ``new`` along the segment ``seg0`` -> ``wp`` minus the
+    growth of the cross-track error |e| (all (N, 2) m)."""
+    d = wp - seg0
+    u = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9)
+    along = np.sum((new - old) * u, -1)
+    cross_old = np.abs(u[:, 0] * (old[:, 1] - seg0[:, 1]) - u[:, 1] * (old[:, 0] - seg0[:, 0]))
+    cross_new = np.abs(u[:, 0] * (new[:, 1] - seg0[:, 1]) - u[:, 1] * (new[:, 0] - seg0[:, 0]))
+    return along - (cross_new - cross_old)
+
+
+def advance_waypoints(waypoints, n_waypoints, index, segment_start, xy, radius):
+    """Waypoint switching of one step, per row: (index, segment_start, success).
+
+    ``waypoints`` (N, K, 2) m, ``n_waypoints`` (N,), current ``index`` (N,), ``segment_start``
+    (N, 2) m, position ``xy`` (N, 2) m, ``radius`` m. A row within ``radius`` of its current
+    waypoint moves on to the next one (whose segment starts at the reached waypoint); reaching
+    the last one is a success (the index stays on it).
+    """
+    wp = waypoints[np.arange(len(index)), index]
+    reached = np.linalg.norm(wp - xy, axis=-1) < radius
+    success = reached & (index + 1 >= n_waypoints)
+    moved = reached & ~success
+    return index + moved, np.where(moved[:, None], wp, segment_start), success
 
 
 #: the type of every task option (checked before any value is used): "pair" = 2 finite
@@ -166,6 +202,33 @@ class Task:
         if not self.terrains:
             raise ValueError(f"task {self.key!r}: no terrain")
 
+    # --- episode logic (per-row arrays, called by the core every step) ----------------------
+    @property
+    def max_waypoints(self) -> int:
+        """The most waypoints an episode can have (sizes the core's waypoint arrays)."""
+        return 1
+
+    def progress(self, old, new, wp, seg0) -> np.ndarray:
+        """(N,) m, the step's progress from ``old`` to ``new`` towards the current waypoint
+        ``wp`` (segment from ``seg0``) in this task's ``progress_mode``."""
+        if self.progress_mode == "distance":
+            return progress_distance(old, new, wp)
+        return progress_path(old, new, wp, seg0)
+
+    def advance(self, ep, rows, xy, radius):
+        """(index, segment_start, success) of ``rows`` of the episode state ``ep`` (an
+        :class:`~.episode.EpisodeState`) at positions ``xy`` (N, 2) m: the waypoint advance of
+        :func:`advance_waypoints` with goal radius ``radius`` m."""
+        return advance_waypoints(
+            ep.waypoints[rows], ep.n_waypoints[rows], ep.waypoint[rows], ep.segment_start[rows], xy, radius
+        )
+
+    def bind_soil(self, soil: Any, given: bool) -> Soil | None:
+        """The soil every episode starts from (None: the terrain's soil map), from the
+        configured ``soil`` (a name, path, Soil or None); ``given``: the user passed it as
+        the ``soil`` keyword. A task that draws its own soils (SoilRandomized) uses it."""
+        return resolve_soil(soil)
+
     # --- to override ---------------------------------------------------------------------
     def build_terrains(self) -> list[Terrain]:
         return [flat(size=tuple(self.options.get("size", (14.0, 6.0))), name="flat")]
@@ -268,6 +331,15 @@ class SoilRandomized(Task):
         validate_ranges(self.ranges)
         check_reachable(self.base_soils, self.ranges)
 
+    def bind_soil(self, soil, given):
+        """A ``soil`` keyword replaces the base soils (each episode still perturbs it within
+        ``ranges``); the episodes then carry their own soil."""
+        s = resolve_soil(soil)
+        if not given or s is None:
+            return s
+        self.set_base_soils([s])
+        return None
+
     def set_base_soils(self, soils: Sequence[Any]) -> None:
         self.base_soils = [resolve_soil(s) for s in soils]
         check_reachable(self.base_soils, self.ranges)
@@ -285,6 +357,10 @@ class Traverse(Task):
     key = "traverse"
     allowed_options = ("start", "start_yaw_deg", "waypoints", "avoid_soils", "avoid_radius")
     max_tries = 200
+
+    @property
+    def max_waypoints(self):
+        return len(self._boxes())
 
     def build_terrains(self):
         return [load_terrain("mixed_soil")]

@@ -41,6 +41,7 @@ import numpy as np
 from ._kernels import contact_search, cross
 from .coupled import MotorLimits, _Ctx, _where_rows, fit_multipliers, solve_coupled
 from .kinematics import SLIDE_SPEED
+from .motion import immobilised
 from .rover import Rover, RoverBatch
 from .soil import Soil, SoilBatch
 from .statics import ContactForces, solve_contact_forces
@@ -745,10 +746,8 @@ class RoverSim:
         pl, cf, wr, v_hub, twist, limited, drive = last
         placement = self.place(new)
         self._place_cache = (new.pose.copy(), placement)
-        rim = np.abs(om * self.rover.radius[:, None])
-        commanded = np.max(rim, axis=-1) > 1e-3
-        progress = np.linalg.norm(twist[:, :2], axis=-1)
-        immob = commanded & (progress < 0.05 * np.mean(rim, axis=-1))
+        rb = self.rover
+        immob = immobilised(twist, pl.hubs - pl.com[:, None], om, rb.radius, rb.max_wheel_rate)
         info = StepInfo(
             Fn=cf.forces[..., 0],
             Ft=cf.forces[..., 1],

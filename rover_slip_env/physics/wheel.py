@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .kinematics import SLIDE_SPEED, hub_speed
+from .motion import raw_traction
 from .wheel_soil import (
     _abs_cos,
     bulldozing_resistance,
@@ -77,7 +78,7 @@ def wheel_response(Fn, Ft, Fl, omega, soil, radius, width, g=9.81, slide_speed=S
     Rr = compaction_resistance(z, soil, R, width)
     Rb = bulldozing_resistance(z, soil, R, width, g)
     roll = np.sign(om)
-    Fts = np.where(loaded, Ft + Rr * roll, 0.0)
+    Fts = np.where(loaded, raw_traction(Ft, Rr, om), 0.0)
     Fls = np.where(loaded, np.sign(Fl) * np.maximum(np.abs(Fl) - Rb, 0.0), 0.0)
     xi = np.arctan2(Fls, Fts)
     Fs = np.hypot(Fts, Fls)
