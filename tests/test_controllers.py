@@ -104,7 +104,7 @@ def _slip_run(spec, steps=30, **env_kw):
         a = ctrl.act(obs)
         obs, _, term, trunc, info = env.step(a)
         base = getattr(ctrl, "base", ctrl)
-        true.append(float(np.mean(core.slip[0][core.loaded[0]])))
+        true.append(float(np.mean(core.episode.slip[0][core.episode.loaded[0]])))
         ok = isinstance(base, SlipControl) and np.any(np.isfinite(base.s_f))
         est.append(float(np.nanmean(base.s_f)) if ok else np.nan)
         cmd.append(a.copy())

@@ -428,8 +428,8 @@ def test_wheel_validity_flag_and_one_warning_per_episode():
         assert len([w for w in rec if "outside the model" in str(w.message)]) == 1
         f = np.array(flags)
         assert f.shape == (6, 6) and f.any()
-        z = core.sinkage[0]
-        np.testing.assert_array_equal(f[-1], core.loaded[0] & (z > SINKAGE_VALIDITY * core.R))
+        z = core.episode.sinkage[0]
+        np.testing.assert_array_equal(f[-1], core.episode.loaded[0] & (z > SINKAGE_VALIDITY * core.R))
     # dry sand stays inside: no flag
     e2 = gym.make("RoverSlip/FlatTraction-v0", soil="dry_sand")
     _obs, info = e2.reset(seed=0)

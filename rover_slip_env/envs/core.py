@@ -247,23 +247,7 @@ class RoverSlipCore:
 
     # ------------------------------------------------------------------------------------
     def _validate_extent(self):
-        pts = self.task.goal_extent()
-        fl, fw = self.rover.footprint
-        for t in self.terrains:
-            x0, x1, y0, y1 = t.extent
-            sx, sy = pts[0]
-            if not (x0 + fl / 2 <= sx <= x1 - fl / 2 and y0 + fw / 2 <= sy <= y1 - fw / 2):
-                raise ValueError(
-                    f"task {self.task_key!r}: start ({sx:g}, {sy:g}) m leaves no room for rover "
-                    f"{self.rover.name!r} ({fl:.3g} x {fw:.3g} m) on terrain {t.name!r} "
-                    f"(x {x0:g}..{x1:g} m, y {y0:g}..{y1:g} m)"
-                )
-            for gx, gy in pts[1:]:
-                if not (x0 <= gx <= x1 and y0 <= gy <= y1):
-                    raise ValueError(
-                        f"task {self.task_key!r}: a goal/waypoint can lie at ({gx:g}, {gy:g}) m, outside "
-                        f"terrain {t.name!r} (x {x0:g}..{x1:g} m, y {y0:g}..{y1:g} m)"
-                    )
+        self.task.check_extent(self.rover)
 
     @property
     def episode(self) -> EpisodeState:
@@ -301,12 +285,8 @@ class RoverSlipCore:
         self.sim.set_soils([e.soil for e in eps], rows)
         pose, time = self.state.pose.copy(), self.state.time.copy()
         for r, e in zip(rows, eps, strict=True):
-            if len(e.waypoints) > ep.waypoints.shape[1]:
-                raise ValueError(f"task {self.task_key!r}: {len(e.waypoints)} waypoints > max_waypoints")
             pose[r], time[r] = e.start, 0.0
-            ep.waypoints[r] = 0.0
-            ep.waypoints[r, : len(e.waypoints)] = e.waypoints
-            ep.n_waypoints[r] = len(e.waypoints)
+            ep.set_waypoints(r, e.waypoints)
             terrain = self.terrains[e.terrain_index]
             soil_g = e.soil.g if e.soil is not None else terrain.soils[0].g
             self.sim.set_gravity(soil_g if self.g_fixed is None else self.g_fixed, r)
@@ -317,19 +297,20 @@ class RoverSlipCore:
         # the rover standing still: placement, statics and wheel-soil response at zero rates
         ev = self.sim.evaluate(RoverState(pose[rows], time[rows]), np.zeros((len(rows), 6)), rows)
         pl, cf, wr = ev.placement, ev.contacts, ev.wheels
-        self._store(rows, pl, cf.forces, cf.loaded, wr.slip, wr.lateral_slip, wr.sinkage, ev.drive.torque)
+        self._store(rows, pl, cf.forces, cf.loaded, wr, ev.drive.torque)
         for j, r in enumerate(rows):
             self.trajectory[r] = [pl.origin[j].copy()]
         obs, clipped = self.observe(rows, rngs)
-        return obs, [self._info(r, clipped[j], None) for j, r in enumerate(rows)]
+        return obs, [self._info(r, clipped[j]) for j, r in enumerate(rows)]
 
-    def _store(self, rows, pl, forces, loaded, slip, lat, sink, torque):
-        """The rows' last wheel-soil diagnostics (zero on unloaded wheels) and placement."""
+    def _store(self, rows, pl, forces, loaded, w, torque):
+        """The rows' last wheel-soil diagnostics (zero on unloaded wheels; ``w``: slips and
+        sinkage of a WheelResponse or StepInfo) and placement."""
         self._ep.put(
             rows,
-            slip=slip,
-            lateral_slip=lat,
-            sinkage=np.where(loaded, sink, 0.0),
+            slip=w.slip,
+            lateral_slip=w.lateral_slip,
+            sinkage=np.where(loaded, w.sinkage, 0.0),
             normal_load=np.where(loaded, forces[..., 0], 0.0),
             forces=np.where(loaded[..., None], forces, 0.0),
             loaded=loaded,
@@ -354,57 +335,47 @@ class RoverSlipCore:
         self.state = RoverState(
             np.where(active[:, None], new.pose, self.state.pose), np.where(active, new.time, self.state.time)
         )
-        pl, om = take_rows(info.placement, rows), om[rows]
-        self._record(rows, info, pl, om)
-        lever = pl.hubs - pl.com[:, None]
-        imm = immobilised(info.twist[rows], lever, om, self.R, self.w_max, self.imm_frac, self.imm_cmd)
+        info, om = take_rows(info, rows), om[rows]
+        pl = info.placement
+        self._record(rows, info, om)
+        lever, rule = pl.hubs - pl.com[:, None], (self.R, self.w_max, self.imm_frac, self.imm_cmd)
+        imm = immobilised(info.twist, lever, om, *rule)
         ep.put(rows, stall=rw.stall_time(ep.stall[rows], imm, self.dt), steps=ep.steps[rows] + 1)
         xy = self.state.pose[rows, :2]
         prog = self.task.progress(old_xy, xy, ep.current_waypoint(rows), ep.segment_start[rows])
         idx, seg, success = self.task.advance(ep, rows, xy, self.goal_radius)
         ep.put(rows, waypoint=idx, segment_start=seg)
-        tip = rw.tipped(pl.roll, pl.pitch, pl.in_reach, self.tip_roll, self.tip_pitch)
-        blk = rw.blocked(ep.stall[rows], self.immobilised_time)
-        term, trunc, reason = rw.termination(success, tip, ~pl.inside, blk, ep.steps[rows], self.time_limit)
-        energy = rw.motor_energy(info.motor_power[rows], self.dt)
-        mean_slip, mean_sink = rw.loaded_means(info.slip[rows], info.sinkage[rows], info.loaded[rows])
-        weight = self.rover.mass * self.sim.g[rows]
-        failure = term & ~success
-        raw = rw.reward_terms(prog, energy, weight, mean_slip, mean_sink, self.R, self.dt, success, failure)
-        rewards, terms = rw.weigh(raw, self.weights)
+        flags = dict(
+            success=success,
+            tipped=rw.tipped(pl.roll, pl.pitch, pl.in_reach, self.tip_roll, self.tip_pitch),
+            out=~pl.inside,
+            blocked=rw.blocked(ep.stall[rows], self.immobilised_time),
+        )
+        term, trunc, reason = rw.termination(**flags, steps=ep.steps[rows], time_limit=self.time_limit)
+        rewards, step = self._reward(rows, info, prog, success, term & ~success)
+        step.update(flags, termination=reason)
         obs, clipped = self.observe(rows, [rngs[r] for r in rows])
-        infos = []
-        for j, r in enumerate(rows):
-            extra = dict(
-                terms={k: float(terms[k][j]) for k in REWARD_TERMS},
-                success=bool(success[j]),
-                blocked=bool(blk[j]),
-                tipped=bool(tip[j]),
-                out=bool(not pl.inside[j]),
-                energy=float(energy[j]),
-                progress=float(prog[j]),
-                mean_slip=float(mean_slip[j]),
-                termination=rw.REASONS[reason[j]],
-            )
-            infos.append(self._info(r, clipped[j], extra))
+        infos = [self._info(r, clipped[j], step, j) for j, r in enumerate(rows)]
         return rows, obs, rewards, term, trunc, infos
 
-    def _record(self, rows, info, pl, om):
-        """Store the step's diagnostics, rates, body velocity, odometry and trajectory of ``rows``."""
-        ep = self._ep
-        forces = np.stack([info.Fn, info.Ft, info.Fl], -1)[rows]
-        self._store(
-            rows,
-            pl,
-            forces,
-            info.loaded[rows],
-            info.slip[rows],
-            info.lateral_slip[rows],
-            info.sinkage[rows],
-            info.torque[rows],
+    def _reward(self, rows, info, progress, success, failure):
+        """(rewards, the step's per-row values for the infos) from the stepper's ``info``."""
+        energy = rw.motor_energy(info.motor_power, self.dt)
+        mean_slip, mean_sink = rw.loaded_means(info.slip, info.sinkage, info.loaded)
+        weight = self.rover.mass * self.sim.g[rows]
+        raw = rw.reward_terms(
+            progress, energy, weight, mean_slip, mean_sink, self.R, self.dt, success, failure
         )
+        rewards, terms = rw.weigh(raw, self.weights)
+        return rewards, dict(terms=terms, energy=energy, progress=progress, mean_slip=mean_slip)
+
+    def _record(self, rows, info, om):
+        """Store the step's diagnostics (``info``: the rows' StepInfo), rates, body velocity,
+        odometry and trajectory of ``rows``."""
+        ep, pl = self._ep, info.placement
+        self._store(rows, pl, np.stack([info.Fn, info.Ft, info.Fl], -1), info.loaded, info, info.torque)
         # velocities: twist at G (world) -> reference point B, body frame
-        V, Om = info.twist[rows, :3], info.twist[rows, 3:]
+        V, Om = info.twist[:, :3], info.twist[:, 3:]
         vB = V + np.cross(Om, pl.origin - pl.com)
         v_body = np.empty((len(rows), 3))
         v_body[:, :2] = np.einsum("nji,nj->ni", pl.rotation, vB)[:, :2]
@@ -454,36 +425,24 @@ class RoverSlipCore:
         return x, clipped
 
     # --- info ----------------------------------------------------------------------------
-    def _info(self, r, clipped, extra) -> dict[str, Any]:
-        """The info dict of row ``r``; ``extra``: the step's values (None at a reset)."""
-        ep = self._ep
-        loaded, sink = ep.loaded[r], ep.sinkage[r]
-        invalid = loaded & (sink > SINKAGE_VALIDITY * self.R)
-        if invalid.any() and not ep.validity_warned[r]:
-            ep.validity_warned[r] = True
-            z = float(np.max(sink))
-            warnings.warn(
-                f"{self.rover.name} on {ep.soil_names[r]}: wheel sinkage {z:.3g} m "
-                f"= {z / self.R:.2f} R exceeds {SINKAGE_VALIDITY:g} R, the limit of "
-                "the contact model's validity (info['wheel_invalid']); results of this episode are "
-                "outside the model (warned once per episode)",
-                RuntimeWarning,
-                stacklevel=2,
-            )
-        e = extra or {}
+    def _info(self, r, clipped, step=None, j=0) -> dict[str, Any]:
+        """The info dict of row ``r``; ``step``: the step's per-row arrays, ``j`` the row's
+        index in them (None at a reset: zero terms, no flags)."""
+        ep, e = self._ep, {} if step is None else {k: v[j] for k, v in step.items() if k != "terms"}
+        terms = {k: 0.0 if step is None else float(step["terms"][k][j]) for k in REWARD_TERMS}
         return {
-            "reward_terms": e.get("terms", {k: 0.0 for k in REWARD_TERMS}),
-            "is_success": e.get("success", False),
-            "blocked": e.get("blocked", False),
-            "tipped": e.get("tipped", False),
-            "out_of_map": e.get("out", False),
-            "termination": e.get("termination", ""),
+            "reward_terms": terms,
+            "is_success": bool(e.get("success", False)),
+            "blocked": bool(e.get("blocked", False)),
+            "tipped": bool(e.get("tipped", False)),
+            "out_of_map": bool(e.get("out", False)),
+            "termination": rw.REASONS[e.get("termination", 0)],
             "distance_to_goal": float(np.linalg.norm(ep.current_waypoint(r) - self.state.pose[r, :2])),
             "waypoint": int(ep.waypoint[r]),
-            "progress": e.get("progress", 0.0),
-            "energy": e.get("energy", 0.0),
-            "mean_slip": e.get("mean_slip", 0.0),
-            "max_sinkage": float(np.max(np.where(loaded, sink, 0.0))),
+            "progress": float(e.get("progress", 0.0)),
+            "energy": float(e.get("energy", 0.0)),
+            "mean_slip": float(e.get("mean_slip", 0.0)),
+            "max_sinkage": float(np.max(np.where(ep.loaded[r], ep.sinkage[r], 0.0))),
             "stall_time": float(ep.stall[r]),
             "pose": self.state.pose[r].copy(),
             "sim_time": float(self.state.time[r]),
@@ -491,9 +450,27 @@ class RoverSlipCore:
             "terrain": self.terrains[int(self.sim.terrain_index[r])].name,
             "g": float(self.sim.g[r]),
             "obs_clipped": bool(clipped),
-            "action_clipped": int(self.action_clipped[r]) if extra is not None else 0,
-            "wheel_invalid": invalid.copy(),
+            "action_clipped": int(self.action_clipped[r]) if step is not None else 0,
+            "wheel_invalid": self._validity(r),
         }
+
+    def _validity(self, r) -> np.ndarray:
+        """(6,) bool, loaded wheels sunk beyond the contact model's validity (warned once per
+        episode and row)."""
+        ep = self._ep
+        invalid = ep.loaded[r] & (ep.sinkage[r] > SINKAGE_VALIDITY * self.R)
+        if invalid.any() and not ep.validity_warned[r]:
+            ep.validity_warned[r] = True
+            z = float(np.max(ep.sinkage[r]))
+            warnings.warn(
+                f"{self.rover.name} on {ep.soil_names[r]}: wheel sinkage {z:.3g} m "
+                f"= {z / self.R:.2f} R exceeds {SINKAGE_VALIDITY:g} R, the limit of "
+                "the contact model's validity (info['wheel_invalid']); results of this episode are "
+                "outside the model (warned once per episode)",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+        return invalid
 
     # --- rendering -----------------------------------------------------------------------
     def render_data(self, r: int) -> RenderData:

@@ -109,6 +109,15 @@ class EpisodeState:
         for k, v in values.items():
             put_rows(getattr(self, k), v, rows)
 
+    def set_waypoints(self, r: int, waypoints) -> None:
+        """Row ``r``'s waypoints (K, 2) m, from the first; ``ValueError`` beyond the layout's room."""
+        k = len(waypoints)
+        if k > self.waypoints.shape[1]:
+            raise ValueError(f"{k} waypoints exceed the task's max_waypoints = {self.waypoints.shape[1]}")
+        self.waypoints[r] = 0.0
+        self.waypoints[r, :k] = waypoints
+        self.n_waypoints[r] = k
+
     def take(self, rows) -> EpisodeState:
         """A copy of rows ``rows``."""
         return take_rows(self, np.asarray(rows, dtype=np.int64))

@@ -14,11 +14,13 @@ Reward (each raw term below times its weight from ``[reward]``, ``configs/envs/*
 * ``sinkage`` [s]: minus the mean sinkage of the loaded wheels over R times dt;
 * ``terminal`` [-]: +1 on success, -1 on a failure (tipped, left the map, blocked).
 
-Episode ends (:func:`termination`), one reason per row (``info["termination"]``), checked in
+Terminations (:func:`termination`), one reason per row (``info["termination"]``), checked in
 this order: ``"success"`` (every waypoint reached), ``"tipped"`` (roll or pitch beyond the
 limits, or fewer than 3 wheels within reach of the ground), ``"out_of_map"`` (a wheel contact
-off the terrain), ``"blocked"`` (immobilised for ``immobilised_time``), ``"time_limit"`` (the
-env's own step limit: truncation); ``""`` while the episode goes on.
+off the terrain), ``"blocked"`` (immobilised for ``immobilised_time``); ``""`` otherwise. A
+time limit is a truncation (the ``truncated`` flag), not a termination reason: Gymnasium's
+``TimeLimit`` applies it outside the single env, so the env cannot name it, and the vector env
+(which counts steps itself) names it alike; :func:`end_reason` gives ``"time_limit"`` for it.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from .config import REWARD_TERMS
 
 __all__ = [
     "REASONS",
+    "TIME_LIMIT",
     "blocked",
     "end_reason",
     "motor_energy",
@@ -42,8 +45,10 @@ __all__ = [
     "weigh",
 ]
 
-#: termination reason codes -> names (code 0: the episode goes on)
-REASONS = ("", "success", "tipped", "out_of_map", "blocked", "time_limit")
+#: termination reason codes -> names (code 0: not terminated)
+REASONS = ("", "success", "tipped", "out_of_map", "blocked")
+#: how :func:`end_reason` names a truncation
+TIME_LIMIT = "time_limit"
 
 
 def motor_energy(motor_power, dt):
@@ -105,19 +110,19 @@ def termination(success, tipped, out, blocked, steps, time_limit):
 
     ``success``/``tipped``/``out``/``blocked`` (N,) bool; ``steps`` (N,) int against
     ``time_limit`` (int, or None: no step limit of the env's own). A step can raise several
-    flags; the reason is the first in the order of :data:`REASONS`, and a truncated episode
-    that also terminates reports the termination.
+    flags; the reason is the first in the order of :data:`REASONS` (0 when not terminated,
+    truncated or not).
     """
     terminated = success | tipped | out | blocked
     truncated = np.zeros(len(steps), dtype=bool) if not time_limit else steps >= time_limit
     reason = np.zeros(len(steps), dtype=np.int64)
-    for code, flag in ((5, truncated), (4, blocked), (3, out), (2, tipped), (1, success)):
+    for code, flag in ((4, blocked), (3, out), (2, tipped), (1, success)):
         reason = np.where(flag, code, reason)
     return terminated, truncated, reason
 
 
 def end_reason(info: Mapping, truncated: bool) -> str:
-    """How an episode ended, for a caller that steps a wrapped env: ``info["termination"]``,
-    else ``"time_limit"`` when an outer wrapper (Gymnasium's TimeLimit) truncated it, else
-    ``""`` (not ended)."""
-    return info["termination"] or ("time_limit" if truncated else "")
+    """How an episode ended: ``info["termination"]`` (a termination), else ``"time_limit"``
+    when the step was ``truncated`` (by the env's step limit or Gymnasium's TimeLimit wrapper),
+    else ``""`` (not ended)."""
+    return info["termination"] or (TIME_LIMIT if truncated else "")

@@ -259,6 +259,27 @@ class Task:
         s = self.draw_soil(rng, soil, options)
         return Episode(k, s, (x0, y0, yaw), wps)
 
+    def check_extent(self, rover: Any) -> None:
+        """``ValueError`` unless the start leaves room for ``rover``'s footprint and every goal
+        or waypoint the task can draw lies on each of its terrains."""
+        pts = self.goal_extent()
+        fl, fw = rover.footprint
+        for t in self.terrains:
+            x0, x1, y0, y1 = t.extent
+            sx, sy = pts[0]
+            if not (x0 + fl / 2 <= sx <= x1 - fl / 2 and y0 + fw / 2 <= sy <= y1 - fw / 2):
+                raise ValueError(
+                    f"task {self.key!r}: start ({sx:g}, {sy:g}) m leaves no room for rover "
+                    f"{rover.name!r} ({fl:.3g} x {fw:.3g} m) on terrain {t.name!r} "
+                    f"(x {x0:g}..{x1:g} m, y {y0:g}..{y1:g} m)"
+                )
+            for gx, gy in pts[1:]:
+                if not (x0 <= gx <= x1 and y0 <= gy <= y1):
+                    raise ValueError(
+                        f"task {self.key!r}: a goal/waypoint can lie at ({gx:g}, {gy:g}) m, outside "
+                        f"terrain {t.name!r} (x {x0:g}..{x1:g} m, y {y0:g}..{y1:g} m)"
+                    )
+
     def goal_extent(self) -> np.ndarray:
         """(M, 2) m: corners of every point a start or goal can take (for validation/bounds)."""
         x0, y0 = (float(v) for v in self.options.get("start", (1.5, 0.0)))

@@ -18,6 +18,14 @@ import numpy as np
 __all__ = ["DEFAULT_OUT", "main", "policy_path", "run_demo"]
 
 ENV_ID = "RoverSlip/ObstacleCrossing-v0"
+#: the summary's "end" for each termination reason (``info["termination"]``, ``envs.rewards``)
+END_TEXT = {
+    "success": "goal reached",
+    "tipped": "tipped",
+    "out_of_map": "left the map",
+    "blocked": "blocked",
+    "time_limit": "time limit",
+}
 
 
 def policy_path() -> Path:
@@ -63,6 +71,8 @@ def run_demo(
 
     import rover_slip_env  # noqa: F401  (registers the ids)
 
+    from ..envs.rewards import end_reason
+
     env_id, ctrl = ENV_ID, None
     if policy is not None:
         from ..controllers import make_controller
@@ -78,12 +88,13 @@ def run_demo(
     if ctrl is not None:
         ctrl.reset(info, obs)
     x0 = info["pose"].copy()
+    ep = core.episode  # read-only view of the per-row episode state
     t, slip, sink, xs, zs = (
         [0.0],
-        [core.slip[0].copy()],
-        [core.sinkage[0].copy()],
+        [ep.slip[0].copy()],
+        [ep.sinkage[0].copy()],
         [x0[0]],
-        [core.placement.origin[0, 2]],
+        [ep.placement.origin[0, 2]],
     )
     action = np.ones(env.action_space.shape, dtype=np.float32)  # full forward on every wheel
     end = "time limit"
@@ -96,24 +107,15 @@ def run_demo(
         for _ in range(limit):
             obs, r, term, trunc, info = env.step(action if ctrl is None else ctrl.act(obs))
             t.append(info["sim_time"])
-            slip.append(core.slip[0].copy())
-            sink.append(core.sinkage[0].copy())
+            ep = core.episode
+            slip.append(ep.slip[0].copy())
+            sink.append(ep.sinkage[0].copy())
             xs.append(info["pose"][0])
-            zs.append(core.placement.origin[0, 2])
+            zs.append(ep.placement.origin[0, 2])
             bar.update(1)
             bar.set_postfix(x=f"{info['pose'][0]:.2f} m", slip=f"{info['mean_slip']:.2f}")
             if term or trunc:
-                end = (
-                    "blocked"
-                    if info["blocked"]
-                    else "goal reached"
-                    if info["is_success"]
-                    else "tipped"
-                    if info["tipped"]
-                    else "left the map"
-                    if info["out_of_map"]
-                    else "truncated"
-                )
+                end = END_TEXT[end_reason(info, trunc)]
                 break
         if bar.total != bar.n:  # ended before the step limit: the bar ends at the steps run
             bar.total = bar.n

@@ -513,6 +513,7 @@ def run_episode(
     An SB3 model is loaded once per process (and reused for its next episodes);
     ``trust_pickle`` allows its pickled files (runs code from them)."""
     from ..controllers import make_controller
+    from ..envs.rewards import end_reason
 
     ctrl = make_controller(controller, trust_pickle=trust_pickle, cache=True)
     env = make_env(scenario, ctrl.obs_mode, ctrl.action_mode)
@@ -531,7 +532,7 @@ def run_episode(
         records: list[dict[str, float]] | None = [] if trace else None
         limit = max_steps if max_steps is not None else None
         while True:
-            seg0 = core.seg_start[0].copy()
+            seg0 = core.episode.segment_start[0].copy()
             action = ctrl.act(obs)
             obs, _r, term, trunc, info = env.step(action)
             steps += 1
@@ -542,12 +543,13 @@ def run_episode(
             xy = new
             energy += float(info["energy"])
             slips.append(float(info["mean_slip"]))
-            loaded = core.loaded[0]
+            ep = core.episode  # read-only view of the per-row episode state
+            loaded = ep.loaded[0]
             if loaded.any():
-                max_slip = max(max_slip, float(np.max(np.abs(core.slip[0][loaded]))))
+                max_slip = max(max_slip, float(np.max(np.abs(ep.slip[0][loaded]))))
             max_sink = max(max_sink, float(info["max_sinkage"]))
             cmds.append(float(np.mean(np.abs(action))))
-            wp = core.waypoints[0, core.wp_idx[0]] if not info["is_success"] else core.waypoints[0, -1]
+            wp = ep.current_waypoint(0) if not info["is_success"] else ep.goal(0)
             d = wp - seg0
             n = float(np.linalg.norm(d))
             if n > 1e-9:
@@ -563,7 +565,7 @@ def run_episode(
                     "x": float(xy[0]),
                     "y": float(xy[1]),
                     "mean_slip": float(info["mean_slip"]),
-                    "max_slip": float(np.max(np.abs(core.slip[0]))),
+                    "max_slip": float(np.max(np.abs(ep.slip[0]))),
                     "command": float(np.mean(np.abs(action))),
                     "command_left": float(np.mean(np.abs(action[[0, 2, 4]])))
                     if action.shape == (6,)
@@ -571,25 +573,14 @@ def run_episode(
                     "command_right": float(np.mean(np.abs(action[[1, 3, 5]])))
                     if action.shape == (6,)
                     else 0.0,
-                    "speed": float(np.hypot(*core.v_body[0, :2])),
+                    "speed": float(np.hypot(*ep.v_body[0, :2])),
                     "cross_track": e_final,
                 }
                 rec.update(_controller_state(ctrl))
                 records.append(rec)
             if term or trunc or (limit is not None and steps >= limit):
                 break
-        if info["is_success"]:
-            reason = "success"
-        elif info["tipped"]:
-            reason = "tipped"
-        elif info["out_of_map"]:
-            reason = "out_of_map"
-        elif info["blocked"]:
-            reason = "blocked"
-        elif trunc:
-            reason = "time_limit"
-        else:
-            reason = "max_steps"
+        reason = end_reason(info, trunc) or "max_steps"  # max_steps: this run's own step cap
         nan = float("nan")
         row = {
             "set": scenario.set,
