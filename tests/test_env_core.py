@@ -212,6 +212,9 @@ def test_soil_keyword_becomes_soil_randomized_base_soil():
     assert env.core.soil is None and [s.name for s in env.core.task.base_soils] == ["dry_sand"]
     _, info = env.reset(seed=0)
     assert info["soil"].startswith("dry_sand")
+    env = RoverSlipEnv("soil_randomized", soil=["dry_sand", "hit_lss1"])
+    assert [s.name for s in env.core.task.base_soils] == ["dry_sand", "hit_lss1"]
+    assert RoverSlipEnv("flat_traction", soil="hit_lss1").core.soil.name == "hit_lss1"
 
 
 # --- physics-owned motion rules -----------------------------------------------------------

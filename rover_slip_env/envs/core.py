@@ -17,7 +17,6 @@ env and a single env seeded alike produce identical episodes.
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -26,12 +25,13 @@ from gymnasium import spaces
 
 from ..physics import SLIDE_SPEED, Rover, RoverSim, RoverState, load_rover
 from ..physics.motion import immobilised, max_hub_speed
-from ..physics.stepper import MODELS, SINKAGE_VALIDITY, check_sim_options, take_rows
+from ..physics.stepper import MODELS, check_sim_options, take_rows
 from . import observations as O
 from . import rewards as rw
 from .actions import ACTION_CLIP_TOL, ACTION_MODES, check_actions, skid_wheel_rates
 from .config import ENV_KEYS, REWARD_TERMS, load_env_config, merge
 from .episode import EpisodeState
+from .infos import row_info
 from .observations import Bounds, bounds_arrays, groups, layout
 from .render_data import RenderData, render_data
 from .tasks import Episode, Task, make_task
@@ -173,7 +173,7 @@ class RoverSlipCore:
         self.rover = load_rover(env_cfg.get("rover", "iares"))
         topts = merge(cfg.get("task", {}), dict(task_options or {}))
         self.task: Task = make_task(task, topts, env_cfg.get("terrain"))
-        self.soil = self.task.bind_soil(env_cfg.get("soil"), given=soil is not DEFAULT)
+        self.soil = self.task.bind_soil(env_cfg.get("soil"))
         self.terrains = self.task.terrains
         self._validate_extent()
         self._sim_options = {**dict(sim_options or {}), "model": self.model}
@@ -394,83 +394,10 @@ class RoverSlipCore:
     # --- observations --------------------------------------------------------------------
     def observe(self, rows, rngs):
         """Observations of ``rows`` (float32, fresh) and whether any value was clipped."""
-        rows = np.asarray(rows, dtype=np.int64)
-        ep = self._ep
-        roll, pitch = ep.placement.roll[rows], ep.placement.pitch[rows]
-        pose = self.state.pose[rows]
-        wp, yaw, rates = ep.current_waypoint(rows), pose[:, 2], ep.wheel_rates[rows] / self.w_max
-        mg6 = self.rover.mass * self.sim.g[rows] / 6.0
-        if self.obs_mode in ("state", "dict"):
-            x = O.state_observation(
-                roll,
-                pitch,
-                yaw,
-                ep.v_body[rows],
-                wp - pose[:, :2],
-                rates,
-                ep.slip[rows],
-                ep.lateral_slip[rows],
-                ep.sinkage[rows],
-                ep.normal_load[rows] / mg6[:, None],
-            )
-        else:
-            noise = np.stack([rng.standard_normal(3) for rng in rngs])
-            vo = O.vo_velocity(ep.v_body[rows], noise, self.vo_std, self.vo_rel, self.vo_yaw_std)
-            tref = self.R * self.rover.mass * self.sim.g[rows] / 6.0
-            tq = ep.torque[rows] / tref[:, None] if self.torque_sensing else None
-            x = O.sensors_observation(roll, pitch, yaw, rates, vo, wp - ep.odometry[rows], tq)
-        x, clipped = O.clip_observation(x, self.obs_low, self.obs_high)
-        if self.obs_mode == "dict":
-            return {k: x[:, s].copy() for k, s in self.obs_groups.items()}, clipped
-        return x, clipped
+        return O.observe(self, rows, rngs)
 
-    # --- info ----------------------------------------------------------------------------
     def _info(self, r, clipped, step=None, j=0) -> dict[str, Any]:
-        """The info dict of row ``r``; ``step``: the step's per-row arrays, ``j`` the row's
-        index in them (None at a reset: zero terms, no flags)."""
-        ep, e = self._ep, {} if step is None else {k: v[j] for k, v in step.items() if k != "terms"}
-        terms = {k: 0.0 if step is None else float(step["terms"][k][j]) for k in REWARD_TERMS}
-        return {
-            "reward_terms": terms,
-            "is_success": bool(e.get("success", False)),
-            "blocked": bool(e.get("blocked", False)),
-            "tipped": bool(e.get("tipped", False)),
-            "out_of_map": bool(e.get("out", False)),
-            "termination": rw.REASONS[e.get("termination", 0)],
-            "distance_to_goal": float(np.linalg.norm(ep.current_waypoint(r) - self.state.pose[r, :2])),
-            "waypoint": int(ep.waypoint[r]),
-            "progress": float(e.get("progress", 0.0)),
-            "energy": float(e.get("energy", 0.0)),
-            "mean_slip": float(e.get("mean_slip", 0.0)),
-            "max_sinkage": float(np.max(np.where(ep.loaded[r], ep.sinkage[r], 0.0))),
-            "stall_time": float(ep.stall[r]),
-            "pose": self.state.pose[r].copy(),
-            "sim_time": float(self.state.time[r]),
-            "soil": str(ep.soil_names[r]),
-            "terrain": self.terrains[int(self.sim.terrain_index[r])].name,
-            "g": float(self.sim.g[r]),
-            "obs_clipped": bool(clipped),
-            "action_clipped": int(self.action_clipped[r]) if step is not None else 0,
-            "wheel_invalid": self._validity(r),
-        }
-
-    def _validity(self, r) -> np.ndarray:
-        """(6,) bool, loaded wheels sunk beyond the contact model's validity (warned once per
-        episode and row)."""
-        ep = self._ep
-        invalid = ep.loaded[r] & (ep.sinkage[r] > SINKAGE_VALIDITY * self.R)
-        if invalid.any() and not ep.validity_warned[r]:
-            ep.validity_warned[r] = True
-            z = float(np.max(ep.sinkage[r]))
-            warnings.warn(
-                f"{self.rover.name} on {ep.soil_names[r]}: wheel sinkage {z:.3g} m "
-                f"= {z / self.R:.2f} R exceeds {SINKAGE_VALIDITY:g} R, the limit of "
-                "the contact model's validity (info['wheel_invalid']); results of this episode are "
-                "outside the model (warned once per episode)",
-                RuntimeWarning,
-                stacklevel=3,
-            )
-        return invalid
+        return row_info(self, r, clipped, step, j)
 
     # --- rendering -----------------------------------------------------------------------
     def render_data(self, r: int) -> RenderData:

@@ -19,7 +19,18 @@ import numpy as np
 
 from ..physics import WHEEL_NAMES
 
-__all__ = ["Bounds", "LAYOUTS", "OBS_MODES", "layout", "observation_table", "bounds_arrays", "groups"]
+__all__ = [
+    "Bounds",
+    "LAYOUTS",
+    "OBS_MODES",
+    "bounds_arrays",
+    "groups",
+    "layout",
+    "observation_table",
+    "observe",
+    "sensors_observation",
+    "state_observation",
+]
 
 OBS_MODES = ("state", "sensors", "dict")
 
@@ -217,3 +228,38 @@ def clip_observation(x, low, high):
     x = x.astype(np.float32)
     clipped = np.any((x < low) | (x > high), axis=-1)
     return np.clip(x, low, high), clipped
+
+
+def observe(core, rows, rngs):
+    """Observations of rows ``rows`` of a :class:`~.core.RoverSlipCore` (float32, fresh) in its
+    ``obs_mode`` and (N,) bool: some value was clipped into the bounds. ``rngs``: one generator per
+    row (the sensors mode draws its noise from them)."""
+    rows = np.asarray(rows, dtype=np.int64)
+    ep = core._ep
+    roll, pitch = ep.placement.roll[rows], ep.placement.pitch[rows]
+    pose = core.state.pose[rows]
+    wp, yaw, rates = ep.current_waypoint(rows), pose[:, 2], ep.wheel_rates[rows] / core.w_max
+    mg6 = core.rover.mass * core.sim.g[rows] / 6.0
+    if core.obs_mode in ("state", "dict"):
+        x = state_observation(
+            roll,
+            pitch,
+            yaw,
+            ep.v_body[rows],
+            wp - pose[:, :2],
+            rates,
+            ep.slip[rows],
+            ep.lateral_slip[rows],
+            ep.sinkage[rows],
+            ep.normal_load[rows] / mg6[:, None],
+        )
+    else:
+        noise = np.stack([rng.standard_normal(3) for rng in rngs])
+        vo = vo_velocity(ep.v_body[rows], noise, core.vo_std, core.vo_rel, core.vo_yaw_std)
+        tref = core.R * core.rover.mass * core.sim.g[rows] / 6.0
+        tq = ep.torque[rows] / tref[:, None] if core.torque_sensing else None
+        x = sensors_observation(roll, pitch, yaw, rates, vo, wp - ep.odometry[rows], tq)
+    x, clipped = clip_observation(x, core.obs_low, core.obs_high)
+    if core.obs_mode == "dict":
+        return {k: x[:, s].copy() for k, s in core.obs_groups.items()}, clipped
+    return x, clipped

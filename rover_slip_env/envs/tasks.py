@@ -223,10 +223,10 @@ class Task:
             ep.waypoints[rows], ep.n_waypoints[rows], ep.waypoint[rows], ep.segment_start[rows], xy, radius
         )
 
-    def bind_soil(self, soil: Any, given: bool) -> Soil | None:
+    def bind_soil(self, soil: Any) -> Soil | None:
         """The soil every episode starts from (None: the terrain's soil map), from the
-        configured ``soil`` (a name, path, Soil or None); ``given``: the user passed it as
-        the ``soil`` keyword. A task that draws its own soils (SoilRandomized) uses it."""
+        configured ``soil`` (a name, path, Soil or None). A task that draws its own soils
+        (SoilRandomized) takes it as its base soils instead and returns None."""
         return resolve_soil(soil)
 
     # --- to override ---------------------------------------------------------------------
@@ -352,13 +352,12 @@ class SoilRandomized(Task):
         validate_ranges(self.ranges)
         check_reachable(self.base_soils, self.ranges)
 
-    def bind_soil(self, soil, given):
-        """A ``soil`` keyword replaces the base soils (each episode still perturbs it within
-        ``ranges``); the episodes then carry their own soil."""
-        s = resolve_soil(soil)
-        if not given or s is None:
-            return s
-        self.set_base_soils([s])
+    def bind_soil(self, soil):
+        """A configured ``soil`` (one, or a list) replaces the base soils (each episode still
+        perturbs it within ``ranges``); the episodes then carry their own soil (None)."""
+        if soil is None:
+            return None
+        self.set_base_soils(list(soil) if isinstance(soil, (list, tuple)) else [soil])
         return None
 
     def set_base_soils(self, soils: Sequence[Any]) -> None:
