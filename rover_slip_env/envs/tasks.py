@@ -1,9 +1,13 @@
-"""Tasks: what an episode is (terrain, soil, start and goal draws) and how progress counts.
+"""Tasks: what an episode is (terrain, soil, start and goal draws), how progress counts and
+when it succeeds (panda-gym's Task/Robot split: the task knows goals, the core the rover).
 
-A task is small: it builds its candidate terrains once, at construction (so that the
-batched stepper holds them all and a reset only switches an index), and draws an
-:class:`Episode` at reset from the env's ``np_random``. Observations, rewards and
-termination are task-agnostic and live in :mod:`.core`.
+A task builds its candidate terrains once, at construction (so that the batched stepper
+holds them all and a reset only switches an index), and draws an :class:`Episode` at reset
+from the env's ``np_random``. During an episode the core asks it for the step's progress
+(:meth:`Task.progress`) and for the waypoint advance and success (:meth:`Task.advance`);
+both are plain functions on per-row arrays (:func:`progress_distance`, :func:`progress_path`,
+:func:`advance_waypoints`). Observations, reward weighting and failures live in :mod:`.core`
+and :mod:`.rewards`.
 
 Progress (the ``progress`` reward term, m per step):
 
@@ -27,7 +31,7 @@ from ..physics import Soil, available_soils, load_soil
 from ..physics.terrain import Terrain, flat, load_terrain, slope, step
 from .randomization import check_reachable, randomize_soil, validate_ranges
 
-__all__ = ["Episode", "Task", "TASKS", "make_task"]
+__all__ = ["Episode", "Task", "TASKS", "advance_waypoints", "make_task", "progress_distance", "progress_path"]
 
 
 @dataclass(frozen=True)
@@ -58,6 +62,38 @@ def resolve_soil(soil: Any) -> Soil | None:
     if soil is None or isinstance(soil, Soil):
         return soil
     return load_soil(soil)
+
+
+def progress_distance(old, new, wp):
+    """(N,) m: decrease of the horizontal distance to the waypoint ``wp`` (N, 2) from the
+    position ``old`` to ``new`` (N, 2)."""
+    return np.linalg.norm(wp - old, axis=-1) - np.linalg.norm(wp - new, axis=-1)
+
+
+def progress_path(old, new, wp, seg0):
+    """(N,) m: advance from ``old`` to ``new`` along the segment ``seg0`` -> ``wp`` minus the
+    growth of the cross-track error |e| (all (N, 2) m)."""
+    d = wp - seg0
+    u = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9)
+    along = np.sum((new - old) * u, -1)
+    cross_old = np.abs(u[:, 0] * (old[:, 1] - seg0[:, 1]) - u[:, 1] * (old[:, 0] - seg0[:, 0]))
+    cross_new = np.abs(u[:, 0] * (new[:, 1] - seg0[:, 1]) - u[:, 1] * (new[:, 0] - seg0[:, 0]))
+    return along - (cross_new - cross_old)
+
+
+def advance_waypoints(waypoints, n_waypoints, index, segment_start, xy, radius):
+    """Waypoint switching of one step, per row: (index, segment_start, success).
+
+    ``waypoints`` (N, K, 2) m, ``n_waypoints`` (N,), current ``index`` (N,), ``segment_start``
+    (N, 2) m, position ``xy`` (N, 2) m, ``radius`` m. A row within ``radius`` of its current
+    waypoint moves on to the next one (whose segment starts at the reached waypoint); reaching
+    the last one is a success (the index stays on it).
+    """
+    wp = waypoints[np.arange(len(index)), index]
+    reached = np.linalg.norm(wp - xy, axis=-1) < radius
+    success = reached & (index + 1 >= n_waypoints)
+    moved = reached & ~success
+    return index + moved, np.where(moved[:, None], wp, segment_start), success
 
 
 #: the type of every task option (checked before any value is used): "pair" = 2 finite
@@ -166,6 +202,33 @@ class Task:
         if not self.terrains:
             raise ValueError(f"task {self.key!r}: no terrain")
 
+    # --- episode logic (per-row arrays, called by the core every step) ----------------------
+    @property
+    def max_waypoints(self) -> int:
+        """The most waypoints an episode can have (sizes the core's waypoint arrays)."""
+        return 1
+
+    def progress(self, old, new, wp, seg0) -> np.ndarray:
+        """(N,) m, the step's progress from ``old`` to ``new`` towards the current waypoint
+        ``wp`` (segment from ``seg0``) in this task's ``progress_mode``."""
+        if self.progress_mode == "distance":
+            return progress_distance(old, new, wp)
+        return progress_path(old, new, wp, seg0)
+
+    def advance(self, ep, rows, xy, radius):
+        """(index, segment_start, success) of ``rows`` of the episode state ``ep`` (an
+        :class:`~.episode.EpisodeState`) at positions ``xy`` (N, 2) m: the waypoint advance of
+        :func:`advance_waypoints` with goal radius ``radius`` m."""
+        return advance_waypoints(
+            ep.waypoints[rows], ep.n_waypoints[rows], ep.waypoint[rows], ep.segment_start[rows], xy, radius
+        )
+
+    def bind_soil(self, soil: Any) -> Soil | None:
+        """The soil every episode starts from (None: the terrain's soil map), from the
+        configured ``soil`` (a name, path, Soil or None). A task that draws its own soils
+        (SoilRandomized) takes it as its base soils instead and returns None."""
+        return resolve_soil(soil)
+
     # --- to override ---------------------------------------------------------------------
     def build_terrains(self) -> list[Terrain]:
         return [flat(size=tuple(self.options.get("size", (14.0, 6.0))), name="flat")]
@@ -195,6 +258,27 @@ class Task:
         wps = self.draw_waypoints(rng, x0, y0)
         s = self.draw_soil(rng, soil, options)
         return Episode(k, s, (x0, y0, yaw), wps)
+
+    def check_extent(self, rover: Any) -> None:
+        """``ValueError`` unless the start leaves room for ``rover``'s footprint and every goal
+        or waypoint the task can draw lies on each of its terrains."""
+        pts = self.goal_extent()
+        fl, fw = rover.footprint
+        for t in self.terrains:
+            x0, x1, y0, y1 = t.extent
+            sx, sy = pts[0]
+            if not (x0 + fl / 2 <= sx <= x1 - fl / 2 and y0 + fw / 2 <= sy <= y1 - fw / 2):
+                raise ValueError(
+                    f"task {self.key!r}: start ({sx:g}, {sy:g}) m leaves no room for rover "
+                    f"{rover.name!r} ({fl:.3g} x {fw:.3g} m) on terrain {t.name!r} "
+                    f"(x {x0:g}..{x1:g} m, y {y0:g}..{y1:g} m)"
+                )
+            for gx, gy in pts[1:]:
+                if not (x0 <= gx <= x1 and y0 <= gy <= y1):
+                    raise ValueError(
+                        f"task {self.key!r}: a goal/waypoint can lie at ({gx:g}, {gy:g}) m, outside "
+                        f"terrain {t.name!r} (x {x0:g}..{x1:g} m, y {y0:g}..{y1:g} m)"
+                    )
 
     def goal_extent(self) -> np.ndarray:
         """(M, 2) m: corners of every point a start or goal can take (for validation/bounds)."""
@@ -268,6 +352,14 @@ class SoilRandomized(Task):
         validate_ranges(self.ranges)
         check_reachable(self.base_soils, self.ranges)
 
+    def bind_soil(self, soil):
+        """A configured ``soil`` (one, or a list) replaces the base soils (each episode still
+        perturbs it within ``ranges``); the episodes then carry their own soil (None)."""
+        if soil is None:
+            return None
+        self.set_base_soils(list(soil) if isinstance(soil, (list, tuple)) else [soil])
+        return None
+
     def set_base_soils(self, soils: Sequence[Any]) -> None:
         self.base_soils = [resolve_soil(s) for s in soils]
         check_reachable(self.base_soils, self.ranges)
@@ -285,6 +377,10 @@ class Traverse(Task):
     key = "traverse"
     allowed_options = ("start", "start_yaw_deg", "waypoints", "avoid_soils", "avoid_radius")
     max_tries = 200
+
+    @property
+    def max_waypoints(self):
+        return len(self._boxes())
 
     def build_terrains(self):
         return [load_terrain("mixed_soil")]
