@@ -3,18 +3,15 @@
     python examples/ppo_vector.py --n-envs 8 --steps 2048
 
 ``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")`` builds the native vector
-env; Stable-Baselines3 needs its own VecEnv interface, which ``train/train.py`` provides
-(``make_vec_env``: the same adapter the training script uses). Needs the ``train`` extra.
+env; Stable-Baselines3 needs its own VecEnv interface, which ``rover_slip_env.wrappers.sb3``
+provides (``make_vec_env``: the same adapter the training script uses). Needs the ``train`` extra.
 For real training use ``python train/train.py --algo ppo --env ...``.
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "train"))
 
 
 def main(argv=None) -> None:
@@ -31,7 +28,7 @@ def main(argv=None) -> None:
 
     import rover_slip_env  # noqa: F401
     from rover_slip_env.serialization import save_vecnormalize_stats
-    from train import make_vec_env  # the SB3 adapter of the native vector env
+    from rover_slip_env.wrappers.sb3 import make_vec_env  # the SB3 adapter of the native vector env
 
     venv, kind = make_vec_env(a.env, a.n_envs, {"obs_mode": "sensors"})
     venv = VecNormalize(VecMonitor(venv), norm_obs=True, norm_reward=True)

@@ -12,6 +12,7 @@ command, and run it through :func:`run`.
 
 from __future__ import annotations
 
+import argparse
 import sys
 import threading
 import warnings
@@ -42,16 +43,68 @@ def user_error_types() -> tuple[type[BaseException], ...]:
     return (UserError, SoilError, TerrainError, RoverError, FileNotFoundError, IsADirectoryError)
 
 
+#: top-level module of an optional dependency -> the extra of pyproject.toml that installs it
+EXTRAS = {
+    "matplotlib": "plots",
+    "ray": "ray",
+    "stable_baselines3": "train",
+    "torch": "train",
+    "yaml": "train",
+    "moviepy": "render",
+    "mujoco": "bench",
+}
+
+
+def missing_extra(e: ModuleNotFoundError) -> str | None:
+    """The install hint for a missing optional dependency (``None`` for any other module)."""
+    top = (e.name or "").split(".")[0]
+    extra = EXTRAS.get(top)
+    if extra is None:
+        return None
+    return (
+        f"this command needs {top!r}, which is not installed; "
+        f"install it with: pip install 'rover-slip-env[{extra}]'"
+    )
+
+
 def run(prog: str, fn: Callable[[], int | None], extra: tuple[type[BaseException], ...] = ()) -> int:
-    """Call ``fn()``; a user error becomes one line on stderr and exit code 2."""
+    """Call ``fn()``; a user error becomes one line on stderr and exit code 2.
+
+    So does a missing optional dependency (:data:`EXTRAS`): the line names the extra to install.
+    """
     try:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=V0_WARNING, category=DeprecationWarning)
             return int(fn() or 0)
+    except ModuleNotFoundError as e:
+        hint = missing_extra(e)
+        if hint is None:
+            raise
+        print(f"{prog}: error: {hint}", file=sys.stderr)
+        return EXIT_USER_ERROR
     except user_error_types() + tuple(extra) as e:
         msg = str(e) if not isinstance(e, OSError) or not e.filename else f"{e.strerror}: {e.filename}"
         print(f"{prog}: error: {msg}", file=sys.stderr)
         return EXIT_USER_ERROR
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Defaults shown after every option's help; descriptions keep their line breaks.
+
+    An option whose default is ``None`` says in its help what not giving it means (the
+    formatter does not append a bare "(default: None)"); flags (``store_true``) are off by
+    default and get no suffix either.
+    """
+
+    def _get_help_string(self, action):
+        if action.default is None or isinstance(action, (argparse._StoreTrueAction, argparse._VersionAction)):
+            return action.help
+        return super()._get_help_string(action)
+
+
+def subcommand_parser(prog: str, description: str) -> argparse.ArgumentParser:
+    """The parser every subcommand starts from (same formatter everywhere)."""
+    return argparse.ArgumentParser(prog=prog, description=description, formatter_class=HelpFormatter)
 
 
 def write_text_atomic(path: str | Path, text: str) -> Path:

@@ -2,7 +2,8 @@
 
 import json
 
-from rover_slip_env.tools.bench import format_table, main, run_benchmark
+from rover_slip_env import cli
+from rover_slip_env.tools.bench import format_table, run_benchmark
 
 
 def test_benchmark_tiny_configuration(tmp_path):
@@ -27,8 +28,9 @@ def test_benchmark_tiny_configuration(tmp_path):
 def test_benchmark_cli_writes_json(tmp_path):
     out = tmp_path / "bench.json"
     assert (
-        main(
+        cli.main(
             [
+                "bench",
                 "--envs",
                 "RoverSlip/FlatTraction-v0",
                 "--sizes",

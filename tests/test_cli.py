@@ -2,11 +2,12 @@
 
 The convention (rover_slip_env._cli): a user error is ONE line ``rover-slip CMD: error: ...``
 on stderr naming the bad value and the allowed ones, exit code 2. The bench's small run is
-in test_bench.py (it calls the same ``bench.main`` the CLI dispatches to).
+in test_bench.py (through ``cli.main``, as the others here).
 """
 
 from __future__ import annotations
 
+import importlib
 import json
 import subprocess
 import sys
@@ -16,7 +17,7 @@ from pathlib import Path
 import pytest
 
 import rover_slip_env
-from rover_slip_env import cli
+from rover_slip_env import _cli, cli
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -50,6 +51,23 @@ def test_version(capsys):
     assert capsys.readouterr().out.strip() == f"rover-slip {rover_slip_env.__version__}"
 
 
+def test_top_level_help_imports_no_subcommand_numpy_or_gymnasium():
+    """``rover-slip --help`` (the real command, ``-X importtime`` lists every module it imports)."""
+    out = subprocess.run(
+        [sys.executable, "-X", "importtime", "-m", "rover_slip_env.cli", "--help"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 0, out.stderr
+    lines = [ln for ln in out.stderr.splitlines() if ln.startswith("import time:")]
+    imported = {ln.rsplit("|", 1)[1].strip() for ln in lines}
+    assert {"rover_slip_env", "rover_slip_env._cli", "argparse"} <= imported  # the parse worked
+    heavy = ("numpy", "scipy", "numba", "gymnasium", "rover_slip_env.physics", "rover_slip_env.envs")
+    heavy += tuple(module for module, _ in cli.COMMANDS.values())
+    assert not {m for m in imported if m.startswith(heavy)}
+
+
 @pytest.mark.parametrize("name", sorted(cli.COMMANDS))
 def test_every_subcommand_has_help_with_defaults(name, capsys):
     with pytest.raises(SystemExit) as e:
@@ -57,14 +75,18 @@ def test_every_subcommand_has_help_with_defaults(name, capsys):
     assert e.value.code == 0
     out = capsys.readouterr().out
     assert out.startswith(f"usage: rover-slip {name}")
+    # its own parser's help: every option it defines is listed
+    parser = importlib.import_module(cli.COMMANDS[name][0]).build_parser(f"rover-slip {name}")
+    options = [o for act in parser._actions for o in act.option_strings]
+    assert len(options) >= 4
+    for opt in options:
+        assert f"  {opt}" in out or f", {opt}" in out, (name, opt)
 
 
 def test_every_option_of_our_parsers_has_help_and_the_shared_formatter():
-    from rover_slip_env.tools import bench, demo, limits
-
-    for build in (demo.build_parser, limits.build_parser, bench.build_parser, cli.build_validate_parser):
-        p = build()
-        assert p.formatter_class is cli.HelpFormatter
+    for name, (module, _) in cli.COMMANDS.items():
+        p = importlib.import_module(module).build_parser(f"rover-slip {name}")
+        assert p.formatter_class is _cli.HelpFormatter
         for act in p._actions:
             assert act.help, (p.prog, act.option_strings)
             # a None default must say in words what "not given" means (no bare "default: None")
@@ -175,12 +197,72 @@ def test_limits_run_with_a_blocking_step(tmp_path, capsys):
     assert 0 < rows["dry_sand"]["flat_slip"] < 1
 
 
-@pytest.mark.slow  # ~20 s; test_validate.py runs the same write_report(quick=True)
+@pytest.mark.slow  # ~20-40 s; test_validate.py runs the same write_report(quick=True)
 def test_validate_small_run(tmp_path, capsys):
     out = tmp_path / "report"
     assert cli.main(["validate", "--quick", "--out", str(out)]) == 0
     assert "validation report written to" in capsys.readouterr().out
     assert any(out.glob("*.md")) and any(out.glob("*.png"))
+
+
+def test_validate_passes_its_options_to_the_report(tmp_path, capsys, monkeypatch):
+    """The command line -> write_report (the report itself: test_validate.py; a real run: slow)."""
+    from rover_slip_env.physics.soil import LAWS
+    from rover_slip_env.tools import validate
+
+    calls = []
+
+    def fake_report(out, data=None, quick=False, laws=LAWS):
+        calls.append((out, data, quick, laws))
+        return Path(out) / "report.md"
+
+    monkeypatch.setattr(validate, "write_report", fake_report)
+    data = tmp_path / "wheel.csv"
+    data.write_text("x\n")
+    argv = ["validate", "--quick", "--no-progress", "--out", str(tmp_path), "--law", "wong_reece"]
+    assert cli.main(argv) == 0
+    assert cli.main(["validate", "--no-progress", "--data", str(data)]) == 0
+    assert calls == [
+        (str(tmp_path), None, True, ("wong_reece",)),
+        ("results/validation", str(data), False, LAWS),
+    ]
+    assert f"validation report written to {tmp_path / 'report.md'}" in capsys.readouterr().out
+
+
+def test_a_missing_extra_at_import_of_the_subcommand_is_the_install_hint(capsys, monkeypatch):
+    # the subcommand module itself needs the extra: the import runs inside _cli.run too
+    monkeypatch.setitem(sys.modules, "stable_baselines3", None)
+    monkeypatch.setitem(cli.COMMANDS, "sb3", ("rover_slip_env.wrappers.sb3", "needs the train extra"))
+    rc = cli.run_command("sb3", [])
+    _one_line_error(capsys, rc, "'stable_baselines3'", "pip install 'rover-slip-env[train]'")
+
+
+def test_a_missing_module_that_is_no_extra_keeps_its_traceback(monkeypatch):
+    def go():
+        import rover_slip_nosuch_module  # noqa: F401
+
+    with pytest.raises(ModuleNotFoundError, match="rover_slip_nosuch_module"):
+        _cli.run("rover-slip x", go)
+
+
+def test_every_extra_of_the_install_hint_installs_that_module():
+    """_cli.EXTRAS against pyproject.toml's optional dependencies and the installed distributions."""
+    import re
+    from importlib.metadata import packages_distributions
+
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib
+
+    extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]
+    dists = packages_distributions()
+    norm = lambda name: re.sub(r"[-_.]+", "-", name).lower()  # noqa: E731  (PEP 503 names)
+    for module, extra in _cli.EXTRAS.items():
+        assert extra in extras, (module, extra)
+        wanted = {norm(re.split(r"[<>=!~;\[ ]", req, maxsplit=1)[0]) for req in extras[extra]}
+        if module in dists:  # installed here: the distribution that provides it is in the extra
+            assert {norm(d) for d in dists[module]} & wanted, (module, extra, dists[module])
 
 
 def test_eval_small_run(tmp_path, capsys):

@@ -123,14 +123,16 @@ def test_loader_never_evaluates_strings(tr, tmp_path):
 
 
 # --- the gymnasium -> SB3 vector adapter ------------------------------------------------------
-def test_native_adapter_matches_dummy_vec_env(tr):
+def test_native_adapter_matches_dummy_vec_env():
     """Same-step autoreset, terminal_observation and TimeLimit.truncated as SB3's DummyVecEnv
     over seeded single envs, step for step."""
     from stable_baselines3.common.vec_env import DummyVecEnv
 
+    from rover_slip_env.wrappers.sb3 import GymVecToSB3, make_vec_env
+
     kw = {"obs_mode": "sensors", "max_episode_steps": 7}
-    nat, kind = tr.make_vec_env(ENV_ID, 3, kw, "native")
-    assert kind == "native"
+    nat, kind = make_vec_env(ENV_ID, 3, kw, "native")
+    assert kind == "native" and isinstance(nat, GymVecToSB3)
     dum = DummyVecEnv([lambda: gym.make(ENV_ID, **kw)] * 3)
     nat.seed(5)
     dum.seed(5)

@@ -54,7 +54,6 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
-import functools
 import math
 import os
 import platform
@@ -641,159 +640,19 @@ def normalize_kwargs(hp: Mapping[str, Any]) -> dict[str, Any] | None:
 # ============================================================================================
 # gymnasium VectorEnv (NEXT_STEP autoreset) -> SB3 VecEnv
 # ============================================================================================
-def _split_infos(info: Mapping[str, Any], n: int) -> list[dict[str, Any]]:
-    """gymnasium's batched info dict (``key`` + mask ``_key``) -> one dict per sub-env."""
-    out: list[dict[str, Any]] = [{} for _ in range(n)]
-    for k, v in info.items():
-        if k.startswith("_"):
-            continue
-        mask = info.get(f"_{k}")
-        if isinstance(v, Mapping):
-            sub = _split_infos(v, n)
-            for i in range(n):
-                if mask is None or mask[i]:
-                    out[i][k] = sub[i]
-            continue
-        for i in range(n):
-            if mask is None or mask[i]:
-                x = v[i]
-                out[i][k] = x.item() if isinstance(x, np.generic) else x
-    return out
+def make_vec_env(env_id: str, n_envs: int, env_kwargs: Mapping[str, Any], vec_env: str = "auto"):
+    """The training / evaluation VecEnv (:func:`rover_slip_env.wrappers.sb3.make_vec_env`)."""
+    from rover_slip_env.wrappers.sb3 import make_vec_env as _make_vec_env
 
-
-def _take(obs, i):
-    if isinstance(obs, dict):
-        return {k: v[i].copy() for k, v in obs.items()}
-    return obs[i].copy()
-
-
-def _put(obs, new, mask):
-    if isinstance(obs, dict):
-        for k in obs:
-            obs[k][mask] = new[k][mask]
-    else:
-        obs[mask] = new[mask]
-
-
-@functools.lru_cache(maxsize=1)
-def _sb3_vecenv_class():
-    from stable_baselines3.common.vec_env import VecEnv
-
-    class GymVecToSB3(VecEnv):
-        """A gymnasium ``VectorEnv`` with NEXT_STEP autoreset (RoverSlip's native vector env)
-        seen as an SB3 ``VecEnv``: a sub-env that terminates or truncates is reset in the
-        same step (``reset(options={"reset_mask": done})``), its final observation is in
-        ``infos[i]["terminal_observation"]`` and ``infos[i]["TimeLimit.truncated"]`` marks a
-        time limit, exactly as SB3's DummyVecEnv reports them. Seeds set by ``seed()`` go
-        to the next ``reset()`` (sub-env i gets ``seed + i``, as in DummyVecEnv)."""
-
-        def __init__(self, venv: gym.vector.VectorEnv):
-            mode = venv.metadata.get("autoreset_mode")
-            if mode is not None and getattr(mode, "name", str(mode)) != "NEXT_STEP":
-                raise ValueError(f"GymVecToSB3 needs a NEXT_STEP autoreset vector env, got {mode}")
-            self.venv = venv
-            super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
-            self._actions = None
-            self._needs_reset = True
-
-        def reset(self):
-            seeds = list(self._seeds)
-            opts = self._options
-            if any(o != opts[0] for o in opts):
-                raise ValueError("GymVecToSB3: per-env reset options must be equal for a native vector env")
-            obs, info = self.venv.reset(
-                seed=None if all(s is None for s in seeds) else seeds, options=dict(opts[0]) or None
-            )
-            self.reset_infos = _split_infos(info, self.num_envs)
-            self._reset_seeds()
-            self._reset_options()
-            self._needs_reset = False
-            return obs
-
-        def step_async(self, actions) -> None:
-            self._actions = np.asarray(actions)
-
-        def step_wait(self):
-            if self._needs_reset:
-                raise RuntimeError("GymVecToSB3: reset() must be called before step()")
-            acts = self._actions
-            if acts.ndim == 1 and isinstance(self.action_space, gym.spaces.Discrete):
-                acts = acts.astype(np.int64)
-            obs, rew, term, trunc, info = self.venv.step(acts)
-            infos = _split_infos(info, self.num_envs)
-            term, trunc = np.asarray(term, bool), np.asarray(trunc, bool)
-            dones = term | trunc
-            if dones.any():
-                for i in np.flatnonzero(dones):
-                    infos[i]["terminal_observation"] = _take(obs, i)
-                    infos[i]["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
-                r_obs, r_info = self.venv.reset(options={"reset_mask": dones})
-                _put(obs, r_obs, dones)
-                r_infos = _split_infos(r_info, self.num_envs)
-                for i in np.flatnonzero(dones):
-                    self.reset_infos[i] = r_infos[i]
-            return obs, np.asarray(rew, dtype=np.float32), dones, infos
-
-        def close(self) -> None:
-            self.venv.close()
-
-        def _indices(self, indices):
-            if indices is None:
-                return list(range(self.num_envs))
-            if isinstance(indices, int):
-                return [indices]
-            return list(indices)
-
-        def get_attr(self, attr_name: str, indices=None) -> list[Any]:
-            target = self.venv if hasattr(self.venv, attr_name) else self.venv.unwrapped
-            value = getattr(target, attr_name)
-            return [value for _ in self._indices(indices)]
-
-        def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
-            if indices is not None and self._indices(indices) != list(range(self.num_envs)):
-                raise ValueError(
-                    "GymVecToSB3.set_attr: a native vector env only sets attributes for all envs"
-                )
-            setattr(self.venv.unwrapped, attr_name, value)
-
-        def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
-            res = getattr(self.venv.unwrapped, method_name)(*method_args, **method_kwargs)
-            return [res for _ in self._indices(indices)]
-
-        def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
-            return [False for _ in self._indices(indices)]
-
-        def get_images(self):
-            frames = self.venv.render()
-            return list(frames) if frames is not None else [None] * self.num_envs
-
-    return GymVecToSB3
+    return _make_vec_env(env_id, n_envs, env_kwargs, vec_env)
 
 
 def __getattr__(name):  # lazy: importing this module does not import SB3
     if name == "GymVecToSB3":
-        return _sb3_vecenv_class()
+        from rover_slip_env.wrappers.sb3 import GymVecToSB3
+
+        return GymVecToSB3
     raise AttributeError(name)
-
-
-def make_vec_env(env_id: str, n_envs: int, env_kwargs: Mapping[str, Any], vec_env: str = "auto"):
-    """The training / evaluation VecEnv (with VecMonitor added by the caller)."""
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
-
-    spec = gym.spec(env_id)
-    if vec_env == "auto":
-        vec_env = "native" if spec.vector_entry_point is not None else "dummy"
-    if vec_env == "native":
-        if spec.vector_entry_point is None:
-            raise ValueError(f"{env_id} has no native vector env (vector_entry_point); use --vec-env dummy")
-        venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", **env_kwargs)
-        return _sb3_vecenv_class()(venv), vec_env
-
-    def make():
-        return gym.make(env_id, **env_kwargs)
-
-    cls = DummyVecEnv if vec_env == "dummy" else SubprocVecEnv
-    return cls([make] * n_envs), vec_env
 
 
 # ============================================================================================

@@ -265,7 +265,7 @@ def _env_ids(text: str | None) -> list[str] | None:
 
 
 def build_parser(prog: str = "rover-slip bench") -> argparse.ArgumentParser:
-    from ..cli import subcommand_parser
+    from .._cli import subcommand_parser
 
     p = subcommand_parser(
         prog,

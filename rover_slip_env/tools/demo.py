@@ -211,7 +211,7 @@ def _figure(out, env, t, xs, zs, slip, sink, summary):
 
 
 def build_parser(prog: str = "rover-slip demo"):
-    from ..cli import subcommand_parser
+    from .._cli import subcommand_parser
 
     p = subcommand_parser(
         prog,

@@ -1295,11 +1295,10 @@ def write_plots(rows: list[dict[str, str]], out: Path, trace_dir: Path | None = 
 
 
 # --- command line -----------------------------------------------------------------------
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="rover-slip eval",
-        description="Evaluate controllers on scenario sets (see rover_slip_env.tools.evaluate).",
-    )
+def build_parser(prog: str = "rover-slip eval") -> argparse.ArgumentParser:
+    from .._cli import subcommand_parser
+
+    p = subcommand_parser(prog, "Evaluate controllers on scenario sets (see rover_slip_env.tools.evaluate).")
     p.add_argument(
         "--scenarios",
         action="append",
@@ -1315,9 +1314,11 @@ def build_parser() -> argparse.ArgumentParser:
         "ppo:model.zip, sac:model.zip, name[key=value;...] (default: open_loop,slip_control)",
     )
     p.add_argument("--episodes", type=int, default=None, help="episodes per scenario (default: the set's)")
-    p.add_argument("--out", default="results", help="output folder (default: results)")
+    p.add_argument("--out", default="results", help="output folder")
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: min(2, cpus))")
-    p.add_argument("--max-steps", type=int, default=None, help="cap every episode at this many steps")
+    p.add_argument(
+        "--max-steps", type=int, default=None, help="cap every episode at this many steps (default: no cap)"
+    )
     p.add_argument("--trace", default=None, help="scenario whose episode 0 is traced (default: the sets')")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plots", action="store_true", help="no PNG plots")
@@ -1325,7 +1326,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--backend",
         choices=BACKENDS,
         default="local",
-        help="local: a process pool on this machine (default); ray: Ray tasks (the ray extra)",
+        help="local: a process pool on this machine; ray: Ray tasks (the ray extra)",
     )
     p.add_argument(
         "--address",
@@ -1357,11 +1358,11 @@ def with_model(sets: Sequence[ScenarioSet], model: str) -> list[ScenarioSet]:
 
 
 def main(argv: Sequence[str] | None = None, prog: str = "rover-slip eval") -> int:
-    """The ``rover-slip eval`` command (``prog`` only names it in the summary)."""
+    """The ``rover-slip eval`` command (``prog`` names it in its usage, errors and summary)."""
     from ..controllers import split_specs
 
     argv = list(sys.argv[1:] if argv is None else argv)
-    a = build_parser().parse_args(argv)
+    a = build_parser(prog).parse_args(argv)
     try:
         if a.scenarios:
             paths = [s for item in a.scenarios for s in item.split(",") if s.strip()]
@@ -1394,7 +1395,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "rover-slip eval") -> in
             trust_pickle=a.trust_pickle,
         )
     except (ValueError, FileNotFoundError, IsADirectoryError, NotADirectoryError) as e:
-        print(f"rover-slip eval: error: {e}", file=sys.stderr)
+        print(f"{prog}: error: {e}", file=sys.stderr)
         return 2
     print(
         f"rover-slip eval: {res.n_run} episodes run, {res.n_skipped} already done; "

@@ -206,7 +206,7 @@ def _names(text: str | None, what: str) -> list[str] | None:
 
 
 def build_parser(prog: str = "rover-slip limits") -> argparse.ArgumentParser:
-    from ..cli import subcommand_parser
+    from .._cli import subcommand_parser
 
     p = subcommand_parser(prog, __doc__.split("\n\n")[0].rstrip(".") + " (10-25 s of CPU per rover).")
     p.add_argument("--rover", default="iares", help="rover name (configs/rovers) or TOML path")

@@ -38,9 +38,11 @@ matplotlib is imported lazily (``Agg`` backend); without it, :func:`write_report
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +50,7 @@ import numpy as np
 from scipy import integrate, optimize
 
 from .. import __version__
+from .._cli import UserError, busy, run, subcommand_parser
 from .._resources import config_dir
 from ..physics import (
     DEFAULT_SOIL,
@@ -68,6 +71,8 @@ from ..physics.fit import UNITS, FitResult, check_wheel_table, fit_soil
 
 __all__ = [
     "write_report",
+    "build_parser",
+    "main",
     "default_data_path",
     "load_wheel_data",
     "fit_first_order",
@@ -1522,3 +1527,48 @@ def _atomic_write(path: Path, text: str) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(text)
     tmp.replace(path)
+
+
+# --- command line (``rover-slip validate``) ------------------------------------------------
+def build_parser(prog: str = "rover-slip validate") -> argparse.ArgumentParser:
+    p = subcommand_parser(
+        prog,
+        "Write the wheel-soil validation report: closed forms against quadrature for every soil, "
+        "and the model against measured single-wheel data (a soil fitted to it by least squares).",
+    )
+    p.add_argument("--out", default="results/validation", help="output folder (markdown + PNG)")
+    p.add_argument(
+        "--data",
+        default=None,
+        help="measured single-wheel CSV (default: the K10 smooth-wheel data shipped in the package)",
+    )
+    p.add_argument("--quick", action="store_true", help="coarser sweeps (seconds; for tests)")
+    p.add_argument("--no-progress", action="store_true", help="no elapsed-time line while it works")
+    p.add_argument(
+        "--law",
+        choices=("both", *LAWS),
+        default="both",
+        help="wheel-soil law(s) fitted jointly to the data in section 4 of the report",
+    )
+    return p
+
+
+def main(argv: Sequence[str] | None = None, prog: str = "rover-slip validate") -> int:
+    a = build_parser(prog).parse_args(argv)
+
+    def go():
+        if a.data is not None and not Path(a.data).is_file():
+            raise UserError(f"--data {a.data!r}: no such file (expected a measured single-wheel CSV)")
+        with busy(f"{prog}: sweeping every soil, fitting the measured data", disable=a.no_progress):
+            laws = LAWS if a.law == "both" else (a.law,)
+            path = write_report(a.out, data=a.data, quick=a.quick, laws=laws)
+        print(f"validation report written to {path}")
+
+    # the report's own input checks raise ValueError naming the file and the field
+    return run(prog, go, extra=(ValueError,))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import sys
+
+    sys.exit(main(prog="python -m rover_slip_env.tools.validate"))
