@@ -63,17 +63,24 @@ class _LoaderThenRegister:
 
 
 class _RegisterOnGymnasiumImport:
-    """A ``sys.meta_path`` finder that only watches for ``import gymnasium`` (one shot)."""
+    """A ``sys.meta_path`` finder that only watches for ``import gymnasium``; it leaves
+    ``sys.meta_path`` once gymnasium is found (not while it cannot be imported)."""
+
+    _asking = False  # True while the other finders are asked (find_spec below recurses here)
 
     def find_spec(self, fullname, path=None, target=None):
-        if fullname != "gymnasium":
+        if fullname != "gymnasium" or self._asking:
             return None
-        _remove_hook()
         from importlib.util import find_spec
 
-        spec = find_spec("gymnasium")  # the other finders: the real spec (or None: not installed)
+        self._asking = True
+        try:
+            spec = find_spec("gymnasium")  # the other finders: the real spec, None, or an error
+        finally:
+            self._asking = False
         if spec is None or spec.loader is None:
             return None
+        _remove_hook()
         spec.loader = _LoaderThenRegister(spec.loader)
         return spec
 

@@ -36,13 +36,14 @@ def test_every_env_keyword_and_id_is_documented():
 
 
 def test_tools_doc_lists_every_subcommand_and_option():
+    import importlib
+
     from rover_slip_env import cli
-    from rover_slip_env.tools import bench, demo, limits
 
     text = (DOCS / "tools.md").read_text()
-    for name in cli.COMMANDS:
+    for name, (module, _) in cli.COMMANDS.items():
         assert f"`rover-slip {name}`" in text, name
-    for build in (demo.build_parser, limits.build_parser, bench.build_parser, cli.build_validate_parser):
+        build = importlib.import_module(module).build_parser
         for act in build()._actions:
             for opt in act.option_strings:
                 if opt.startswith("--") and opt != "--help":
