@@ -231,7 +231,10 @@ def test_validate_passes_its_options_to_the_report(tmp_path, capsys, monkeypatch
 
 def test_a_missing_extra_at_import_of_the_subcommand_is_the_install_hint(capsys, monkeypatch):
     # the subcommand module itself needs the extra: the import runs inside _cli.run too
-    monkeypatch.setitem(sys.modules, "stable_baselines3", None)
+    # not installed (its submodules too: one already imported would be found in sys.modules)
+    for name in ["stable_baselines3", *(m for m in sys.modules if m.startswith("stable_baselines3."))]:
+        monkeypatch.setitem(sys.modules, name, None)
+    monkeypatch.delitem(sys.modules, "rover_slip_env.wrappers.sb3", raising=False)  # imported afresh
     monkeypatch.setitem(cli.COMMANDS, "sb3", ("rover_slip_env.wrappers.sb3", "needs the train extra"))
     rc = cli.run_command("sb3", [])
     _one_line_error(capsys, rc, "'stable_baselines3'", "pip install 'rover-slip-env[train]'")

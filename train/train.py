@@ -44,10 +44,10 @@ replaces them). The same YAML files drive rl_zoo3 unchanged::
         -conf train/hyperparams/ppo.yml
 
 RoverSlip ids are trained on their native vector env (one batched stepper for all
-``n_envs`` rovers) through :class:`GymVecToSB3`, an adapter from gymnasium's NEXT_STEP
-autoreset vector API to SB3's VecEnv (same-step reset, ``terminal_observation``,
-``TimeLimit.truncated``); other ids use SB3's DummyVecEnv / SubprocVecEnv
-(``--vec-env``).
+``n_envs`` rovers) through :class:`rover_slip_env.wrappers.sb3.GymVecToSB3`, an adapter from
+gymnasium's NEXT_STEP autoreset vector API to SB3's VecEnv (same-step reset,
+``terminal_observation``, ``TimeLimit.truncated``); other ids use SB3's DummyVecEnv /
+SubprocVecEnv (``--vec-env``).
 """
 
 from __future__ import annotations
