@@ -1,22 +1,18 @@
 """Gymnasium environments of rover-slip-env (namespace ``RoverSlip/``), registered on import.
 
-| id | task key (configs/envs/<key>.toml) |
-|---|---|
-| RoverSlip/FlatTraction-v0 | flat_traction |
-| RoverSlip/SlopeClimb-v0 | slope_climb |
-| RoverSlip/CrossSlope-v0 | cross_slope |
-| RoverSlip/ObstacleCrossing-v0 | obstacle_crossing |
-| RoverSlip/SoilRandomized-v0 | soil_randomized |
-| RoverSlip/Traverse-v0 | traverse |
-
-Every task is also registered as ``-v1`` (e.g. ``RoverSlip/FlatTraction-v1``): the same task
-with the kinematically coupled rover model and wheel motors (``model="coupled"``,
+The ids are ``RoverSlip/<Name>-v0`` for each task of ``TASKS`` (``ENV_TASKS``: id -> task key;
+``docs/envs.md`` tables them), e.g. ``RoverSlip/FlatTraction-v0``. Every task is also
+registered as ``-v1`` (e.g. ``RoverSlip/FlatTraction-v1``): the same task with the
+kinematically coupled rover model and wheel motors (``model="coupled"``,
 ``docs/coupled-model.md``); the ``-v0`` ids keep the paper's EDRES chain. The env keyword
 ``model`` overrides either.
 
-``gymnasium.make(id, **kwargs)`` builds :class:`RoverSlipEnv` (one rover) and
-``gymnasium.make_vec(id, num_envs=N, **kwargs)`` the native :class:`RoverSlipVectorEnv`
-(N rovers in one batched stepper). Registration is idempotent.
+``gymnasium.make(id, **overrides)`` builds :class:`RoverSlipEnv` (one rover) and
+``gymnasium.make_vec(id, num_envs=N, **overrides)`` the native :class:`RoverSlipVectorEnv`
+(N rovers in one batched stepper); both resolve one :class:`EnvConfig` (common.toml -> the
+task's TOML -> the overrides). The six tasks are listed once, in ``TASKS`` (task key ->
+class); the ids, the config files and this registration derive from it. Registration is
+idempotent.
 """
 
 from __future__ import annotations
@@ -24,7 +20,16 @@ from __future__ import annotations
 import gymnasium
 
 from .base import RoverSlipEnv
-from .config import load_env_config
+from .config import (
+    TASK_NAMES,
+    VERSION_MODELS,
+    ConfigError,
+    EnvConfig,
+    RewardWeights,
+    UnknownKeyError,
+    load_env_config,
+    resolved_defaults,
+)
 from .core import DEFAULT, RoverSlipCore
 from .observations import observation_table
 from .randomization import randomize_soil
@@ -32,7 +37,9 @@ from .tasks import TASKS, Episode, Task
 from .vector import RoverSlipVectorEnv
 
 __all__ = [
+    "ConfigError",
     "DEFAULT",
+    "EnvConfig",
     "ENV_IDS",
     "ENV_MODELS",
     "ENV_TASKS",
@@ -41,27 +48,21 @@ __all__ = [
     "RoverSlipCore",
     "RoverSlipEnv",
     "RoverSlipVectorEnv",
+    "RewardWeights",
+    "TASK_NAMES",
+    "UnknownKeyError",
+    "VERSION_MODELS",
     "Task",
     "load_env_config",
     "observation_table",
     "randomize_soil",
     "register_envs",
+    "resolved_defaults",
 ]
 
-_TASK_NAMES = {
-    "FlatTraction": "flat_traction",
-    "SlopeClimb": "slope_climb",
-    "CrossSlope": "cross_slope",
-    "ObstacleCrossing": "obstacle_crossing",
-    "SoilRandomized": "soil_randomized",
-    "Traverse": "traverse",
-}
-
-#: version suffix -> rover model
-VERSION_MODELS = {"v0": "edres", "v1": "coupled"}
-
 #: env id -> task key
-ENV_TASKS = {f"RoverSlip/{name}-{v}": task for v in VERSION_MODELS for name, task in _TASK_NAMES.items()}
+#: (derived from the one task registry, ``TASKS``: task key -> class, whose name is the id's)
+ENV_TASKS = {f"RoverSlip/{name}-{v}": task for v in VERSION_MODELS for task, name in TASK_NAMES.items()}
 
 #: env id -> rover model of that id
 ENV_MODELS = {env_id: VERSION_MODELS[env_id.rsplit("-", 1)[1]] for env_id in ENV_TASKS}

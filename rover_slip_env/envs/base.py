@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
+from .config import DEPRECATED_KEYS, EnvConfig, UnknownKeyError, override_keys
 from .core import DEFAULT, RoverSlipCore
 from .observations import observation_table
 
-__all__ = ["RESET_OPTIONS", "RoverSlipEnv", "check_reset_options", "refuse_unknown_kwargs"]
+__all__ = ["RESET_OPTIONS", "RoverSlipEnv", "build_core", "check_reset_options", "refuse_unknown_kwargs"]
 
 #: the keys ``reset(options=...)`` accepts (anything else is refused, never ignored)
 RESET_OPTIONS = {"soil": "soil name, path or Soil pinned for this episode (SoilRandomized: unperturbed)"}
@@ -31,13 +33,40 @@ def check_reset_options(options, allowed=RESET_OPTIONS) -> None:
 
 
 def refuse_unknown_kwargs(cls, unknown: Mapping[str, Any]) -> None:
-    """Raise ``TypeError`` listing the valid keywords of ``cls`` when ``unknown`` is not empty."""
+    """Raise :class:`~.config.UnknownKeyError` (a ``TypeError``) listing the valid keywords of
+    ``cls`` when ``unknown`` is not empty."""
     if unknown:
-        import inspect
+        raise UnknownKeyError(
+            f"{cls.__name__}: unknown keyword argument(s) {sorted(unknown)}; "
+            f"valid: {['task', 'render_mode', *override_keys()]}"
+        )
 
-        params = inspect.signature(cls.__init__).parameters
-        valid = [n for n, p in params.items() if n != "self" and p.kind is not p.VAR_KEYWORD]
-        raise TypeError(f"{cls.__name__}: unknown keyword argument(s) {sorted(unknown)}; valid: {valid}")
+
+def build_core(env, n: int, task: str, render_mode: str | None, overrides: Mapping[str, Any]) -> None:
+    """The one constructor of both envs: check ``render_mode``, resolve the
+    :class:`~.config.EnvConfig` once (common -> task file -> ``overrides``) and build the core
+    (``env.core``) and the settings the two envs share."""
+    modes = type(env).metadata["render_modes"]
+    if render_mode is not None and render_mode not in modes:
+        raise ValueError(f"render_mode = {render_mode!r}; allowed: {modes} or None")
+    try:
+        config = EnvConfig.resolve(task, **overrides)
+    except UnknownKeyError as e:
+        raise UnknownKeyError(f"{type(env).__name__}: {e}") from None
+    env.core = RoverSlipCore(n, config)
+    env.render_mode = render_mode
+    env.metadata = {**type(env).metadata, "render_fps": max(1, round(1.0 / env.core.dt))}
+
+
+def override_signature(*head: inspect.Parameter) -> inspect.Signature:
+    """``head`` then every keyword override as a keyword-only parameter (default None: the
+    task's), so that ``help()``, IDEs and ``inspect.signature`` list the accepted keywords."""
+    self = inspect.Parameter("self", inspect.Parameter.POSITIONAL_OR_KEYWORD)
+    kw = inspect.Parameter.KEYWORD_ONLY
+    params = [inspect.Parameter("render_mode", kw, default=None)]
+    params += [inspect.Parameter(k, kw, default=DEFAULT) for k in override_keys()]
+    params += [inspect.Parameter(k, kw, default=DEFAULT) for k in DEPRECATED_KEYS]
+    return inspect.Signature([self, *head, *params])
 
 
 class RoverSlipEnv(gym.Env):
@@ -166,59 +195,20 @@ class RoverSlipEnv(gym.Env):
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 2}
 
-    def __init__(
-        self,
-        task: str = "flat_traction",
-        *,
-        rover: Any = None,
-        soil: Any = DEFAULT,
-        terrain: Any = None,
-        dt: float | None = None,
-        g: float | None = None,
-        action_mode: str | None = None,
-        obs_mode: str | None = None,
-        reward_weights: Mapping[str, float] | None = None,
-        max_episode_steps: int | None = None,
-        immobilised_time: float | None = None,
-        render_mode: str | None = None,
-        task_options: Mapping[str, Any] | None = None,
-        config: Mapping[str, Any] | None = None,
-        sim_options: Mapping[str, Any] | None = None,
-        model: str | None = None,
-        **unknown: Any,
-    ):
-        refuse_unknown_kwargs(type(self), unknown)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode = {render_mode!r}; allowed: {self.metadata['render_modes']} or None"
-            )
-        self.core = RoverSlipCore(
-            1,
-            task,
-            rover=rover,
-            soil=soil,
-            terrain=terrain,
-            dt=dt,
-            g=g,
-            action_mode=action_mode,
-            obs_mode=obs_mode,
-            reward_weights=reward_weights,
-            max_episode_steps=max_episode_steps,
-            immobilised_time=immobilised_time,
-            task_options=task_options,
-            config=config,
-            sim_options=sim_options,
-            model=model,
-        )
-        if max_episode_steps is None:
+    def __init__(self, task: str = "flat_traction", *, render_mode: str | None = None, **overrides: Any):
+        build_core(self, 1, task, render_mode, overrides)
+        if overrides.get("max_episode_steps") is None:
             # Gymnasium's TimeLimit truncates (the registered limit, or the one given to
             # gymnasium.make(..., max_episode_steps=N)); the config value only sizes bounds
             self.core.time_limit = None
-        self.metadata = {**type(self).metadata, "render_fps": max(1, round(1.0 / self.core.dt))}
         self.action_space = self.core.single_action_space
         self.observation_space = self.core.single_observation_space
-        self.render_mode = render_mode
         self._renderer = None
+
+    @property
+    def config(self) -> EnvConfig:
+        """The resolved configuration (frozen; ``config.to_dict()`` is its plain form)."""
+        return self.core.config
 
     # --- gymnasium API -------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -274,4 +264,8 @@ RoverSlipEnv.__doc__ = RoverSlipEnv.__doc__.format(
     state_table=observation_table("state").replace("\n", "\n    "),
     sensors_table=observation_table("sensors").replace("\n", "\n    "),
     sensors_v1_table=observation_table("sensors", torques=True).replace("\n", "\n    "),
+)
+
+RoverSlipEnv.__init__.__signature__ = override_signature(
+    inspect.Parameter("task", inspect.Parameter.POSITIONAL_OR_KEYWORD, default="flat_traction")
 )

@@ -1,97 +1,615 @@
-"""Environment defaults: ``configs/envs/common.toml`` merged with ``configs/envs/<task>.toml``.
+"""One environment configuration, :class:`EnvConfig`, resolved ONCE from three layers.
 
-Each file has three tables: ``[env]`` (constructor keywords of :class:`RoverSlipEnv`),
-``[reward]`` (reward weights, one per named term) and ``[task]`` (the task's own options).
-A task file overrides the common file key by key. Unknown keys raise ``ValueError`` naming
-the key, the file and the allowed keys, so a typo never passes silently.
+    configs/envs/common.toml  ->  configs/envs/<task>.toml  ->  user overrides
+
+(HighwayEnv's ``default_config()`` plus overrides, mujoco_playground's config + overrides.)
+Each file may hold four tables: ``[env]`` (the scalar fields of :class:`EnvConfig`, e.g.
+``dt``), ``[reward]`` (the reward weights, one per named term), ``[task]`` (the task's own
+options) and ``[sim]`` (:class:`~rover_slip_env.physics.RoverSim` keywords). A later layer
+overrides an earlier one key by key (sub-tables merge). The code holds no default of its own:
+every default is in the files, and ``EnvConfig.resolve(task)`` shows them.
+
+The user overrides are the keywords of the envs (``RoverSlipEnv(task, *, render_mode=None,
+**overrides)``, ``RoverSlipVectorEnv(num_envs, task, *, render_mode=None, **overrides)``,
+``gymnasium.make(id, **overrides)``): every ``[env]`` key by name, and the three tables as
+``reward_weights=`` ([reward]), ``task_options=`` ([task]) and ``sim_options=`` ([sim]), each
+merged key by key into the defaults. A value of ``None`` keeps the default (except for
+``soil``, where ``None`` means "the terrain's soil map"). Every key and value is checked
+before anything is built: an unknown key raises :class:`UnknownKeyError` (a ``TypeError``
+and a ``ValueError``) naming it and listing the allowed ones; a bad value raises
+:class:`ConfigError` (a ``ValueError``) naming where it came from (the file and table, or
+"override"), the field, the value and the allowed range.
+
+Deprecated: ``config={...}`` (the ``[env]`` keys as one table): it still works, warns with a
+``DeprecationWarning`` and maps to the same keyword overrides (given keywords win over it,
+as before). ``reset(options=...)`` is not configuration: it carries only what changes per
+episode (``{"soil": name}`` pins one episode's soil).
+
+The task registry is :data:`rover_slip_env.envs.tasks.TASKS` (task key -> class); the env
+ids, the config files and the registration all derive from it (:data:`TASK_NAMES`).
 """
 
 from __future__ import annotations
 
 import copy
-from collections.abc import Mapping
+import dataclasses
+import math
+import os
+import warnings
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field, fields
 from functools import cache
 from typing import Any
 
-import tomllib
+from .._resources import config_dir, read_toml
+from ..physics import Rover, Soil
+from ..physics.stepper import MODELS, check_sim_options
+from ..physics.terrain import Terrain
+from .observations import OBS_MODES
+from .tasks import TASKS, check_task_options
 
-from .._resources import config_dir
-
-__all__ = ["ENV_KEYS", "REWARD_TERMS", "TASK_FILES", "load_env_config", "env_config_dir", "merge"]
+__all__ = [
+    "ACTION_MODES",
+    "ConfigError",
+    "DEPRECATED_KEYS",
+    "ENV_KEYS",
+    "EnvConfig",
+    "REWARD_TERMS",
+    "RewardWeights",
+    "TASK_FILES",
+    "TASK_NAMES",
+    "Table",
+    "UnknownKeyError",
+    "VERSION_MODELS",
+    "env_config_dir",
+    "load_env_config",
+    "merge",
+    "override_keys",
+    "resolved_defaults",
+]
 
 #: The named reward terms, in the order of ``info["reward_terms"]``.
 REWARD_TERMS = ("progress", "energy", "slip", "sinkage", "terminal")
-
-#: The keys allowed in ``[env]`` (with their meaning, for error messages).
-ENV_KEYS = {
-    "rover": "rover name (configs/rovers) ",
-    "soil": "soil name (configs/soils); absent: the terrain's soil map",
-    "terrain": "terrain name (terrains/); absent: the task's generated terrains",
-    "dt": "s, env step",
-    "g": "m/s^2, gravity; absent: the soil's body gravity",
-    "action_mode": "'wheels' or 'skid'",
-    "obs_mode": "'state', 'sensors' or 'dict'",
-    "max_episode_steps": "steps before truncation",
-    "immobilised_time": "s",
-    "immobilised_speed_fraction": "-",
-    "immobilised_min_command": "-",
-    "tip_roll_deg": "deg",
-    "tip_pitch_deg": "deg",
-    "goal_radius": "m",
-    "vo_noise_std": "m/s",
-    "vo_noise_rel": "-",
-    "vo_yaw_rate_noise_std": "rad/s",
-    "history": "poses kept for rendering",
-    "model": "rover model: 'edres' (the -v0 ids) or 'coupled' (the -v1 ids)",
-}
-
-#: Task key -> config file stem (the task key is also the file stem).
-TASK_FILES = (
-    "flat_traction",
-    "slope_climb",
-    "cross_slope",
-    "obstacle_crossing",
-    "soil_randomized",
-    "traverse",
-)
+#: ``action_mode`` values: six wheel rates, or (v, yaw rate) skid steering
+ACTION_MODES = ("wheels", "skid")
+#: version suffix of an env id -> rover model of that id
+VERSION_MODELS = {"v0": "edres", "v1": "coupled"}
+#: task key (the stem of ``configs/envs/<key>.toml``) -> the id's name (``RoverSlip/<name>-v0``),
+#: derived from the one task registry :data:`~rover_slip_env.envs.tasks.TASKS`
+TASK_NAMES: dict[str, str] = {key: cls.__name__ for key, cls in TASKS.items()}
+#: the task keys (kept for callers of the former constant)
+TASK_FILES: tuple[str, ...] = tuple(TASKS)
+#: the tables a config file may hold -> the override keyword that merges into it
+TABLES = {"env": None, "reward": "reward_weights", "task": "task_options", "sim": "sim_options"}
+#: deprecated keywords -> what to pass instead
+DEPRECATED_KEYS = {"config": "its keys as keyword overrides (config={'goal_radius': 0.4} -> goal_radius=0.4)"}
 
 
-def env_config_dir():
-    return config_dir() / "envs"
+class ConfigError(ValueError):
+    """A configuration value (or file) outside what is allowed; the message names where."""
 
 
-def merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
-    """Deep merge of two tables (``over`` wins; sub-tables merge)."""
-    out = copy.deepcopy(dict(base))
+class UnknownKeyError(ConfigError, TypeError):
+    """An unknown configuration key (a ``TypeError`` too, as for any unknown keyword)."""
+
+
+# --- frozen tables ---------------------------------------------------------------------------
+def _freeze(v: Any) -> Any:
+    if isinstance(v, Mapping):
+        return Table(v)
+    if isinstance(v, (list, tuple)):
+        return tuple(_freeze(x) for x in v)
+    return v
+
+
+def _thaw(v: Any) -> Any:
+    if isinstance(v, Mapping):
+        return {k: _thaw(x) for k, x in v.items()}
+    if isinstance(v, tuple):
+        return [_thaw(x) for x in v]
+    return v
+
+
+class Table(Mapping):
+    """An immutable (deep-frozen: sub-tables are Tables, lists tuples), picklable mapping."""
+
+    __slots__ = ("_d",)
+
+    def __init__(self, data: Mapping[str, Any] = ()):
+        object.__setattr__(self, "_d", {k: _freeze(v) for k, v in dict(data).items()})
+
+    def __getitem__(self, k):
+        return self._d[k]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._d)
+
+    def __len__(self) -> int:
+        return len(self._d)
+
+    def __setattr__(self, k, v):
+        raise AttributeError("Table is immutable")
+
+    def __hash__(self):
+        return hash(tuple(self._d.items()))
+
+    def __repr__(self):
+        return f"Table({self._d!r})"
+
+    def __reduce__(self):
+        return (Table, (self.to_dict(),))
+
+    def to_dict(self) -> dict[str, Any]:
+        """A plain, mutable deep copy (dicts and lists)."""
+        return _thaw(self)
+
+
+# --- field specifications --------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Spec:
+    kind: str  # "float", "int", "choice", "rover", "soil", "terrain"
+    unit: str
+    meaning: str
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False  # value > low (else >=)
+    choices: tuple[str, ...] = ()
+    optional: str = ""  # what None means ("" : None is not a value)
+
+    def allowed(self) -> str:
+        if self.kind == "choice":
+            return f"one of {list(self.choices)}"
+        if self.kind in ("float", "int"):
+            lo = "-inf" if self.low is None else f"{self.low:g}"
+            hi = "inf" if self.high is None else f"{self.high:g}"
+            br = "(" if self.low_open or self.low is None else "["
+            what = "an integer" if self.kind == "int" else "a finite number"
+            rng = f"{what} in {br}{lo}, {hi}]".replace(", inf]", ", inf)")
+            return rng + (f" {self.unit}" if self.unit not in ("", "-") else "")
+        return {
+            "rover": "a rover name (configs/rovers), a TOML path, a Rover or a rover table",
+            "soil": "a soil name (configs/soils), a TOML path, a Soil or a soil table"
+            " (SoilRandomized: also a list of them, the base soils)",
+            "terrain": "a terrain name (terrains/), a TOML path, a Terrain, or a list of them",
+        }[self.kind]
+
+
+def _f(kind, unit, meaning, **kw):
+    return field(metadata={"spec": _Spec(kind, unit, meaning, **kw)})
+
+
+def _is_num(v) -> bool:
+    return not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
+
+
+def _check_value(name: str, v: Any, spec: _Spec, where: str, task: str) -> Any:
+    """``v`` checked (and normalised: ints to float, tables to Rover/Soil); else ConfigError."""
+
+    def bad(why=""):
+        return ConfigError(f"{where}: {name} = {v!r} {why or 'is not allowed'}; allowed: {spec.allowed()}")
+
+    if v is None:
+        if spec.optional:
+            return None
+        raise bad("is missing")
+    k = spec.kind
+    if k in ("float", "int"):
+        if k == "int":
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise bad("is not an integer")
+        elif not _is_num(v):
+            raise bad("is not a finite number")
+        if spec.low is not None and (v <= spec.low if spec.low_open else v < spec.low):
+            raise bad("is outside the allowed range")
+        if spec.high is not None and v > spec.high:
+            raise bad("is outside the allowed range")
+        return int(v) if k == "int" else float(v)
+    if k == "choice":
+        if not isinstance(v, str) or v not in spec.choices:
+            raise bad()
+        return v
+    if k == "rover":
+        if isinstance(v, Mapping):
+            try:
+                return Rover.from_mapping(dict(v), name=str(v.get("name", "custom")))
+            except (TypeError, ValueError) as e:
+                raise bad(f"is not a valid rover table ({e})") from None
+        if isinstance(v, (str, os.PathLike, Rover)):
+            return v
+        raise bad()
+    if k == "soil":
+        if isinstance(v, (list, tuple)) and not isinstance(v, str):
+            if task != "soil_randomized":
+                raise bad("is a list: only SoilRandomized takes several (base) soils")
+            if not v:
+                raise bad("is an empty list")
+            return tuple(_check_value(name, x, spec, where, task) for x in v)
+        if isinstance(v, Mapping):
+            try:
+                return Soil.from_mapping(dict(v), name=str(v.get("name", "custom")))
+            except (TypeError, ValueError) as e:
+                raise bad(f"is not a valid soil table ({e})") from None
+        if isinstance(v, (str, os.PathLike, Soil)):
+            return v
+        raise bad()
+    if k == "terrain":
+        if isinstance(v, (list, tuple)) and not isinstance(v, str):
+            if not v or not all(isinstance(x, (str, os.PathLike, Terrain)) for x in v):
+                raise bad()
+            return tuple(v)
+        if isinstance(v, (str, os.PathLike, Terrain)):
+            return v
+        raise bad()
+    raise AssertionError(k)  # pragma: no cover
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """The weight of each named reward term; the reward is the sum of weight x raw term.
+
+    The raw terms and their units are in the env docstring (``docs/envs.md``, "Rewards");
+    each weight's unit is the inverse of its term's, so every weighted term is dimensionless.
+    """
+
+    progress: float = field(metadata={"unit": "1/m", "meaning": "per m of progress towards the goal"})
+    energy: float = field(
+        metadata={"unit": "1/m", "meaning": "per m of equivalent lift E / (M g), subtracted"}
+    )
+    slip: float = field(
+        metadata={"unit": "1/s", "meaning": "per s of mean |slip| of the loaded wheels, subtracted"}
+    )
+    sinkage: float = field(metadata={"unit": "1/s", "meaning": "per s of mean sinkage / R, subtracted"})
+    terminal: float = field(metadata={"unit": "-", "meaning": "x (+1 success, -1 blocked/tipped/out of map)"})
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if not _is_num(v):
+                raise ConfigError(
+                    f"reward weight {f.name!r} = {v!r} must be a finite number ({f.metadata['unit']})"
+                )
+            object.__setattr__(self, f.name, float(v))
+
+    def as_dict(self) -> dict[str, float]:
+        return {k: getattr(self, k) for k in REWARD_TERMS}
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """The resolved configuration of one env (frozen, validated; units on every field).
+
+    Build it with :meth:`resolve` (files, then overrides); constructing it directly needs
+    every field and checks each one the same way. :meth:`to_dict` is its plain form: the
+    keyword overrides that rebuild it (``RoverSlipEnv(**cfg.to_dict())``).
+    """
+
+    task: str = field(metadata={"spec": None})
+    rover: Any = _f("rover", "", "the rover")
+    soil: Any = _f("soil", "", "a soil for the whole rover", optional="the terrain's soil map")
+    terrain: Any = _f("terrain", "", "the terrain(s)", optional="the task's generated terrains")
+    dt: float = _f("float", "s", "env step (the stepper sub-steps inside it)", low=0.0, low_open=True)
+    g: float | None = _f(
+        "float", "m/s^2", "gravity", low=0.0, low_open=True, optional="each soil's body gravity"
+    )
+    action_mode: str = _f(
+        "choice", "", "'wheels': 6 wheel rates; 'skid': (v, yaw rate)", choices=ACTION_MODES
+    )
+    obs_mode: str = _f("choice", "", "observation layout", choices=OBS_MODES)
+    max_episode_steps: int | None = _f(
+        "int", "steps", "steps before truncation", low=1, optional="no limit (bounds sized for 1e6 steps)"
+    )
+    immobilised_time: float = _f(
+        "float", "s", "commanding motion without moving this long ends the episode", low=0.0, low_open=True
+    )
+    immobilised_speed_fraction: float = _f(
+        "float", "-", "'not moving': mean hub speed below this fraction of the mean rim speed", low=0.0
+    )
+    immobilised_min_command: float = _f(
+        "float", "-", "'commanding motion': mean |wheel rate| at least this fraction of the max", low=0.0
+    )
+    tip_roll_deg: float = _f("float", "deg", "|roll| beyond this is a tip-over", low=0.0, low_open=True)
+    tip_pitch_deg: float = _f("float", "deg", "|pitch| beyond this is a tip-over", low=0.0, low_open=True)
+    goal_radius: float = _f(
+        "float", "m", "a waypoint counts as reached within this distance", low=0.0, low_open=True
+    )
+    vo_noise_std: float = _f("float", "m/s", "visual-odometry velocity noise, absolute part", low=0.0)
+    vo_noise_rel: float = _f(
+        "float", "-", "visual-odometry velocity noise, part proportional to the speed", low=0.0
+    )
+    vo_yaw_rate_noise_std: float = _f("float", "rad/s", "visual-odometry yaw-rate noise", low=0.0)
+    history: int = _f("int", "poses", "poses kept for rendering the trajectory", low=0)
+    model: str = _f(
+        "choice", "", "rover model: 'edres' (the -v0 ids) or 'coupled' (the -v1 ids)", choices=MODELS
+    )
+    reward_weights: RewardWeights = field(metadata={"spec": None})
+    task_options: Table = field(metadata={"spec": None})
+    sim_options: Table = field(metadata={"spec": None})
+
+    def __post_init__(self):
+        _check_task(self.task)
+        for name, spec in _env_specs().items():
+            object.__setattr__(
+                self, name, _check_value(name, getattr(self, name), spec, "EnvConfig", self.task)
+            )
+        rw = self.reward_weights
+        if not isinstance(rw, RewardWeights):
+            object.__setattr__(self, "reward_weights", _reward_weights(rw, "EnvConfig"))
+        object.__setattr__(self, "task_options", _task_options(self.task, self.task_options, "EnvConfig"))
+        object.__setattr__(self, "sim_options", _sim_options(self.sim_options, "EnvConfig"))
+
+    # --- building --------------------------------------------------------------------------
+    @classmethod
+    def resolve(cls, task: str = "flat_traction", **overrides: Any) -> EnvConfig:
+        """common.toml -> ``<task>.toml`` -> ``overrides``, checked key by key (see the module)."""
+        _check_task(task)
+        given = _normalise_overrides(overrides)
+        layers = [(_where(stem), _read(stem)) for stem in ("common", task)]
+        env: dict[str, Any] = {}
+        where_of: dict[str, str] = {}
+        tables: dict[str, dict[str, Any]] = {"reward": {}, "task": {}, "sim": {}}
+        for where, data in layers:
+            for k, v in data.get("env", {}).items():
+                env[k], where_of[k] = v, f"{where} [env]"
+            for t in tables:
+                tables[t] = merge(tables[t], data.get(t, {}))
+        for k, v in given.items():
+            if k in _env_specs():
+                env[k], where_of[k] = v, "override"
+        values: dict[str, Any] = {}
+        for name, spec in _env_specs().items():
+            if name not in env and not spec.optional:
+                raise ConfigError(f"{_where('common')} [env]: missing key {name!r} ({spec.meaning})")
+            values[name] = _check_value(name, env.get(name), spec, where_of.get(name, "default"), task)
+        for t, kw in (("reward", "reward_weights"), ("task", "task_options"), ("sim", "sim_options")):
+            if kw in given:
+                over = given[kw]
+                if not isinstance(over, Mapping):
+                    raise ConfigError(f"override: {kw} = {over!r} must be a table (mapping) or None")
+                tables[t] = merge(tables[t], over) if t == "task" else {**tables[t], **over}
+        sim = dict(tables["sim"])
+        if "model" in sim:  # accepted inside sim_options too: it sets the model field
+            m = sim.pop("model")
+            if "model" in given and given["model"] != m:
+                raise ConfigError(f"override: model = {given['model']!r} but sim_options.model = {m!r}")
+            values["model"] = _check_value("model", m, _env_specs()["model"], "override: sim_options", task)
+        return cls(
+            task=task,
+            **values,
+            reward_weights=_reward_weights(tables["reward"], "override: reward_weights"),
+            task_options=_task_options(task, tables["task"], "override: task_options"),
+            sim_options=_sim_options(sim, "override: sim_options"),
+        )
+
+    def replace(self, **overrides: Any) -> EnvConfig:
+        """A new config with ``overrides`` applied over this one (tables merge key by key)."""
+        d = self.to_dict(plain=False)
+        return EnvConfig.resolve(**_apply(d, _normalise_overrides(overrides)))
+
+    # --- reading ---------------------------------------------------------------------------
+    def to_dict(self, plain: bool = True) -> dict[str, Any]:
+        """The config as keyword overrides: ``EnvConfig.resolve(**cfg.to_dict()) == cfg``.
+
+        ``plain`` (default): only TOML/YAML/JSON data (for a file written beside a model): a
+        Rover or Soil object is written as its table (which resolves back to an equal
+        object); a Terrain object by its name (its grid is not written: a shipped terrain
+        reloads from the name, an in-memory one does not). ``plain=False`` keeps the objects.
+        """
+        out: dict[str, Any] = {"task": self.task}
+        for name in _env_specs():
+            out[name] = _plain(getattr(self, name)) if plain else getattr(self, name)
+        out["reward_weights"] = self.reward_weights.as_dict()
+        out["task_options"] = self.task_options.to_dict()
+        out["sim_options"] = self.sim_options.to_dict()
+        return out
+
+    def tables(self) -> dict[str, Any]:
+        """The config in the layout of a config file: ``{"env": ..., "reward": ..., "task": ...,
+        "sim": ...}`` (plain data)."""
+        d = self.to_dict()
+        return {
+            "env": {k: d[k] for k in _env_specs() if d[k] is not None},
+            "reward": d["reward_weights"],
+            "task": d["task_options"],
+            "sim": d["sim_options"],
+        }
+
+
+def _plain(v: Any) -> Any:
+    if isinstance(v, (Rover, Soil)):
+        return {k: _thaw(x) for k, x in dataclasses.asdict(v).items()}
+    if isinstance(v, Terrain):
+        return v.name
+    if isinstance(v, os.PathLike):
+        return os.fspath(v)
+    if isinstance(v, tuple):
+        return [_plain(x) for x in v]
+    return v
+
+
+def _apply(d: dict[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(d)
     for k, v in over.items():
-        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
+        if k in ("reward_weights", "task_options", "sim_options"):
+            if not isinstance(v, Mapping):
+                raise ConfigError(f"override: {k} = {v!r} must be a table (mapping) or None")
             out[k] = merge(out[k], v)
         else:
-            out[k] = copy.deepcopy(v)
+            out[k] = v
     return out
 
 
 @cache
-def _read(stem: str) -> dict[str, Any]:
-    path = env_config_dir() / f"{stem}.toml"
-    if not path.exists():
-        raise ValueError(f"unknown task {stem!r}; available tasks: {', '.join(TASK_FILES)}")
-    with open(path, "rb") as fh:
-        data = tomllib.load(fh)
-    bad = set(data) - {"env", "reward", "task"}
+def _env_specs() -> dict[str, _Spec]:
+    return {f.name: f.metadata["spec"] for f in fields(EnvConfig) if f.metadata.get("spec") is not None}
+
+
+#: the ``[env]`` keys with their unit and meaning (for the docs and error messages)
+def _env_keys() -> dict[str, str]:
+    out = {}
+    for name, s in _env_specs().items():
+        unit = f"{s.unit}, " if s.unit not in ("", "-") else ("-, " if s.unit == "-" else "")
+        none = f"; None: {s.optional}" if s.optional else ""
+        out[name] = f"{unit}{s.meaning}{none}"
+    return out
+
+
+ENV_KEYS: dict[str, str] = _env_keys()
+
+
+def override_keys() -> tuple[str, ...]:
+    """Every keyword override the envs accept (the ``[env]`` keys, then the three tables)."""
+    return (*_env_specs(), "reward_weights", "task_options", "sim_options")
+
+
+def _check_task(task: Any) -> None:
+    if not isinstance(task, str) or task not in TASKS:
+        raise ConfigError(f"unknown task {task!r}; available tasks: {', '.join(TASKS)}")
+
+
+def _user_level() -> int:
+    """The ``stacklevel`` of the first caller outside this package and gymnasium (so that a
+    deprecation warning points at the user's line, where Python's filters show it)."""
+    import sys
+
+    level, f = 1, sys._getframe(1)
+    while f is not None:
+        mod = f.f_globals.get("__name__", "")
+        if not (mod.startswith("rover_slip_env.") or mod.startswith("gymnasium")):
+            return level
+        f, level = f.f_back, level + 1
+    return level
+
+
+def _normalise_overrides(overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """Unknown keys refused; ``None`` dropped (keep the default) except for ``soil``; the
+    deprecated ``config=`` mapped (with a warning) to keyword overrides, which it does not beat."""
+    from .core import DEFAULT  # the "not given" sentinel of the former keyword signature
+
+    allowed = override_keys()
+    bad = sorted(k for k in overrides if k not in allowed and k not in DEPRECATED_KEYS)
     if bad:
-        raise ValueError(f"{path}: unknown table(s) {sorted(bad)}; allowed: env, reward, task")
-    for k in data.get("env", {}):
-        if k not in ENV_KEYS:
-            raise ValueError(f"{path}: unknown key [env] {k!r}; allowed: {sorted(ENV_KEYS)}")
-    for k in data.get("reward", {}):
-        if k not in REWARD_TERMS:
-            raise ValueError(f"{path}: unknown reward weight {k!r}; allowed: {list(REWARD_TERMS)}")
-    return data
+        raise UnknownKeyError(
+            f"unknown keyword argument(s) {bad}; valid: {['task', 'render_mode', *allowed]}"
+            f" (deprecated: {list(DEPRECATED_KEYS)})"
+        )
+    out: dict[str, Any] = {}
+    old = overrides.get("config")
+    if old is not None:
+        warnings.warn(
+            "config= is deprecated: pass " + DEPRECATED_KEYS["config"],
+            DeprecationWarning,
+            stacklevel=_user_level(),
+        )
+        if not isinstance(old, Mapping):
+            raise ConfigError(f"override: config = {old!r} must be a table (mapping) or None")
+        env_keys = _env_specs()
+        for k, v in old.items():
+            if k not in env_keys:
+                raise UnknownKeyError(f"config: unknown key {k!r}; allowed: {sorted(env_keys)}")
+            out[k] = v
+    for k, v in overrides.items():
+        if k == "config" or v is DEFAULT or (v is None and k != "soil"):
+            continue
+        out[k] = v
+    return out
+
+
+def _reward_weights(table: Any, where: str) -> RewardWeights:
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{where}: reward_weights = {table!r} must be a table (mapping)")
+    bad = [k for k in table if k not in REWARD_TERMS]
+    if bad:
+        raise UnknownKeyError(f"{where}: unknown reward term {bad[0]!r}; allowed: {list(REWARD_TERMS)}")
+    try:
+        return RewardWeights(**{k: table.get(k, 0.0) for k in REWARD_TERMS})
+    except ConfigError as e:
+        raise ConfigError(f"{where}: {e}") from None
+
+
+def _task_options(task: str, table: Any, where: str) -> Table:
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{where}: task_options = {table!r} must be a table (mapping)")
+    opts = _thaw(table)
+    allowed = (*TASKS[task].allowed_options, "progress")
+    bad = sorted(set(opts) - set(allowed))
+    if bad:
+        raise UnknownKeyError(f"{where}: task {task!r}: unknown option(s) {bad}; allowed: {sorted(allowed)}")
+    try:
+        check_task_options(task, opts)
+    except ValueError as e:
+        raise ConfigError(f"{where}: {e}") from None
+    return Table(opts)
+
+
+def _sim_options(table: Any, where: str) -> Table:
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{where}: sim_options = {table!r} must be a table (mapping)")
+    opts = _thaw(table)
+    try:
+        check_sim_options(opts)
+    except ValueError as e:
+        raise ConfigError(f"{where}: {e}") from None
+    return Table(opts)
+
+
+# --- files -----------------------------------------------------------------------------------
+def env_config_dir():
+    return config_dir() / "envs"
+
+
+def _where(stem: str) -> str:
+    return str(env_config_dir() / f"{stem}.toml")
+
+
+def merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    """Deep merge of two tables (``over`` wins; sub-tables merge)."""
+    out = copy.deepcopy(_thaw(base))
+    for k, v in over.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
+            out[k] = merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(_thaw(v))
+    return out
+
+
+@cache
+def _read(stem: str) -> Table:
+    """One env-defaults file, read with the project's TOML reader and checked table by table
+    (unknown tables and keys, and every value, refused with the file and the field)."""
+    path = _where(stem)
+    data = read_toml(path, "env config", ConfigError)
+    bad = [k for k in data if k not in TABLES]
+    if bad:
+        raise UnknownKeyError(f"{path}: unknown table [{bad[0]}]; allowed: {', '.join(TABLES)}")
+    task = stem if stem in TASKS else None
+    for k, v in data.get("env", {}).items():
+        spec = _env_specs().get(k)
+        if spec is None:
+            raise UnknownKeyError(f"{path} [env]: unknown key {k!r}; allowed: {sorted(_env_specs())}")
+        _check_value(k, v, spec, f"{path} [env]", task or "")
+    reward = data.get("reward", {})
+    bad = [k for k in reward if k not in REWARD_TERMS]
+    if bad:
+        raise UnknownKeyError(
+            f"{path} [reward]: unknown reward term {bad[0]!r}; allowed: {list(REWARD_TERMS)}"
+        )
+    for k, v in reward.items():
+        if not _is_num(v):
+            raise ConfigError(f"{path} [reward]: {k} = {v!r} must be a finite number")
+    if task is not None:
+        _task_options(task, data.get("task", {}), f"{path} [task]")
+    elif data.get("task"):
+        raise ConfigError(f"{path}: a [task] table belongs in a task's own file (configs/envs/<task>.toml)")
+    _sim_options(data.get("sim", {}), f"{path} [sim]")
+    return Table(data)
 
 
 def load_env_config(task: str) -> dict[str, Any]:
-    """The merged defaults of ``task`` (a fresh dict: callers may modify it)."""
-    if task not in TASK_FILES:
-        raise ValueError(f"unknown task {task!r}; available tasks: {', '.join(TASK_FILES)}")
+    """The merged default tables of ``task`` (a fresh plain dict: callers may modify it)."""
+    _check_task(task)
     return merge(_read("common"), _read(task))
+
+
+def resolved_defaults(task: str) -> dict[str, Any]:
+    """The resolved defaults of ``task`` as keyword overrides (e.g. for ``spec.kwargs``)."""
+    return EnvConfig.resolve(task).to_dict()

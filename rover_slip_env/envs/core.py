@@ -15,18 +15,18 @@ row i of a vector env and a single env seeded alike produce identical episodes.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 
-from ..physics import SLIDE_SPEED, Rover, RoverSim, RoverState, load_rover
+from ..physics import SLIDE_SPEED, RoverSim, RoverState, load_rover
 from ..physics.kinematics import BRAKE_FLOOR
-from ..physics.stepper import MODELS, SINKAGE_VALIDITY, check_sim_options, scatter_rows, take_rows
-from .config import ENV_KEYS, REWARD_TERMS, load_env_config, merge
-from .observations import Bounds, bounds_arrays, groups, layout
+from ..physics.stepper import SINKAGE_VALIDITY, scatter_rows, take_rows
+from .config import REWARD_TERMS, EnvConfig
+from .observations import Bounds, bounds_arrays, groups
 from .tasks import Episode, SoilRandomized, Task, make_task, resolve_soil
 
 __all__ = ["DEFAULT", "RoverSlipCore", "RenderData"]
@@ -43,7 +43,6 @@ class _Default:
 #: Sentinel "not given" (``soil=None`` means the terrain's soil map, so None cannot be it).
 DEFAULT = _Default()
 
-ACTION_MODES = ("wheels", "skid")
 #: an action component beyond [-1 - tol, 1 + tol] counts as clipped (float32 round-off does not)
 ACTION_CLIP_TOL = 1e-6
 LEFT, RIGHT = [0, 2, 4], [1, 3, 5]
@@ -82,133 +81,51 @@ def _wrap(a):
 class RoverSlipCore:
     """Batched env logic over one RoverSim of ``n`` rovers; see the module docstring.
 
-    Keywords are those of :class:`~rover_slip_env.envs.base.RoverSlipEnv` (defaults from
-    ``configs/envs/common.toml`` and ``configs/envs/<task>.toml``).
+    ``config``: an :class:`~rover_slip_env.envs.config.EnvConfig`, or a task key resolved
+    with ``overrides`` (the keywords of :class:`~rover_slip_env.envs.base.RoverSlipEnv`).
     """
 
-    def __init__(
-        self,
-        n: int,
-        task: str = "flat_traction",
-        *,
-        rover: str | Rover | None = None,
-        soil: Any = DEFAULT,
-        terrain: Any = None,
-        dt: float | None = None,
-        g: float | None = None,
-        action_mode: str | None = None,
-        obs_mode: str | None = None,
-        reward_weights: Mapping[str, float] | None = None,
-        max_episode_steps: int | None = None,
-        immobilised_time: float | None = None,
-        task_options: Mapping[str, Any] | None = None,
-        config: Mapping[str, Any] | None = None,
-        sim_options: Mapping[str, Any] | None = None,
-        model: str | None = None,
-    ):
-        for kw_name, kw_val in (
-            ("config", config),
-            ("reward_weights", reward_weights),
-            ("task_options", task_options),
-            ("sim_options", sim_options),
-        ):
-            if kw_val is not None and not isinstance(kw_val, Mapping):
-                raise ValueError(f"{kw_name} = {kw_val!r} must be a table (mapping) or None")
-        cfg = load_env_config(task)
-        env_cfg = dict(cfg.get("env", {}))
-        for k, v in (config or {}).items():
-            if k not in ENV_KEYS:
-                raise ValueError(f"config: unknown key {k!r}; allowed: {sorted(ENV_KEYS)}")
-            env_cfg[k] = v
-        given = dict(
-            rover=rover,
-            terrain=terrain,
-            dt=dt,
-            g=g,
-            action_mode=action_mode,
-            obs_mode=obs_mode,
-            max_episode_steps=max_episode_steps,
-            immobilised_time=immobilised_time,
-            model=model,
-        )
-        for k, v in given.items():
-            if v is not None:
-                env_cfg[k] = v
-        if soil is not DEFAULT:
-            env_cfg["soil"] = soil
-        weights = dict(cfg.get("reward", {}))
-        for k, v in (reward_weights or {}).items():
-            if k not in REWARD_TERMS:
-                raise ValueError(f"reward_weights: unknown term {k!r}; allowed: {list(REWARD_TERMS)}")
-            weights[k] = v
-        for k in REWARD_TERMS:
-            w = weights.get(k, 0.0)
-            if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w):
-                raise ValueError(f"reward weight {k!r} = {w!r} must be a finite number")
-            weights[k] = float(w)
+    def __init__(self, n: int, config: EnvConfig | str = "flat_traction", **overrides: Any):
+        if not isinstance(config, EnvConfig):
+            config = EnvConfig.resolve(config, **overrides)
+        elif overrides:
+            config = config.replace(**overrides)
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"num_envs = {n!r} must be an integer >= 1")
         self.n = int(n)
-        if self.n < 1:
-            raise ValueError(f"num_envs = {n!r} must be >= 1")
-        self.task_key = task
-        self.config = env_cfg
-        self.weights = {k: weights[k] for k in REWARD_TERMS}
-
-        # --- settings ---------------------------------------------------------------------
-        def num(key, lo=0.0, strict=True):
-            v = env_cfg[key]
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"{key} = {v!r} must be a finite number")
-            if (v <= lo) if strict else (v < lo):
-                raise ValueError(f"{key} = {v!r} must be {'>' if strict else '>='} {lo}")
-            return float(v)
-
-        self.dt = num("dt")
-        self.immobilised_time = num("immobilised_time")
-        self.imm_frac = num("immobilised_speed_fraction", strict=False)
-        self.imm_cmd = num("immobilised_min_command", strict=False)
-        self.tip_roll = math.radians(num("tip_roll_deg"))
-        self.tip_pitch = math.radians(num("tip_pitch_deg"))
-        self.goal_radius = num("goal_radius")
-        self.vo_std = num("vo_noise_std", strict=False)
-        self.vo_rel = num("vo_noise_rel", strict=False)
-        self.vo_yaw_std = num("vo_yaw_rate_noise_std", strict=False)
-        self.history = int(env_cfg.get("history", 2000))
-        mes = env_cfg.get("max_episode_steps")
-        if mes is not None and (isinstance(mes, bool) or not isinstance(mes, int) or mes < 1):
-            raise ValueError(f"max_episode_steps = {mes!r} must be an int >= 1 or None")
-        self.max_episode_steps = mes
+        self.config = c = config  # the resolved EnvConfig (frozen)
+        self.task_key = c.task
+        self.weights = c.reward_weights.as_dict()
+        # --- settings (validated by EnvConfig; angles to rad) ---------------------------------
+        self.dt = c.dt
+        self.immobilised_time = c.immobilised_time
+        self.imm_frac = c.immobilised_speed_fraction
+        self.imm_cmd = c.immobilised_min_command
+        self.tip_roll = math.radians(c.tip_roll_deg)
+        self.tip_pitch = math.radians(c.tip_pitch_deg)
+        self.goal_radius = c.goal_radius
+        self.vo_std, self.vo_rel, self.vo_yaw_std = c.vo_noise_std, c.vo_noise_rel, c.vo_yaw_rate_noise_std
+        self.history = c.history
+        self.max_episode_steps = c.max_episode_steps
         # steps after which the core itself truncates (the vector env); the single env leaves
         # that to gymnasium's TimeLimit (registration or make(max_episode_steps=...))
-        self.time_limit = mes
-        self.action_mode = env_cfg.get("action_mode", "wheels")
-        if self.action_mode not in ACTION_MODES:
-            raise ValueError(
-                f"action_mode = {self.action_mode!r} is not allowed; allowed: {list(ACTION_MODES)}"
-            )
-        self.obs_mode = env_cfg.get("obs_mode", "state")
-        layout(self.obs_mode)  # validates
-        self.model = env_cfg.get("model", "edres")
-        if self.model not in MODELS:
-            raise ValueError(f"model = {self.model!r} is not a rover model; allowed: {list(MODELS)}")
+        self.time_limit = c.max_episode_steps
+        self.action_mode, self.obs_mode, self.model = c.action_mode, c.obs_mode, c.model
         # the coupled model's sensors include the wheel torques (motor current sensing)
         self.torque_sensing = self.model == "coupled"
-        g_fixed = env_cfg.get("g")
-        if g_fixed is not None:
-            g_fixed = num("g")
-        self.g_fixed = g_fixed
+        self.g_fixed = c.g
 
         # --- rover, task, soils, sim ------------------------------------------------------
-        self.rover = load_rover(env_cfg.get("rover", "iares"))
-        topts = merge(cfg.get("task", {}), dict(task_options or {}))
-        self.task: Task = make_task(task, topts, env_cfg.get("terrain"))
-        self.soil = resolve_soil(env_cfg.get("soil"))
-        if isinstance(self.task, SoilRandomized) and soil is not DEFAULT and soil is not None:
-            self.task.set_base_soils(soil if isinstance(soil, (list, tuple)) else [soil])
+        self.rover = load_rover(c.rover)
+        self.task: Task = make_task(c.task, c.task_options.to_dict(), c.terrain)
+        if isinstance(self.task, SoilRandomized) and c.soil is not None:
+            self.task.set_base_soils(c.soil if isinstance(c.soil, tuple) else [c.soil])
             self.soil = None
+        else:
+            self.soil = resolve_soil(c.soil)
         self.terrains = self.task.terrains
         self._validate_extent()
-        self._sim_options = {**dict(sim_options or {}), "model": self.model}
-        check_sim_options(self._sim_options)
+        self._sim_options = {**c.sim_options.to_dict(), "model": self.model}
         self.sim = RoverSim([self.rover] * self.n, self.terrains, **self._sim_options)
         self.R = self.rover.wheel_radius
         self.w_max = self.rover.max_wheel_rate

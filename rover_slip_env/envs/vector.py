@@ -13,7 +13,7 @@ their result is discarded.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import inspect
 from typing import Any
 
 import gymnasium as gym
@@ -22,8 +22,8 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from .base import RESET_OPTIONS, check_reset_options, refuse_unknown_kwargs
-from .core import DEFAULT, RoverSlipCore
+from .base import RESET_OPTIONS, build_core, check_reset_options, override_signature
+from .config import EnvConfig
 
 #: reset options of the vector env: those of the single env, plus the rows to reset
 VECTOR_RESET_OPTIONS = {**RESET_OPTIONS, "reset_mask": "bool array (num_envs,): reset only these rows"}
@@ -41,49 +41,11 @@ class RoverSlipVectorEnv(gym.vector.VectorEnv):
         num_envs: int = 1,
         task: str = "flat_traction",
         *,
-        rover: Any = None,
-        soil: Any = DEFAULT,
-        terrain: Any = None,
-        dt: float | None = None,
-        g: float | None = None,
-        action_mode: str | None = None,
-        obs_mode: str | None = None,
-        reward_weights: Mapping[str, float] | None = None,
-        max_episode_steps: int | None = None,
-        immobilised_time: float | None = None,
         render_mode: str | None = None,
-        task_options: Mapping[str, Any] | None = None,
-        config: Mapping[str, Any] | None = None,
-        sim_options: Mapping[str, Any] | None = None,
-        model: str | None = None,
-        **unknown: Any,
+        **overrides: Any,
     ):
-        refuse_unknown_kwargs(type(self), unknown)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode = {render_mode!r}; allowed: {self.metadata['render_modes']} or None"
-            )
-        self.core = RoverSlipCore(
-            num_envs,
-            task,
-            rover=rover,
-            soil=soil,
-            terrain=terrain,
-            dt=dt,
-            g=g,
-            action_mode=action_mode,
-            obs_mode=obs_mode,
-            reward_weights=reward_weights,
-            max_episode_steps=max_episode_steps,
-            immobilised_time=immobilised_time,
-            task_options=task_options,
-            config=config,
-            sim_options=sim_options,
-            model=model,
-        )
+        build_core(self, num_envs, task, render_mode, overrides)
         self.num_envs = int(num_envs)
-        self.metadata = {**type(self).metadata, "render_fps": max(1, round(1.0 / self.core.dt))}
-        self.render_mode = render_mode
         self.single_action_space = self.core.single_action_space
         self.single_observation_space = self.core.single_observation_space
         self.action_space = batch_space(self.single_action_space, self.num_envs)
@@ -93,6 +55,11 @@ class RoverSlipVectorEnv(gym.vector.VectorEnv):
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._obs = None
         self._renderers: dict[int, Any] = {}
+
+    @property
+    def config(self) -> EnvConfig:
+        """The resolved configuration (frozen; ``config.to_dict()`` is its plain form)."""
+        return self.core.config
 
     # ------------------------------------------------------------------------------------
     @property
@@ -215,3 +182,9 @@ class RoverSlipVectorEnv(gym.vector.VectorEnv):
         if isinstance(obs, dict):
             return {k: v.copy() for k, v in obs.items()}
         return obs.copy()
+
+
+RoverSlipVectorEnv.__init__.__signature__ = override_signature(
+    inspect.Parameter("num_envs", inspect.Parameter.POSITIONAL_OR_KEYWORD, default=1),
+    inspect.Parameter("task", inspect.Parameter.POSITIONAL_OR_KEYWORD, default="flat_traction"),
+)

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from .._resources import config_dir, read_named_toml
+from .._resources import config_dir, load_named_toml
 
 __all__ = [
     "Rover",
@@ -209,5 +209,10 @@ def load_rover(name_or_path: str | Path | Rover = DEFAULT_ROVER) -> Rover:
             f"rover = {name_or_path!r} must be a rover name ({', '.join(available_rovers())}), "
             "a TOML path or a Rover"
         )
-    data, stem = read_named_toml(name_or_path, config_dir() / "rovers", "rover", RoverError)
-    return Rover.from_mapping(data, name=stem)
+    return load_named_toml(
+        name_or_path,
+        config_dir() / "rovers",
+        "rover",
+        RoverError,
+        lambda data, stem: Rover.from_mapping(data, name=stem),
+    )

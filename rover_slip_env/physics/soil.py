@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from .._resources import config_dir, read_named_toml
+from .._resources import config_dir, load_named_toml
 
 __all__ = [
     "Soil",
@@ -355,5 +355,6 @@ def load_soil(name_or_path: str | Path | Soil = DEFAULT_SOIL) -> Soil:
             f"soil = {name_or_path!r} must be a soil name ({', '.join(available_soils())}), "
             "a TOML path or a Soil"
         )
-    data, stem = read_named_toml(name_or_path, soil_dir(), "soil", SoilError)
-    return Soil.from_mapping(data, name=stem)
+    return load_named_toml(
+        name_or_path, soil_dir(), "soil", SoilError, lambda data, stem: Soil.from_mapping(data, name=stem)
+    )
