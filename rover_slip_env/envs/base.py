@@ -52,6 +52,8 @@ def build_core(env, n: int, task: str, render_mode: str | None, overrides: Mappi
     try:
         config = EnvConfig.resolve(task, **overrides)
     except UnknownKeyError as e:
+        if not str(e).startswith("unknown keyword"):
+            raise
         raise UnknownKeyError(f"{type(env).__name__}: {e}") from None
     env.core = RoverSlipCore(n, config)
     env.render_mode = render_mode

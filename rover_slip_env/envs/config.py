@@ -519,7 +519,7 @@ def _reward_weights(table: Any, where: str) -> RewardWeights:
         raise ConfigError(f"{where}: reward_weights = {table!r} must be a table (mapping)")
     bad = [k for k in table if k not in REWARD_TERMS]
     if bad:
-        raise UnknownKeyError(f"{where}: unknown reward term {bad[0]!r}; allowed: {list(REWARD_TERMS)}")
+        raise UnknownKeyError(f"{where}: unknown term {bad[0]!r}; allowed: {list(REWARD_TERMS)}")
     try:
         return RewardWeights(**{k: table.get(k, 0.0) for k in REWARD_TERMS})
     except ConfigError as e:
@@ -591,7 +591,7 @@ def _read(stem: str) -> Table:
     bad = [k for k in reward if k not in REWARD_TERMS]
     if bad:
         raise UnknownKeyError(
-            f"{path} [reward]: unknown reward term {bad[0]!r}; allowed: {list(REWARD_TERMS)}"
+            f"{path} [reward]: unknown term {bad[0]!r}; allowed: {list(REWARD_TERMS)}"
         )
     for k, v in reward.items():
         if not _is_num(v):
