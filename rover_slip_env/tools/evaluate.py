@@ -61,10 +61,8 @@ from typing import Any
 
 import numpy as np
 
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
+from .._resources import read_toml
+from ..envs.config import override_keys
 
 __all__ = [
     "COLUMNS",
@@ -122,17 +120,8 @@ COLUMNS = (
 #: keyword arguments of RoverSlipEnv a scenario may set (obs_mode / action_mode come from the
 #: controller, render_mode is never used here)
 ENV_KWARGS = (
-    "rover",
-    "soil",
-    "terrain",
-    "dt",
-    "g",
-    "reward_weights",
-    "max_episode_steps",
-    "immobilised_time",
-    "task_options",
-    "config",
-    "sim_options",
+    *(k for k in override_keys() if k not in ("obs_mode", "action_mode")),
+    "config",  # deprecated (warns when the env is built): its keys are plain keywords now
 )
 #: derived grid axes: name -> what it sets
 DERIVED_AXES = {
@@ -335,13 +324,7 @@ def load_scenario_set(path: str | Path) -> ScenarioSet:
     """
     path = Path(path)
     where = str(path)
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as e:
-        raise _err(where, f"not valid TOML: {e}") from None
-    except UnicodeDecodeError as e:
-        raise _err(where, f"not a text (UTF-8 TOML) file: {e}") from None
+    data = read_toml(path, "scenario set")
     _check_keys(data, TOP_KEYS, where)
     st = data.get("set", {})
     _check_keys(st, SET_KEYS, f"{where} [set]")
@@ -452,15 +435,15 @@ def make_env(scenario: Scenario, obs_mode: str = "sensors", action_mode: str = "
     import rover_slip_env  # noqa: F401  (registers the ids)
 
     kw = dict(scenario.env_kwargs)
-    extra = {}
+    spec: Any = scenario.env_id
     mes = kw.pop("max_episode_steps", None)
     if mes is not None:
-        # gym.make's max_episode_steps only sets the TimeLimit wrapper: the core's own limit
-        # (its truncation and observation bounds) comes from config
-        extra["max_episode_steps"] = mes
-        kw["config"] = {**dict(kw.get("config", {})), "max_episode_steps": mes}
+        # gym.make's own max_episode_steps only sets the TimeLimit wrapper; through the spec it
+        # sets both that and the env's limit (its truncation and observation bounds)
+        spec = gym.spec(scenario.env_id)
+        spec = replace(spec, max_episode_steps=mes, kwargs={**spec.kwargs, "max_episode_steps": mes})
     try:
-        return gym.make(scenario.env_id, obs_mode=obs_mode, action_mode=action_mode, **extra, **kw)
+        return gym.make(spec, obs_mode=obs_mode, action_mode=action_mode, **kw)
     except TypeError as e:
         raise ValueError(f"scenario {scenario.name!r} ({scenario.source}): {e}") from None
 
