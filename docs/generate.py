@@ -53,16 +53,18 @@ def _rewards() -> str:
 
 
 def _config_keys() -> str:
-    import tomllib
+    from rover_slip_env.envs.config import env_fields, read_env_file
 
-    from rover_slip_env.envs.config import ENV_KEYS, env_config_dir
-
-    common = tomllib.loads((env_config_dir() / "common.toml").read_text())["env"]
-    lines = ["| key | meaning / unit | common default |", "|---|---|---|"]
-    for k, meaning in ENV_KEYS.items():
-        d = common.get(k, "per task (ids table)" if k in ("soil", "terrain", "max_episode_steps") else "none")
-        shown = d if isinstance(d, str) else repr(d)
-        lines.append(f"| `{k}` | {meaning.strip()} | {shown} |")
+    common = read_env_file("common")["env"]
+    hand = ("rover", "soil", "terrain", "model")  # in the hand-written table above
+    lines = ["| key | unit | meaning | allowed | common default |", "|---|---|---|---|---|"]
+    for k, spec in env_fields().items():
+        if k in hand:
+            continue
+        d = common.get(k, "per task (ids table)" if k == "max_episode_steps" else None)
+        shown = "None" if d is None else (d if isinstance(d, str) else repr(d))
+        meaning = (spec.meaning + (f"; None: {spec.optional}" if spec.optional else "")).replace("|", "\\|")
+        lines.append(f"| `{k}` | {spec.unit or '-'} | {meaning} | {spec.allowed()} | {shown} |")
     return "\n".join(lines)
 
 

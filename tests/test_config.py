@@ -259,3 +259,19 @@ def test_one_task_registry_gives_the_ids_and_the_files():
         assert TASKS[task].__name__ == name and version in ("v0", "v1")
         assert gym.spec(env_id).max_episode_steps == _toml(task)["env"]["max_episode_steps"]
     assert len(ENV_TASKS) == 2 * len(TASKS)
+
+
+def test_a_scenario_sets_any_override_and_its_own_episode_limit(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text(
+        '[[scenario]]\nname = "a"\nenv_id = "RoverSlip/FlatTraction-v0"\nseed = 1\n'
+        "env_kwargs = { goal_radius = 0.5, max_episode_steps = 37, reward_weights = { slip = 0.0 } }\n"
+    )
+    (sc,) = load_scenario_set(f).scenarios
+    env = make_env(sc)
+    cfg = env.unwrapped.config
+    assert (cfg.goal_radius, cfg.max_episode_steps, cfg.reward_weights.slip) == (0.5, 37, 0.0)
+    assert env.spec.max_episode_steps == 37  # gymnasium's TimeLimit and the env's own limit agree
+    f.write_text(f.read_text().replace("goal_radius = 0.5", "goal_radius = -0.5"))
+    with pytest.raises(ValueError, match=r"scenario 'a'.*goal_radius = -0\.5.*\(0, inf\) m"):
+        make_env(load_scenario_set(f).scenarios[0])

@@ -13,7 +13,7 @@ from .config import DEPRECATED_KEYS, EnvConfig, UnknownKeyError, override_keys
 from .core import DEFAULT, RoverSlipCore
 from .observations import observation_table
 
-__all__ = ["RESET_OPTIONS", "RoverSlipEnv", "build_core", "check_reset_options", "refuse_unknown_kwargs"]
+__all__ = ["RESET_OPTIONS", "RoverSlipEnv", "build_core", "check_reset_options"]
 
 #: the keys ``reset(options=...)`` accepts (anything else is refused, never ignored)
 RESET_OPTIONS = {"soil": "soil name, path or Soil pinned for this episode (SoilRandomized: unperturbed)"}
@@ -30,16 +30,6 @@ def check_reset_options(options, allowed=RESET_OPTIONS) -> None:
     bad = sorted(set(options) - set(allowed))
     if bad:
         raise ValueError(f"reset(options=...): unknown key(s) {bad}; allowed: {sorted(allowed)}")
-
-
-def refuse_unknown_kwargs(cls, unknown: Mapping[str, Any]) -> None:
-    """Raise :class:`~.config.UnknownKeyError` (a ``TypeError``) listing the valid keywords of
-    ``cls`` when ``unknown`` is not empty."""
-    if unknown:
-        raise UnknownKeyError(
-            f"{cls.__name__}: unknown keyword argument(s) {sorted(unknown)}; "
-            f"valid: {['task', 'render_mode', *override_keys()]}"
-        )
 
 
 def build_core(env, n: int, task: str, render_mode: str | None, overrides: Mapping[str, Any]) -> None:
@@ -131,7 +121,7 @@ class RoverSlipEnv(gym.Env):
     ## Rewards
 
     A dict of named terms, each weighted by the config key of the same name (``[reward]``
-    in ``configs/envs/*.toml``, or ``reward_weights=``); the reward is their sum, and
+    in ``configs/envs/*.toml``, overridden by ``reward_weights=``); the reward is their sum, and
     ``info["reward_terms"]`` holds the weighted terms:
 
     * ``progress``: metres of progress towards the current waypoint this step (CrossSlope:
@@ -164,27 +154,36 @@ class RoverSlipEnv(gym.Env):
 
     ## Arguments
 
-    ``gymnasium.make("RoverSlip/FlatTraction-v0", **kwargs)`` with:
+    ``RoverSlipEnv(task, *, render_mode=None, **overrides)``, or
+    ``gymnasium.make("RoverSlip/FlatTraction-v0", **overrides)``: one frozen
+    :class:`~rover_slip_env.envs.config.EnvConfig` (``self.config``) is resolved from
+    ``configs/envs/common.toml``, then ``configs/envs/<task>.toml``, then the overrides, key by
+    key (``docs/envs.md``, "Keyword arguments"). The overrides:
 
-    * ``rover``: name in ``configs/rovers`` or a :class:`~rover_slip_env.physics.Rover` (iares);
-    * ``soil``: name, path or Soil; ``None``: the terrain's soil map (default per task;
+    * ``rover``: name in ``configs/rovers``, path, :class:`~rover_slip_env.physics.Rover` or table;
+    * ``soil``: name, path, Soil or table; ``None``: the terrain's soil map (default per task;
       SoilRandomized: the base soil(s) to randomise);
     * ``terrain``: name, path, Terrain or list of them (default: the task's terrains);
-    * ``dt``: s per step (0.5); ``g``: m/s^2 (None: the soil's body gravity);
-    * ``action_mode``: ``"wheels"`` | ``"skid"``; ``obs_mode``: ``"state"`` | ``"sensors"`` | ``"dict"``;
+    * every other ``[env]`` key: ``dt`` (s), ``g`` (m/s^2; None: the soil's body gravity),
+      ``action_mode`` (``"wheels"`` | ``"skid"``), ``obs_mode`` (``"state"`` | ``"sensors"`` |
+      ``"dict"``), ``max_episode_steps``, ``immobilised_time`` (s), ``goal_radius`` (m),
+      ``tip_roll_deg``, ``vo_noise_std``, ...;
     * ``reward_weights``: dict with keys progress, energy, slip, sinkage, terminal;
-    * ``max_episode_steps``, ``immobilised_time`` (s), ``render_mode`` (``"rgb_array"``, ``"human"``);
-    * ``task_options``: the task's ``[task]`` table overrides (e.g. ``{{"angles_deg": [5.0]}}``,
-      ``{{"step_heights": [0.03]}}``); ``config``: other ``[env]`` keys (``goal_radius``,
-      ``tip_roll_deg``, ``vo_noise_std``, ...); ``sim_options``: RoverSim keywords;
+      ``task_options``: the task's ``[task]`` table overrides (e.g. ``{{"angles_deg": [5.0]}}``,
+      ``{{"step_heights": [0.03]}}``); ``sim_options``: RoverSim keywords (each merged key by key);
     * ``model``: ``"edres"`` (the ``-v0`` ids: the paper's chain) or ``"coupled"`` (the
       ``-v1`` ids: kinematically coupled model with wheel motors, ``docs/coupled-model.md``);
-      overrides the id's default.
+      overrides the id's default;
+    * ``render_mode``: ``"rgb_array"`` or ``"human"``.
+
+    ``None`` keeps a default (except ``soil``). ``config={{...}}`` (the ``[env]`` keys as one
+    table) is deprecated: it warns and maps to the same keywords.
 
     ``reset(options={{"soil": name}})`` pins the soil of that episode (SoilRandomized:
     unperturbed); an unknown name raises ``SoilError`` listing the available soils. Any other
-    reset option raises ``ValueError`` and an unknown constructor keyword ``TypeError``, each
-    listing the valid ones.
+    reset option raises ``ValueError`` and an unknown constructor keyword ``UnknownKeyError``
+    (a ``TypeError``), each listing the valid ones; a bad value ``ConfigError`` (a
+    ``ValueError``) naming the field, value and allowed range.
 
     ## Version History
 

@@ -62,6 +62,8 @@ __all__ = [
     "UnknownKeyError",
     "VERSION_MODELS",
     "env_config_dir",
+    "env_fields",
+    "read_env_file",
     "load_env_config",
     "merge",
     "override_keys",
@@ -602,6 +604,19 @@ def _read(stem: str) -> Table:
         raise ConfigError(f"{path}: a [task] table belongs in a task's own file (configs/envs/<task>.toml)")
     _sim_options(data.get("sim", {}), f"{path} [sim]")
     return Table(data)
+
+
+def read_env_file(stem: str) -> dict[str, Any]:
+    """One checked file of ``configs/envs/`` (``"common"`` or a task key) as plain tables."""
+    if stem != "common":
+        _check_task(stem)
+    return _read(stem).to_dict()
+
+
+def env_fields() -> dict[str, Any]:
+    """The ``[env]`` fields of :class:`EnvConfig` -> their spec (``unit``, ``meaning``,
+    ``optional`` (what None means), ``allowed()``), in field order."""
+    return dict(_env_specs())
 
 
 def load_env_config(task: str) -> dict[str, Any]:

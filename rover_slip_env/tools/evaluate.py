@@ -444,7 +444,7 @@ def make_env(scenario: Scenario, obs_mode: str = "sensors", action_mode: str = "
         spec = replace(spec, max_episode_steps=mes, kwargs={**spec.kwargs, "max_episode_steps": mes})
     try:
         return gym.make(spec, obs_mode=obs_mode, action_mode=action_mode, **kw)
-    except TypeError as e:
+    except (TypeError, ValueError) as e:
         raise ValueError(f"scenario {scenario.name!r} ({scenario.source}): {e}") from None
 
 
