@@ -338,6 +338,9 @@ class EnvConfig:
             object.__setattr__(self, "reward_weights", _reward_weights(rw, "EnvConfig"))
         object.__setattr__(self, "task_options", _task_options(self.task, self.task_options, "EnvConfig"))
         object.__setattr__(self, "sim_options", _sim_options(self.sim_options, "EnvConfig"))
+        m = self.sim_options.get("model", self.model)
+        if m != self.model:
+            raise ConfigError(f"EnvConfig: model = {self.model!r} but sim_options.model = {m!r}")
 
     # --- building --------------------------------------------------------------------------
     @classmethod
@@ -403,17 +406,6 @@ class EnvConfig:
         out["task_options"] = self.task_options.to_dict()
         out["sim_options"] = self.sim_options.to_dict()
         return out
-
-    def tables(self) -> dict[str, Any]:
-        """The config in the layout of a config file: ``{"env": ..., "reward": ..., "task": ...,
-        "sim": ...}`` (plain data)."""
-        d = self.to_dict()
-        return {
-            "env": {k: d[k] for k in _env_specs() if d[k] is not None},
-            "reward": d["reward_weights"],
-            "task": d["task_options"],
-            "sim": d["sim_options"],
-        }
 
 
 def _plain(v: Any) -> Any:
