@@ -584,9 +584,7 @@ def _read(stem: str) -> Table:
     reward = data.get("reward", {})
     bad = [k for k in reward if k not in REWARD_TERMS]
     if bad:
-        raise UnknownKeyError(
-            f"{path} [reward]: unknown term {bad[0]!r}; allowed: {list(REWARD_TERMS)}"
-        )
+        raise UnknownKeyError(f"{path} [reward]: unknown term {bad[0]!r}; allowed: {list(REWARD_TERMS)}")
     for k, v in reward.items():
         if not _is_num(v):
             raise ConfigError(f"{path} [reward]: {k} = {v!r} must be a finite number")
