@@ -163,7 +163,7 @@ def test_override_errors_name_the_field_value_and_range():
         EnvConfig.resolve("flat_traction", history=2.5)
     with pytest.raises(ConfigError, match=r"action_mode = 'torque'.*\['wheels', 'skid'\]"):
         EnvConfig.resolve("flat_traction", action_mode="torque")
-    with pytest.raises(ConfigError, match=r"soil = \['dry_sand'\] is a list: only SoilRandomized"):
+    with pytest.raises(ConfigError, match=r"soil = \[.dry_sand.\] is a list: only a task that draws"):
         EnvConfig.resolve("flat_traction", soil=["dry_sand"])
     with pytest.raises(UnknownKeyError) as e:
         gym.make("RoverSlip/FlatTraction-v0", goal_raduis=0.4)

@@ -221,8 +221,8 @@ def _check_value(name: str, v: Any, spec: _Spec, where: str, task: str) -> Any:
         raise bad()
     if k == "soil":
         if isinstance(v, (list, tuple)) and not isinstance(v, str):
-            if task != "soil_randomized":
-                raise bad("is a list: only SoilRandomized takes several (base) soils")
+            if not hasattr(TASKS.get(task), "set_base_soils"):
+                raise bad("is a list: only a task that draws its soils (SoilRandomized) takes several")
             if not v:
                 raise bad("is an empty list")
             return tuple(_check_value(name, x, spec, where, task) for x in v)
