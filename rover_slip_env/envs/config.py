@@ -160,7 +160,7 @@ class _Spec:
 
     def allowed(self) -> str:
         if self.kind == "choice":
-            return f"one of {list(self.choices)}"
+            return str(list(self.choices))
         if self.kind in ("float", "int"):
             lo = "-inf" if self.low is None else f"{self.low:g}"
             hi = "inf" if self.high is None else f"{self.high:g}"
