@@ -14,12 +14,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-try:  # Python >= 3.11
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib  # type: ignore[no-redef]
-
-from ..._resources import terrain_dir
+from ..._resources import read_toml, terrain_dir
 from ._checks import TerrainError, _soils_tuple
 from .generators import GENERATORS, GRID_KEYWORDS
 from .grid import Terrain
@@ -135,11 +130,5 @@ def load_terrain(name_or_path: str | Path | Terrain) -> Terrain:
         return load_asc(path)
     if path.suffix == ".npz":
         return load_npz(path)
-    try:
-        with open(path, "rb") as fh:
-            spec = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as e:
-        raise TerrainError(f"terrain file {str(path)!r} is not valid TOML: {e}") from None
-    except UnicodeDecodeError as e:
-        raise TerrainError(f"terrain file {str(path)!r} is not a text (UTF-8 TOML) file: {e}") from None
+    spec = read_toml(path, "terrain", TerrainError)
     return _terrain_from_spec(spec, path.stem, path.parent)
