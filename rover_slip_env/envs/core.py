@@ -391,7 +391,10 @@ class RoverSlipCore:
             self.sim.set_gravity(soil_g if self.g_fixed is None else self.g_fixed, r)
             names = (e.soil.name,) if e.soil is not None else tuple(s.name for s in terrain.soils)
             self.soil_names[r] = "+".join(names)
-        self.state = RoverState(pose, time)
+        dig = None if self.state.dig_in is None else self.state.dig_in.copy()
+        if dig is not None:
+            dig[rows] = 0.0  # a new episode starts at static sinkage
+        self.state = RoverState(pose, time, dig)
         self.steps[rows] = 0
         self.stall[rows] = 0.0
         self.wp_idx[rows] = 0
@@ -400,7 +403,7 @@ class RoverSlipCore:
         self.rates[rows] = 0.0
         self.v_body[rows] = 0.0
         # the rover standing still: placement, statics and wheel-soil response at zero rates
-        sub = RoverState(pose[rows], time[rows])
+        sub = self.state[rows]
         ev = self.sim.evaluate(sub, np.zeros((len(rows), 6)), rows)
         pl, cf, wr = ev.placement, ev.contacts, ev.wheels
         self._store(rows, pl, cf.forces, cf.loaded, wr.slip, wr.lateral_slip, wr.sinkage)
@@ -437,9 +440,7 @@ class RoverSlipCore:
         rows = np.flatnonzero(active)
         old_xy = self.state.pose[:, :2].copy()
         new, info = self.sim.step(self.state, om, self.dt)
-        self.state = RoverState(
-            np.where(active[:, None], new.pose, self.state.pose), np.where(active, new.time, self.state.time)
-        )
+        self.state = RoverState.where(active, new, self.state)
         pl = info.placement
         pl_rows = take_rows(pl, rows)
         self._store(

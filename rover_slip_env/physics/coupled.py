@@ -109,6 +109,8 @@ __all__ = [
     "motor_torque_limit",
     "solve_coupled",
     "energy_terms",
+    "SinkingMotion",
+    "sinking_motion",
 ]
 
 #: Convergence tolerance of the damped Newton: largest residual / (M g).
@@ -172,8 +174,10 @@ class CoupledSolution:
 class _Ctx:
     """Per-evaluation constants (rows of the batch)."""
 
-    def __init__(self, pl, soil, R, b, g, mass, omega_cmd, motors, v_eps, w_ref):
+    def __init__(self, pl, soil, R, b, g, mass, omega_cmd, motors, v_eps, w_ref, dig_in=None, kappa=0.0):
         self.soil, self.R, self.b, self.g = soil, R, b, g  # R, b, g: (N, 1)
+        self.dig_in = dig_in  # (N, 6) m or None (the static law)
+        self.kappa = float(kappa)
         self.v_eps = float(v_eps)
         rot = pl.rotation
         self.bx, self.by, self.nz = rot[..., 0], rot[..., 1], rot[..., 2]  # (N, 3)
@@ -247,7 +251,8 @@ def _evaluate(ctx: _Ctx, q, active, jac=True):
         vls = stack(vl, 3, _FD_V)
         rims = stack(rim, 4, _FD_V)
         Fs = np.where(active, Fs, 0.0)
-        base = wheel_forces(ctx.soil, ctx.R, ctx.b, Fs[0], vts[0], vls[0], rims[0], ctx.g, ctx.v_eps)
+        dig = dict(dig_in=ctx.dig_in, compaction_fraction=ctx.kappa)
+        base = wheel_forces(ctx.soil, ctx.R, ctx.b, Fs[0], vts[0], vls[0], rims[0], ctx.g, ctx.v_eps, **dig)
         # the four perturbed evaluations start the stress law's sinkage solve at the base
         # sinkage (about half its load-integral evaluations; the first-order law ignores it)
         pert = wheel_forces(
@@ -261,6 +266,7 @@ def _evaluate(ctx: _Ctx, q, active, jac=True):
             ctx.g,
             ctx.v_eps,
             sinkage_guess=base.sinkage,
+            **dig,
         )
         Ft_all, Fl_all, tau_all = (
             np.concatenate([getattr(base, k)[None], getattr(pert, k)]) for k in ("Ft", "Fl", "torque")
@@ -271,7 +277,10 @@ def _evaluate(ctx: _Ctx, q, active, jac=True):
         def d(a, k):
             return (a[k] - a[0]) / steps[k]
     else:
-        base = wheel_forces(ctx.soil, ctx.R, ctx.b, np.where(active, Fn, 0.0), vt, vl, rim, ctx.g, ctx.v_eps)
+        base = wheel_forces(
+            ctx.soil, ctx.R, ctx.b, np.where(active, Fn, 0.0), vt, vl, rim, ctx.g, ctx.v_eps,
+            dig_in=ctx.dig_in, compaction_fraction=ctx.kappa,
+        )
         Ft, Fl, tau = base.Ft, base.Fl, base.torque
     f = Fn[..., None] * ctx.n + Ft[..., None] * ctx.t + Fl[..., None] * ctx.l  # (N, 6, 3)
     F = f.sum(1)
@@ -457,6 +466,8 @@ def solve_coupled(
     active0,
     slide_speed,
     Fn0=None,
+    dig_in=None,
+    compaction_fraction=0.0,
 ) -> CoupledSolution:
     """Solve the coupled model for every row; see the module docstring.
 
@@ -466,8 +477,10 @@ def solve_coupled(
     the initial lift-off set; ``slide_speed`` [m/s] the slide-back speed; ``Fn0`` (N, 6)
     the weight's statics loads: a row that does not converge from ``q0`` is solved again
     from rest (twist 0, the multipliers that best fit ``Fn0``, the commanded rates).
+    ``dig_in`` (N, 6) [m] the wheels' dig-in state and ``compaction_fraction`` its part that
+    counts as compacted rut (:mod:`.sinkage`; None: the static law).
     """
-    ctx = _Ctx(pl, soil, R, b, g, mass, omega_cmd, motors, v_eps, w_ref)
+    ctx = _Ctx(pl, soil, R, b, g, mass, omega_cmd, motors, v_eps, w_ref, dig_in, compaction_fraction)
     N = q0.shape[0]
     active = active0.copy()
     q = q0.copy()
@@ -606,17 +619,67 @@ def fit_multipliers(G, Fn, active):
     return np.linalg.solve(GG, (Gm @ Fn[..., None]))[..., 0]
 
 
-def energy_terms(sol: CoupledSolution, mass, g, radius, v_eps) -> dict[str, np.ndarray]:
+@dataclass(frozen=True)
+class SinkingMotion:
+    """The body's out-of-plane motion from the wheels' dig-in rates (:func:`sinking_motion`)."""
+
+    rate: np.ndarray  # (N, 6) m/s, de/dt of each wheel (positive sinking, vertical)
+    normal_rate: np.ndarray  # (N, 6) m/s, de/dt n_z: the contact point's sinking speed along -n_i
+    velocity: np.ndarray  # (N, 3) m/s, velocity of G (along the body normal n_z)
+    omega: np.ndarray  # (N, 3) rad/s, roll and pitch rate (about b_x, b_y)
+    contact_velocity: np.ndarray  # (N, 6, 3) m/s, the rigid motion at the contact points
+    tangential_velocity: np.ndarray  # (N, 6, 2) m/s, its components along t_i and l_i
+
+
+def sinking_motion(pl, loaded, rate) -> SinkingMotion:
+    """The rigid out-of-plane motion (velocity along n_z, rates about b_x and b_y) whose
+    contact-point normal velocities best fit, over the loaded wheels (least squares), those of
+    the contacts sinking vertically at ``rate`` [m/s] (N, 6): ``-rate_i (n_i . z)``.
+
+    It is the motion the placement gives the rover when the dig-in grows at ``rate`` (on planar
+    ground the placement's least-squares hub plane is this fit). Energy: the minimum-norm loads
+    ``Fn = G^T lambda`` lie in the span of the fit, so the fit's residual does no work and
+    ``sum Fn (n . u) = -sum Fn rate n_z`` exactly; with the equilibrium, ``M g V_G . z + sum Fn
+    rate n_z - sum (Ft t + Fl l) . u = 0`` (the ``potential``, ``sinkage`` and
+    ``sinking_shear`` parts of :func:`energy_terms`)."""
+    rot = pl.rotation
+    bx, by, nz = rot[..., 0], rot[..., 1], rot[..., 2]
+    p = pl.contacts - pl.com[:, None]
+    n = pl.frames[..., 0, :]
+    U = np.stack(
+        [np.broadcast_to(nz[:, None], p.shape), cross(bx[:, None], p), cross(by[:, None], p)], -1
+    )  # (N, 6, 3 xyz, 3 unknowns)
+    A = np.einsum("nwx,nwxk->nwk", n, U) * loaded[..., None]
+    normal_rate = np.asarray(rate, dtype=float) * n[..., 2] * loaded
+    AtA = np.swapaxes(A, 1, 2) @ A
+    AtA = AtA + 1e-12 * np.trace(AtA, axis1=1, axis2=2)[:, None, None] * np.eye(3) + 1e-300 * np.eye(3)
+    w = np.linalg.solve(AtA, np.einsum("nwk,nw->nk", A, -normal_rate)[..., None])[..., 0]
+    V = w[:, :1] * nz
+    Om = w[:, 1:2] * bx + w[:, 2:3] * by
+    u = V[:, None] + cross(Om[:, None], p)
+    tl = np.einsum("nwcx,nwx->nwc", pl.frames[..., 1:, :], u)
+    return SinkingMotion(np.asarray(rate, float) * loaded, normal_rate, V, Om, u, tl)
+
+
+def energy_terms(
+    sol: CoupledSolution, mass, g, radius, v_eps, sinking: SinkingMotion | None = None
+) -> dict[str, np.ndarray]:
     """The power balance of a solution [W] per rover (N,): ``motor`` = sum tau omega and the
     terms that must add up to it, ``slip``, ``compaction``, ``bulldozing``, ``potential``,
     ``normal`` (module docstring). The terms add up to ``motor`` exactly when
     ``sum_i (Ft v_t + Fl v_l + Fn v_n) = M g V . z_world`` (the rigid-body power of the contact
     forces balances the weight's: the equilibrium), for either wheel-soil law; ``radius`` and
-    ``v_eps`` are no longer needed (kept for the callers)."""
+    ``v_eps`` are no longer needed (kept for the callers).
+
+    ``sinking`` (:func:`sinking_motion` of the wheels' dig-in rates): the rover's vertical
+    motion from the dig-in adds its weight's power to ``potential`` (``M g V_G . z``, negative
+    while sinking) and two terms, ``sinkage = sum Fn n_z de/dt`` (the work of the loads sinking
+    into the soil, >= 0 while digging in) and ``sinking_shear = -sum (Ft t + Fl l) . u`` (the
+    contact shear's work on that motion; 0 on level ground with equal rates)."""
     w = sol.wheels
     vn, vt, vl = sol.v_contact[..., 0], sol.v_contact[..., 1], sol.v_contact[..., 2]
     ld = sol.loaded
-    return {
+    out = {
         "motor": np.sum(w.torque * sol.omega * ld, -1),
         # law-independent forms (wheel_forward / WongReeceWheelForces): first order, torque =
         # R Ft_shear, Ft_shear - Ft = R_r sat(v_t / v_eps), Fl_shear - Fl = R_b sat(v_l / v_eps);
@@ -627,3 +690,11 @@ def energy_terms(sol: CoupledSolution, mass, g, radius, v_eps) -> dict[str, np.n
         "potential": np.asarray(mass, dtype=float) * np.asarray(g, dtype=float) * sol.twist[:, 2],
         "normal": -np.sum(sol.forces[..., 0] * vn, -1),
     }
+    if sinking is not None:
+        Fn, Ft, Fl = sol.forces[..., 0], sol.forces[..., 1], sol.forces[..., 2]
+        mg = np.asarray(mass, float) * np.asarray(g, float)
+        out["potential"] = out["potential"] + mg * sinking.velocity[:, 2]
+        out["sinkage"] = np.sum(Fn * sinking.normal_rate * ld, -1)
+        tu, lu = sinking.tangential_velocity[..., 0], sinking.tangential_velocity[..., 1]
+        out["sinking_shear"] = -np.sum((Ft * tu + Fl * lu) * ld, -1)
+    return out

@@ -42,6 +42,7 @@ from ._kernels import contact_search, cross
 from .coupled import MotorLimits, _Ctx, _where_rows, fit_multipliers, solve_coupled
 from .kinematics import SLIDE_SPEED
 from .rover import Rover, RoverBatch
+from .sinkage import DEFAULT_DIG_IN, DigInParams, dig_in_target, relax, relaxation_length
 from .soil import Soil, SoilBatch
 from .statics import ContactForces, solve_contact_forces
 from .wheel import WheelResponse, wheel_response
@@ -57,21 +58,47 @@ MODELS = ("edres", "coupled")
 
 @dataclass(frozen=True)
 class RoverState:
-    """Batched rover state: plain arrays, cheap to copy, index and stack."""
+    """Batched rover state: plain arrays, cheap to copy, index and stack.
+
+    ``dig_in`` (coupled model only; None for EDRES, whose sinkage is static): each wheel's
+    slip-induced sinkage beyond the static sinkage of its current load [m] (:mod:`.sinkage`);
+    the total sinkage is ``z_s(Fn) + dig_in`` (``StepInfo.sinkage``). A coupled sim given a
+    state without it starts from 0 (static sinkage)."""
 
     pose: np.ndarray  # (N, 3): x [m], y [m], yaw [rad] of the body reference B
     time: np.ndarray  # (N,) s
+    dig_in: np.ndarray | None = None  # (N, 6) m, or None (static sinkage)
 
     def copy(self) -> RoverState:
-        return RoverState(self.pose.copy(), self.time.copy())
+        dig = None if self.dig_in is None else self.dig_in.copy()
+        return RoverState(self.pose.copy(), self.time.copy(), dig)
 
     def __getitem__(self, idx) -> RoverState:
         idx = np.atleast_1d(np.arange(len(self.time))[idx])
-        return RoverState(self.pose[idx].copy(), self.time[idx].copy())
+        dig = None if self.dig_in is None else self.dig_in[idx].copy()
+        return RoverState(self.pose[idx].copy(), self.time[idx].copy(), dig)
 
     @staticmethod
     def concatenate(states: Sequence[RoverState]) -> RoverState:
-        return RoverState(np.concatenate([s.pose for s in states]), np.concatenate([s.time for s in states]))
+        dig = None
+        if any(s.dig_in is not None for s in states):
+            dig = np.concatenate(
+                [np.zeros((len(s.time), 6)) if s.dig_in is None else s.dig_in for s in states]
+            )
+        return RoverState(
+            np.concatenate([s.pose for s in states]), np.concatenate([s.time for s in states]), dig
+        )
+
+    @staticmethod
+    def where(mask, a: RoverState, b: RoverState) -> RoverState:
+        """Rows of ``a`` where ``mask`` (N,) holds, else of ``b`` (a missing dig-in counts as 0)."""
+        m = np.asarray(mask, dtype=bool)
+        dig = None
+        if a.dig_in is not None or b.dig_in is not None:
+            da = np.zeros(a.pose.shape[:1] + (6,)) if a.dig_in is None else a.dig_in
+            db = np.zeros(b.pose.shape[:1] + (6,)) if b.dig_in is None else b.dig_in
+            dig = np.where(m[:, None], da, db)
+        return RoverState(np.where(m[:, None], a.pose, b.pose), np.where(m, a.time, b.time), dig)
 
 
 @dataclass(frozen=True)
@@ -109,6 +136,11 @@ class Drive:
     power: np.ndarray  # (N, 6) W, tau omega (negative: the soil drives the wheel)
     motor_limited: np.ndarray  # (N, 6) bool, the wheel turns slower than commanded
     newton_iterations: np.ndarray  # (N,) int, coupled model's Newton iterations (0 for EDRES)
+    # the dig-in law at this evaluation (:mod:`.sinkage`; EDRES: 0, 0, 0, False)
+    dig_in_target: np.ndarray  # (N, 6) m, e* the dig-in relaxes towards
+    dig_in_speed: np.ndarray  # (N, 6) m/s, max(|R omega|, |v_hub|): how fast the rut is swept
+    dig_in_length: np.ndarray  # (N, 6) m, the rut length (one contact length at the target)
+    dig_in_capped: np.ndarray  # (N, 6) bool, braking dig-in capped (outside the law's validity)
 
 
 class Evaluation(NamedTuple):
@@ -153,6 +185,7 @@ class StepInfo:
     motor_power: np.ndarray  # (N, 6) W, torque x wheel_rate (the motor's mechanical power)
     motor_limited: np.ndarray  # (N, 6) bool
     newton_iterations: np.ndarray  # (N,) int, summed over the step's sub-steps (0 for EDRES)
+    dig_in_capped: np.ndarray  # (N, 6) bool, braking dig-in capped: outside the dig-in law's validity
 
 
 def _rot_yaw(yaw):
@@ -239,6 +272,8 @@ class RoverSim:
         "coupled" (:mod:`.coupled`: the twist at which the forward wheel-soil forces of the
         wheels turning at their rates balance the weight; wheel motors with limits)
     v_eps : the coupled model's regularisation speed [m/s] (:data:`.wheel_forward.V_EPS`)
+    dig_in : the coupled model's dig-in law (:class:`.sinkage.DigInParams`, default the K10
+        fit :data:`.sinkage.DEFAULT_DIG_IN`); EDRES keeps the static sinkage
     """
 
     def __init__(
@@ -256,6 +291,7 @@ class RoverSim:
         traction_iters: int = 6,
         model: str = "edres",
         v_eps: float = V_EPS,
+        dig_in: DigInParams = DEFAULT_DIG_IN,
     ):
         if model not in MODELS:
             raise ValueError(f"model = {model!r} is not a rover model; allowed: {list(MODELS)}")
@@ -264,6 +300,9 @@ class RoverSim:
             raise ValueError(f"v_eps = {v_eps!r} must be a finite speed > 0 m/s")
         self.model = model
         self.v_eps = v_eps
+        if not isinstance(dig_in, DigInParams):
+            raise TypeError(f"dig_in must be a sinkage.DigInParams, got {type(dig_in).__name__}")
+        self.dig_in = dig_in
         if isinstance(rovers, Rover):
             rovers = [rovers]
         self.rover = RoverBatch(rovers)
@@ -380,9 +419,19 @@ class RoverSim:
     def initial_state(self, x=0.0, y=0.0, yaw=0.0) -> RoverState:
         pose = np.stack(np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (x, y, yaw))), -1)
         pose = np.broadcast_to(pose, (self.n, 3)).copy()
-        return RoverState(pose=pose, time=np.zeros(self.n))
+        dig = np.zeros((self.n, 6)) if self.model == "coupled" else None
+        return RoverState(pose=pose, time=np.zeros(self.n), dig_in=dig)
 
     # --- placement ------------------------------------------------------------------------
+    def _dig_of(self, state: RoverState):
+        """The dig-in [m] the placement applies: the state's on the coupled model (None: 0),
+        None on EDRES (static sinkage, placement unchanged)."""
+        if self.model != "coupled":
+            return None
+        if state.dig_in is None:
+            return np.zeros((len(state.time), 6))
+        return state.dig_in
+
     def _contact_search(self, k, hub_xy, e, R):
         """Rim against the profile in the wheel plane: hub height, contact offset s* [m],
         and the profile samples (s, H) (compiled: :func:`._kernels.contact_search`)."""
@@ -415,10 +464,14 @@ class RoverSim:
         rot = _rot_yaw(yaw)
         susp = np.zeros((len(k), 6))
         reach = np.ones((len(k), 6), dtype=bool)
+        # coupled model: each wheel sits its dig-in below the surface (hub and contact point)
+        dig = self._dig_of(state)
         for _ in range(2):
             hub_w = np.einsum("nij,nwj->nwi", rot, hub_b + susp[..., None] * np.array([0, 0, 1.0]))
             hub_xy = np.stack([x[:, None] + hub_w[..., 0], y[:, None] + hub_w[..., 1]], -1)
             z_hub, s_star, s_samp, H_samp = self._contact_search(k, hub_xy, e, R)
+            if dig is not None:
+                z_hub = z_hub - dig
             # least-squares plane z = c0 + c1 dx + c2 dy through the in-reach hubs
             dx = hub_xy[..., 0] - x[:, None]
             dy = hub_xy[..., 1] - y[:, None]
@@ -473,6 +526,8 @@ class RoverSim:
         n_e, n_z = n_e / nrm, n_z / nrm
         c_xy = hub_xy + s_c[..., None] * e[:, None, :]
         h, gx, gy = self.world.height_and_gradient(k[:, None], c_xy[..., 0], c_xy[..., 1])
+        if dig is not None:
+            h = h - dig
         contacts = np.concatenate([c_xy, h[..., None]], -1)
         t = np.concatenate([n_z[..., None] * e[:, None, :], -n_e[..., None]], -1)
         lat0 = np.stack([-e[:, 1], e[:, 0]], -1)[:, None, :]
@@ -504,6 +559,7 @@ class RoverSim:
             and len(idx) == self.n
             and np.array_equal(idx, np.arange(self.n))
             and np.array_equal(c[0], state.pose)
+            and np.array_equal(c[2], self._dig_of(state))
         ):
             return c[1]
         return self.place(state, idx)
@@ -544,6 +600,8 @@ class RoverSim:
         keep = warm[:, None] & self._warm_mlim[idx] & (self._warm_cmd[idx] == omega)
         q0[:, 6:] = np.where(keep, q0[:, 6:], omega)
         soil = self._soil_batch.take(pl.soil_index)
+        first_order = np.asarray(soil.law) != "wong_reece"
+        dig = np.where(first_order, self._dig_of(state), 0.0)
         sol = solve_coupled(
             pl,
             soil,
@@ -559,6 +617,8 @@ class RoverSim:
             cf0.loaded,
             self.slide_speed,
             Fn0=cf0.forces[..., 0],
+            dig_in=dig,
+            compaction_fraction=self.dig_in.compaction_fraction,
         )
         self._warm_q[idx] = sol.q
         self._warm_ok[idx] = True
@@ -573,12 +633,25 @@ class RoverSim:
             stable=(sol.loaded.sum(-1) >= 3) & ~sol.traction_limited,
             residual=sol.residual * mg,
         )
+        # the dig-in law (sinkage.py): target from the slip (0 on the stress law, whose
+        # slip-sinkage is part of the law, and off the ground), rut length at the target
+        R = rb.radius[idx][:, None]
+        on = sol.loaded & first_order
+        e_t, capped = dig_in_target(sol.wheels.slip, R, self.dig_in)
+        e_t = np.where(on, e_t, 0.0)
+        z_static = np.where(sol.loaded, sol.wheels.sinkage - dig, 0.0)
+        v_c = sol.v_contact
+        speed = np.maximum(np.abs(R * sol.omega), np.hypot(v_c[..., 1], v_c[..., 2]))
         drive = Drive(
             torque=sol.wheels.torque,
             wheel_rate=sol.omega,
             power=sol.wheels.torque * sol.omega,
             motor_limited=sol.motor_limited,
             newton_iterations=sol.iterations,
+            dig_in_target=e_t,
+            dig_in_speed=np.where(on, speed, 0.0),
+            dig_in_length=np.where(on, relaxation_length(z_static + e_t, R, self.dig_in), 0.0),
+            dig_in_capped=capped & on,
         )
         return Evaluation(pl, cf, sol.wheels, v_hub, sol.twist, sol.traction_limited, drive)
 
@@ -682,6 +755,10 @@ class RoverSim:
             power=torque * omega,
             motor_limited=np.zeros(omega.shape, dtype=bool),
             newton_iterations=np.zeros(N, dtype=np.int64),
+            dig_in_target=np.zeros(omega.shape),
+            dig_in_speed=np.zeros(omega.shape),
+            dig_in_length=np.zeros(omega.shape),
+            dig_in_capped=np.zeros(omega.shape, dtype=bool),
         )
         return Evaluation(pl, cf, wr, v_hub, twist, limited, drive)
 
@@ -723,6 +800,8 @@ class RoverSim:
         speed = np.max(np.linalg.norm(ev.hub_velocity, axis=-1), axis=-1)
         nsub = np.clip(np.ceil(speed * dt / step_len), 1, self.max_substeps).astype(np.int64)
         pose = state.pose.copy()
+        dig = self._dig_of(state)
+        dig = None if dig is None else dig.copy()
         last = ev
         newton = ev.drive.newton_iterations.copy()
         for it in range(int(nsub.max())):
@@ -730,7 +809,8 @@ class RoverSim:
             if it == 0:
                 cur = Evaluation(*(take_rows(v, act) for v in ev))
             else:
-                cur = self._evaluate(RoverState(pose[act], state.time[act]), om[act], act)
+                sub = RoverState(pose[act], state.time[act], None if dig is None else dig[act])
+                cur = self._evaluate(sub, om[act], act)
                 newton[act] += cur.drive.newton_iterations
                 last = Evaluation(*(scatter_rows(a, b, act) for a, b in zip(last, cur, strict=True)))
             pl, twist = cur.placement, cur.twist
@@ -740,11 +820,15 @@ class RoverSim:
             pose[act, 0] += vb[:, 0] * h
             pose[act, 1] += vb[:, 1] * h
             pose[act, 2] += Om[:, 2] * h
+            if dig is not None:  # the exact exponential of the dig-in law over the sub-step
+                d = cur.drive
+                dig[act] = relax(dig[act], d.dig_in_target, d.dig_in_speed * h[:, None], d.dig_in_length)
         pose[:, 2] = (pose[:, 2] + np.pi) % (2 * np.pi) - np.pi
-        new = RoverState(pose=pose, time=state.time + dt)
+        new = RoverState(pose=pose, time=state.time + dt, dig_in=dig)
         pl, cf, wr, v_hub, twist, limited, drive = last
         placement = self.place(new)
-        self._place_cache = (new.pose.copy(), placement)
+        dig_new = self._dig_of(new)
+        self._place_cache = (new.pose.copy(), placement, None if dig_new is None else dig_new.copy())
         rim = np.abs(om * self.rover.radius[:, None])
         commanded = np.max(rim, axis=-1) > 1e-3
         progress = np.linalg.norm(twist[:, :2], axis=-1)
@@ -773,6 +857,7 @@ class RoverSim:
             motor_power=drive.power,
             motor_limited=drive.motor_limited,
             newton_iterations=newton,
+            dig_in_capped=drive.dig_in_capped,
         )
         return new, info
 

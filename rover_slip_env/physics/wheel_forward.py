@@ -143,7 +143,19 @@ def contact_slip(v_t, v_l, rim_speed, v_eps):
 
 
 def wheel_forces(
-    soil, radius, width, Fn, v_t, v_l, rim_speed, g=9.81, v_eps=V_EPS, *, sinkage_guess=None
+    soil,
+    radius,
+    width,
+    Fn,
+    v_t,
+    v_l,
+    rim_speed,
+    g=9.81,
+    v_eps=V_EPS,
+    *,
+    sinkage_guess=None,
+    dig_in=None,
+    compaction_fraction=0.0,
 ) -> WheelForces:
     """Soil forces on wheels at load ``Fn`` [N] whose hubs move at ``(v_t, v_l)`` [m/s] with
     rim speed ``R omega`` [m/s]; the interface contract is in the module docstring.
@@ -156,10 +168,17 @@ def wheel_forces(
     :class:`WheelForces` of the broadcast shape. ``sinkage_guess`` [m] (optional, broadcast):
     a start for the stress law's load-to-sinkage solve (e.g. the unperturbed sinkage for the
     solver's finite-difference stack); it changes the iteration count only (the first-order
-    sinkage is closed-form and ignores it)."""
+    sinkage is closed-form and ignores it).
+
+    ``dig_in`` [m] (optional, broadcast; first-order law only, the stress law ignores it: its
+    slip-sinkage is part of the law): the wheel's dig-in state (:mod:`.sinkage`). The reported
+    ``sinkage`` is then ``z_s(Fn) + dig_in``, ``R_b`` that of this sinkage and ``R_r`` that of
+    the compaction depth ``z_s(Fn) + compaction_fraction * dig_in``; the shear is that of the
+    load's static sinkage. ``dig_in=None`` (EDRES, the static law) is the law unchanged."""
     law = np.asarray(getattr(soil, "law", "bekker_janosi"))
+    fo = {} if dig_in is None else dict(dig_in=dig_in, compaction_fraction=compaction_fraction)
     if not np.any(law == "wong_reece"):
-        return _first_order(soil, radius, width, Fn, v_t, v_l, rim_speed, g, v_eps)
+        return _first_order(soil, radius, width, Fn, v_t, v_l, rim_speed, g, v_eps, **fo)
     from .wong_reece import wong_reece_wheel_forces
 
     def wr(so, *a, guess=sinkage_guess):
@@ -173,6 +192,8 @@ def wheel_forces(
 
     args = [np.asarray(a, dtype=float) for a in (radius, width, Fn, v_t, v_l, rim_speed, g, v_eps)]
     shape = np.broadcast_shapes(soil.shape, *(a.shape for a in args))
+    if dig_in is not None:
+        shape = np.broadcast_shapes(shape, np.shape(dig_in))
     lawb = np.broadcast_to(law, shape)
     out = None
     guess = None if sinkage_guess is None else np.asarray(sinkage_guess, dtype=float)
@@ -183,7 +204,11 @@ def wheel_forces(
         if name == "wong_reece":
             r = wr(sub, *a, guess=None if guess is None else np.broadcast_to(guess, shape)[m])
         else:
-            r = _first_order(sub, *a)
+            fo_m = {} if dig_in is None else dict(
+                dig_in=np.broadcast_to(np.asarray(dig_in, float), shape)[m],
+                compaction_fraction=compaction_fraction,
+            )
+            r = _first_order(sub, *a, **fo_m)
         if out is None:
             fields = WheelForces.__dataclass_fields__
             out = {k: np.zeros(shape, np.asarray(getattr(r, k)).dtype) for k in fields}
@@ -192,8 +217,10 @@ def wheel_forces(
     return WheelForces(**out)
 
 
-def _first_order(soil, radius, width, Fn, v_t, v_l, rim_speed, g=9.81, v_eps=V_EPS) -> WheelForces:
-    """The Bekker-Janosi first-order law (module docstring)."""
+def _first_order(
+    soil, radius, width, Fn, v_t, v_l, rim_speed, g=9.81, v_eps=V_EPS, dig_in=None, compaction_fraction=0.0
+) -> WheelForces:
+    """The Bekker-Janosi first-order law (module docstring); ``dig_in``: :func:`wheel_forces`."""
     Fn = np.maximum(np.asarray(Fn, dtype=float), 0.0)
     v_t = np.asarray(v_t, dtype=float)
     v_l = np.asarray(v_l, dtype=float)
@@ -203,7 +230,12 @@ def _first_order(soil, radius, width, Fn, v_t, v_l, rim_speed, g=9.81, v_eps=V_E
     ve = np.asarray(v_eps, dtype=float)
     loaded = Fn > 0
     z = sinkage(Fn, soil, R, b)
-    Rr = compaction_resistance(z, soil, R, b)
+    if dig_in is None:
+        Rr = compaction_resistance(z, soil, R, b)
+    else:
+        e = np.maximum(np.asarray(dig_in, dtype=float), 0.0)
+        Rr = compaction_resistance(z + compaction_fraction * e, soil, R, b)
+        z = z + e
     Rb = bulldozing_resistance(z, soil, R, b, g)
     ref, dt_, dl_, dn, sig, lat, beta, sat = contact_slip(v_t, v_l, rim, ve)
     F = shear_force(sig, 0.0, Fn, soil, R, b)  # F_m h(sigma l_c / K)
