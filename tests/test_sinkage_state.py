@@ -1,4 +1,4 @@
-"""Sinkage as state (issue 11): the coupled model's dig-in (physics/sinkage.py)."""
+"""Sinkage as state (issue 11): the coupled model's dig-in (physics/sinkage_state.py)."""
 
 from dataclasses import replace
 
@@ -10,7 +10,7 @@ from rover_slip_env.physics import RoverSim, RoverState, load_rover, load_soil
 from rover_slip_env.physics import terrain as T
 from rover_slip_env.physics.coupled import energy_terms, sinking_motion  # noqa: F401
 from rover_slip_env.physics.fit import read_wheel_csv
-from rover_slip_env.physics.sinkage import (
+from rover_slip_env.physics.sinkage_state import (
     DEFAULT_DIG_IN,
     DigInParams,
     dig_in_rate,
@@ -256,6 +256,13 @@ def test_placement_lowers_the_rover_by_the_dig_in():
     np.testing.assert_allclose(p1.hubs[..., 2], p0.hubs[..., 2] - 0.01, atol=1e-12)
     np.testing.assert_allclose(p1.contacts[..., 2], p0.contacts[..., 2] - 0.01, atol=1e-12)
     np.testing.assert_allclose(p1.com[..., 2], p0.com[..., 2] - 0.01, atol=1e-12)
+
+
+def test_the_module_does_not_shadow_the_public_sinkage_function():
+    import rover_slip_env.physics as P
+    from rover_slip_env.physics import wheel_soil
+
+    assert P.sinkage is wheel_soil.sinkage and P.DigInParams is DigInParams
 
 
 def test_rover_state_ops_carry_the_dig_in():

@@ -16,6 +16,7 @@ from .coupled import CoupledSolution, MotorLimits, energy_terms, motor_torque_li
 from .fit import FitResult, check_wheel_table, fit_soil
 from .kinematics import SLIDE_SPEED, hub_speed, slip_ratio
 from .rover import DEFAULT_ROVER, WHEEL_NAMES, Rover, RoverBatch, RoverError, available_rovers, load_rover
+from .sinkage_state import DEFAULT_DIG_IN, DigInParams, fit_dig_in
 from .soil import (
     DEFAULT_SOIL,
     GRAVITY,
@@ -97,6 +98,9 @@ __all__ = [
     "RoverError",
     "RoverSim",
     "RoverState",
+    "DigInParams",
+    "DEFAULT_DIG_IN",
+    "fit_dig_in",
     "saturation_force",
     "shear_force",
     "shear_ratio",

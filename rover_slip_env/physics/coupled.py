@@ -478,7 +478,7 @@ def solve_coupled(
     the weight's statics loads: a row that does not converge from ``q0`` is solved again
     from rest (twist 0, the multipliers that best fit ``Fn0``, the commanded rates).
     ``dig_in`` (N, 6) [m] the wheels' dig-in state and ``compaction_fraction`` its part that
-    counts as compacted rut (:mod:`.sinkage`; None: the static law).
+    counts as compacted rut (:mod:`.sinkage_state`; None: the static law).
     """
     ctx = _Ctx(pl, soil, R, b, g, mass, omega_cmd, motors, v_eps, w_ref, dig_in, compaction_fraction)
     N = q0.shape[0]

@@ -13,6 +13,9 @@ One :meth:`RoverSim.step` runs, for every rover of the batch::
 State is plain arrays (:class:`RoverState`): the planar pose ``(x, y, yaw)`` of the body
 reference point B (centroid of the hubs at ride height) and the time. Height, roll and
 pitch are not state: the quasi-static rover is placed anew on the DEM at each step.
+The coupled model adds each wheel's dig-in (``RoverState.dig_in``, :mod:`.sinkage_state`): the
+slip-induced sinkage beyond the static sinkage of the load, relaxed per sub-step by the
+exact exponential of its law; placement lowers hubs and contacts by it.
 
 Placement (ideal passive suspension). For each wheel, in its vertical plane (the body's
 heading), the hub sits at the lowest height at which the rim clears the terrain profile:
@@ -42,7 +45,7 @@ from ._kernels import contact_search, cross
 from .coupled import MotorLimits, _Ctx, _where_rows, fit_multipliers, solve_coupled
 from .kinematics import SLIDE_SPEED
 from .rover import Rover, RoverBatch
-from .sinkage import DEFAULT_DIG_IN, DigInParams, dig_in_target, relax, relaxation_length
+from .sinkage_state import DEFAULT_DIG_IN, DigInParams, dig_in_target, relax, relaxation_length
 from .soil import Soil, SoilBatch
 from .statics import ContactForces, solve_contact_forces
 from .wheel import WheelResponse, wheel_response
@@ -61,7 +64,7 @@ class RoverState:
     """Batched rover state: plain arrays, cheap to copy, index and stack.
 
     ``dig_in`` (coupled model only; None for EDRES, whose sinkage is static): each wheel's
-    slip-induced sinkage beyond the static sinkage of its current load [m] (:mod:`.sinkage`);
+    slip-induced sinkage beyond the static sinkage of its current load [m] (:mod:`.sinkage_state`);
     the total sinkage is ``z_s(Fn) + dig_in`` (``StepInfo.sinkage``). A coupled sim given a
     state without it starts from 0 (static sinkage)."""
 
@@ -136,7 +139,7 @@ class Drive:
     power: np.ndarray  # (N, 6) W, tau omega (negative: the soil drives the wheel)
     motor_limited: np.ndarray  # (N, 6) bool, the wheel turns slower than commanded
     newton_iterations: np.ndarray  # (N,) int, coupled model's Newton iterations (0 for EDRES)
-    # the dig-in law at this evaluation (:mod:`.sinkage`; EDRES: 0, 0, 0, False)
+    # the dig-in law at this evaluation (:mod:`.sinkage_state`; EDRES: 0, 0, 0, False)
     dig_in_target: np.ndarray  # (N, 6) m, e* the dig-in relaxes towards
     dig_in_speed: np.ndarray  # (N, 6) m/s, max(|R omega|, |v_hub|): how fast the rut is swept
     dig_in_length: np.ndarray  # (N, 6) m, the rut length (one contact length at the target)
@@ -272,8 +275,8 @@ class RoverSim:
         "coupled" (:mod:`.coupled`: the twist at which the forward wheel-soil forces of the
         wheels turning at their rates balance the weight; wheel motors with limits)
     v_eps : the coupled model's regularisation speed [m/s] (:data:`.wheel_forward.V_EPS`)
-    dig_in : the coupled model's dig-in law (:class:`.sinkage.DigInParams`, default the K10
-        fit :data:`.sinkage.DEFAULT_DIG_IN`); EDRES keeps the static sinkage
+    dig_in : the coupled model's dig-in law (:class:`.sinkage_state.DigInParams`, default the K10
+        fit :data:`.sinkage_state.DEFAULT_DIG_IN`); EDRES keeps the static sinkage
     """
 
     def __init__(
@@ -301,7 +304,7 @@ class RoverSim:
         self.model = model
         self.v_eps = v_eps
         if not isinstance(dig_in, DigInParams):
-            raise TypeError(f"dig_in must be a sinkage.DigInParams, got {type(dig_in).__name__}")
+            raise TypeError(f"dig_in must be a sinkage_state.DigInParams, got {type(dig_in).__name__}")
         self.dig_in = dig_in
         if isinstance(rovers, Rover):
             rovers = [rovers]
@@ -633,7 +636,7 @@ class RoverSim:
             stable=(sol.loaded.sum(-1) >= 3) & ~sol.traction_limited,
             residual=sol.residual * mg,
         )
-        # the dig-in law (sinkage.py): target from the slip (0 on the stress law, whose
+        # the dig-in law (sinkage_state.py): target from the slip (0 on the stress law, whose
         # slip-sinkage is part of the law, and off the ground), rut length at the target
         R = rb.radius[idx][:, None]
         on = sol.loaded & first_order

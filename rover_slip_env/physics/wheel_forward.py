@@ -171,7 +171,7 @@ def wheel_forces(
     sinkage is closed-form and ignores it).
 
     ``dig_in`` [m] (optional, broadcast; first-order law only, the stress law ignores it: its
-    slip-sinkage is part of the law): the wheel's dig-in state (:mod:`.sinkage`). The reported
+    slip-sinkage is part of the law): the wheel's dig-in state (:mod:`.sinkage_state`). The reported
     ``sinkage`` is then ``z_s(Fn) + dig_in``, ``R_b`` that of this sinkage and ``R_r`` that of
     the compaction depth ``z_s(Fn) + compaction_fraction * dig_in``; the shear is that of the
     load's static sinkage. ``dig_in=None`` (EDRES, the static law) is the law unchanged."""

@@ -46,7 +46,7 @@ Feedback (:func:`.wheel_forward.wheel_forces`, ``dig_in=`` and ``compaction_frac
   depth is compacted rut) is refuted by the same K10 sweep: with the K10 soil's Bekker fields
   it predicts a drawbar pull of -162 N at s = 0.9 (measured +1.5 N), and it leaves no
   equilibrium for any default rover on flat dry sand (runaway to full slip: no wheel radius up
-  to 0.29 m helps IARES). Most of the dug depth is excavated soil carried to the rear by the
+  0.10-0.30 m helps IARES). Most of the dug depth is excavated soil carried to the rear by the
   slip, not compacted: ``kappa`` is fitted to the K10 driving drawbar pulls
   (:func:`fit_dig_in`, docs/coupled-model.md "Sinkage as state");
 * the shear (F_m, l_c in the Janosi patch) stays that of the load's static sinkage, the
