@@ -258,6 +258,17 @@ def test_placement_lowers_the_rover_by_the_dig_in():
     np.testing.assert_allclose(p1.com[..., 2], p0.com[..., 2] - 0.01, atol=1e-12)
 
 
+def test_dig_in_law_from_sim_options_table():
+    from rover_slip_env.physics.stepper import check_sim_options
+
+    sim = RoverSim(IARES, _flat(), model="coupled", dig_in={"compaction_fraction": 0.3})
+    assert sim.dig_in.compaction_fraction == 0.3 and sim.dig_in.drive_coeff == DEFAULT_DIG_IN.drive_coeff
+    with pytest.raises(ValueError, match="kappa"):
+        check_sim_options({"dig_in": {"kappa": 1.0}})
+    with pytest.raises(ValueError, match="compaction_fraction = 2.0"):
+        check_sim_options({"dig_in": {"compaction_fraction": 2.0}})
+
+
 def test_the_module_does_not_shadow_the_public_sinkage_function():
     import rover_slip_env.physics as P
     from rover_slip_env.physics import wheel_soil

@@ -35,7 +35,7 @@ drive forward.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 from typing import NamedTuple
 
@@ -232,13 +232,16 @@ def check_sim_options(opts) -> None:
             f"sim_options = {opts!r} must be a table (mapping); allowed keys: {list(SIM_OPTION_BOUNDS)}"
         )
     for k, v in opts.items():
+        if k == "dig_in":
+            _dig_in_params(v, "sim_options.dig_in")
+            continue
         if k == "model":
             if not isinstance(v, str) or v not in MODELS:
                 raise ValueError(f"sim_options.model = {v!r} is not a rover model; allowed: {list(MODELS)}")
             continue
         if k not in SIM_OPTION_BOUNDS:
             raise ValueError(
-                f"sim_options: unknown option {k!r}; allowed: {['model', *SIM_OPTION_BOUNDS]}"
+                f"sim_options: unknown option {k!r}; allowed: {['model', 'dig_in', *SIM_OPTION_BOUNDS]}"
             )
         kind, lo, hi, unit, meaning = SIM_OPTION_BOUNDS[k]
         if kind.endswith("?") and v is None:
@@ -254,6 +257,24 @@ def check_sim_options(opts) -> None:
             raise ValueError(f"sim_options.{k} = {v!r} ({meaning}) must be {what} in {rng}")
         if not (math.isfinite(float(v)) and lo <= v <= hi):
             raise ValueError(f"sim_options.{k} = {v!r} ({meaning}) is outside the allowed range {rng}")
+
+
+def _dig_in_params(v, where="dig_in") -> DigInParams:
+    """A :class:`.sinkage_state.DigInParams`, or a mapping of some of its fields over the
+    shipped :data:`.sinkage_state.DEFAULT_DIG_IN` (a TOML table: ``[sim_options.dig_in]``,
+    e.g. ``compaction_fraction = 0.3``); a bad key or value raises a ValueError naming it."""
+    if isinstance(v, DigInParams):
+        return v
+    if not isinstance(v, Mapping):
+        raise ValueError(f"{where} = {v!r} must be a table of DigInParams fields or a DigInParams")
+    allowed = [f.name for f in fields(DigInParams) if f.name != "source"]
+    bad = [k for k in v if k not in allowed]
+    if bad:
+        raise ValueError(f"{where}: unknown field {bad[0]!r}; allowed: {allowed}")
+    try:
+        return replace(DEFAULT_DIG_IN, **dict(v), source=f"{DEFAULT_DIG_IN.source}; overridden: {dict(v)}")
+    except ValueError as e:
+        raise ValueError(f"{where}: {e}") from None
 
 
 class RoverSim:
@@ -276,7 +297,8 @@ class RoverSim:
         wheels turning at their rates balance the weight; wheel motors with limits)
     v_eps : the coupled model's regularisation speed [m/s] (:data:`.wheel_forward.V_EPS`)
     dig_in : the coupled model's dig-in law (:class:`.sinkage_state.DigInParams`, default the K10
-        fit :data:`.sinkage_state.DEFAULT_DIG_IN`); EDRES keeps the static sinkage
+        fit :data:`.sinkage_state.DEFAULT_DIG_IN`, or a mapping of some of its fields over that
+        default); EDRES keeps the static sinkage
     """
 
     def __init__(
@@ -294,7 +316,7 @@ class RoverSim:
         traction_iters: int = 6,
         model: str = "edres",
         v_eps: float = V_EPS,
-        dig_in: DigInParams = DEFAULT_DIG_IN,
+        dig_in: DigInParams | Mapping = DEFAULT_DIG_IN,
     ):
         if model not in MODELS:
             raise ValueError(f"model = {model!r} is not a rover model; allowed: {list(MODELS)}")
@@ -303,9 +325,7 @@ class RoverSim:
             raise ValueError(f"v_eps = {v_eps!r} must be a finite speed > 0 m/s")
         self.model = model
         self.v_eps = v_eps
-        if not isinstance(dig_in, DigInParams):
-            raise TypeError(f"dig_in must be a sinkage_state.DigInParams, got {type(dig_in).__name__}")
-        self.dig_in = dig_in
+        self.dig_in = _dig_in_params(dig_in)
         if isinstance(rovers, Rover):
             rovers = [rovers]
         self.rover = RoverBatch(rovers)
