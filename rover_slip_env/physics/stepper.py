@@ -44,6 +44,7 @@ import numpy as np
 from ._kernels import contact_search, cross
 from .coupled import MotorLimits, _Ctx, _where_rows, fit_multipliers, solve_coupled
 from .kinematics import SLIDE_SPEED
+from .motion import immobilised
 from .rover import Rover, RoverBatch
 from .sinkage_state import DEFAULT_DIG_IN, DigInParams, dig_in_target, relax, relaxation_length
 from .soil import Soil, SoilBatch
@@ -342,15 +343,9 @@ class RoverSim:
             raise ValueError(f"terrain_index must be (N={N},) ints in [0, {len(self.world) - 1}], got {ti!r}")
         self.terrain_index = ti.copy()
         for k in np.unique(ti):
-            t = self.world.terrains[k]
-            L, W = self._span(k)
             for i in np.flatnonzero(ti == k):
-                fl, fw = self.rover.rovers[i].footprint
-                if max(fl, fw) > min(L, W):
-                    raise ValueError(
-                        f"terrain {getattr(t, 'name', k)!r} ({L:.3g} m x {W:.3g} m) is smaller than rover "
-                        f"{self.rover.rovers[i].name!r} ({fl:.3g} m x {fw:.3g} m)"
-                    )
+                r = self.rover.rovers[i]
+                self.world.terrains[k].require_size(*r.footprint, any_heading=True, rover=r.name)
         self._g = np.broadcast_to(np.asarray(g, dtype=float), (N,)).copy()
         if np.any(~np.isfinite(self._g)) or np.any(self._g <= 0):
             raise ValueError(f"g must be finite and > 0 m/s^2, got {g!r}")
@@ -382,11 +377,6 @@ class RoverSim:
         self.set_soils(soils)
 
     # --- parameters -----------------------------------------------------------------------
-    def _span(self, k):
-        ny, nx = self.world.shape[k]
-        c = self.world.cell[k]
-        return (nx - 1) * c, (ny - 1) * c
-
     @property
     def g(self) -> np.ndarray:
         """(N,) gravity [m/s^2], read-only (use :meth:`set_gravity`)."""
@@ -852,10 +842,8 @@ class RoverSim:
         placement = self.place(new)
         dig_new = self._dig_of(new)
         self._place_cache = (new.pose.copy(), placement, None if dig_new is None else dig_new.copy())
-        rim = np.abs(om * self.rover.radius[:, None])
-        commanded = np.max(rim, axis=-1) > 1e-3
-        progress = np.linalg.norm(twist[:, :2], axis=-1)
-        immob = commanded & (progress < 0.05 * np.mean(rim, axis=-1))
+        rb = self.rover
+        immob = immobilised(twist, pl.hubs - pl.com[:, None], om, rb.radius, rb.max_wheel_rate)
         info = StepInfo(
             Fn=cf.forces[..., 0],
             Ft=cf.forces[..., 1],
