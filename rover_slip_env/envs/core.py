@@ -208,11 +208,14 @@ class RoverSlipCore:
             soil_g = e.soil.g if e.soil is not None else terrain.soils[0].g
             self.sim.set_gravity(soil_g if self.g_fixed is None else self.g_fixed, r)
             ep.soil_names[r] = e.soil.name if e.soil is not None else "+".join(s.name for s in terrain.soils)
-        self.state = RoverState(pose, time)
+        dig = None if self.state.dig_in is None else self.state.dig_in.copy()
+        if dig is not None:
+            dig[rows] = 0.0  # a new episode starts at static sinkage
+        self.state = RoverState(pose, time, dig)
         ep.put(rows, steps=0, stall=0.0, waypoint=0, wheel_rates=0.0, v_body=0.0, validity_warned=False)
         ep.put(rows, segment_start=pose[rows, :2], odometry=pose[rows, :2], started=True)
         # the rover standing still: placement, statics and wheel-soil response at zero rates
-        ev = self.sim.evaluate(RoverState(pose[rows], time[rows]), np.zeros((len(rows), 6)), rows)
+        ev = self.sim.evaluate(self.state[rows], np.zeros((len(rows), 6)), rows)
         pl, cf, wr = ev.placement, ev.contacts, ev.wheels
         self._store(rows, pl, cf.forces, cf.loaded, wr, ev.drive.torque)
         for j, r in enumerate(rows):
@@ -249,9 +252,7 @@ class RoverSlipCore:
         rows, ep = np.flatnonzero(active), self._ep
         old_xy = self.state.pose[rows, :2].copy()
         new, info = self.sim.step(self.state, om, self.dt)
-        self.state = RoverState(
-            np.where(active[:, None], new.pose, self.state.pose), np.where(active, new.time, self.state.time)
-        )
+        self.state = RoverState.where(active, new, self.state)
         info, om = take_rows(info, rows), om[rows]
         pl = info.placement
         self._record(rows, info, om)
