@@ -260,15 +260,14 @@ def test_substeps_keep_a_long_step_from_jumping_an_edge():
 
 
 def test_fine_options_make_blocking_independent_of_dt_and_speed():
-    """With limits.FINE (61-sample rim search, 2 mm sub-steps) a rover stops at the same
-    place in front of a blocking step whatever its step length and wheel speed."""
-    from rover_slip_env.limits import FINE
-
+    """At the DEFAULT options (edge refinement: 61-sample rim search and 2 mm sub-steps near
+    a DEM edge only) a rover stops at the same place in front of a blocking step whatever its
+    step length and wheel speed (before, this needed limits.FINE everywhere)."""
     rover = load_rover("exomader")
     ter = T.step(0.5 * rover.wheel_radius, 4.0, size=(6.0, 3.0), cell_size=0.01, origin=(2.0, -1.5))
     stops = []
     for dt, frac in ((0.25, 1.0), (1.0, 1.0), (0.5, 0.6)):
-        sim = RoverSim(rover, ter, soils=load_soil("dry_sand"), **FINE)
+        sim = RoverSim(rover, ter, soils=load_soil("dry_sand"))
         st = sim.initial_state(x=3.6)
         for _ in range(int(12 / dt)):
             st, info = sim.step(st, np.full((1, 6), frac * rover.max_wheel_rate), dt)

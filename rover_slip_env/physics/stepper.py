@@ -40,6 +40,7 @@ import numpy as np
 
 from ._kernels import contact_search, cross
 from .coupled import MotorLimits, _Ctx, _where_rows, fit_multipliers, solve_coupled
+from .edges import EDGE_KINK, EdgeStack
 from .kinematics import SLIDE_SPEED
 from .rover import Rover, RoverBatch
 from .soil import Soil, SoilBatch
@@ -185,6 +186,10 @@ SIM_OPTION_BOUNDS: dict[str, tuple[str, float, float, str, str]] = {
     "golden_iters": ("int", 1, 100, "-", "golden-section iterations of the contact search"),
     "traction_iters": ("int", 1, 100, "-", "fixed-point iterations of the traction solve"),
     "v_eps": ("float", 1e-6, 0.1, "m/s", "regularisation speed of the coupled model's slip denominators"),
+    "edge_kink": ("float?", 1e-3, 1e3, "-", "slope change per cell marking a DEM edge (None: no edge refinement)"),
+    "edge_samples": ("int", 3, 1001, "-", "samples of the contact search for a wheel near an edge"),
+    "edge_substep": ("float", 1e-5, 1.0, "m", "largest hub displacement per sub-step near an edge"),
+    "edge_max_substeps": ("int", 1, 65536, "-", "most sub-steps per env step near an edge"),
 }
 
 
@@ -239,6 +244,14 @@ class RoverSim:
         "coupled" (:mod:`.coupled`: the twist at which the forward wheel-soil forces of the
         wheels turning at their rates balance the weight; wheel motors with limits)
     v_eps : the coupled model's regularisation speed [m/s] (:data:`.wheel_forward.V_EPS`)
+    edge_kink, edge_samples, edge_substep, edge_max_substeps : adaptive contact accuracy
+        (:mod:`.edges`, docs/physics.md section 4). A wheel whose hub lies within R (plus one
+        cell) of a DEM edge node (slope change per cell > ``edge_kink``) is searched with
+        ``edge_samples`` rim samples instead of ``contact_samples``; a rover with a hub within
+        R plus one coarse sub-step of an edge moves at most ``edge_substep`` per sub-step (at
+        most ``edge_max_substeps`` per step) instead of ``max_substep``. Planar ground has no
+        edge node, so it runs exactly the coarse rule. ``edge_kink=None`` turns this off (the
+        behaviour before 0.3: blocking then depends on dt and wheel speed).
     """
 
     def __init__(
@@ -256,6 +269,10 @@ class RoverSim:
         traction_iters: int = 6,
         model: str = "edres",
         v_eps: float = V_EPS,
+        edge_kink: float | None = EDGE_KINK,
+        edge_samples: int = 61,
+        edge_substep: float = 0.002,
+        edge_max_substeps: int = 512,
     ):
         if model not in MODELS:
             raise ValueError(f"model = {model!r} is not a rover model; allowed: {list(MODELS)}")
@@ -300,8 +317,17 @@ class RoverSim:
                 contact_samples=contact_samples,
                 golden_iters=golden_iters,
                 traction_iters=traction_iters,
+                edge_kink=edge_kink,
+                edge_samples=edge_samples,
+                edge_substep=edge_substep,
+                edge_max_substeps=edge_max_substeps,
             )
         )
+        self.edge_kink = None if edge_kink is None else float(edge_kink)
+        self.edge_samples = int(edge_samples)
+        self.edge_substep = float(edge_substep)
+        self.edge_max_substeps = int(edge_max_substeps)
+        self._edge_speed = np.zeros(self.n)  # fastest hub speed at each rover's last evaluation [m/s]
         self.slide_speed = float(slide_speed)
         self.max_substep = None if max_substep is None else float(max_substep)
         self.max_substeps = int(max_substeps)
@@ -383,22 +409,58 @@ class RoverSim:
         return RoverState(pose=pose, time=np.zeros(self.n))
 
     # --- placement ------------------------------------------------------------------------
+    def _edges(self) -> EdgeStack | None:
+        """The terrains' edge distances (:mod:`.edges`), built on first use; None when edge
+        refinement is off."""
+        if self.edge_kink is None:
+            return None
+        es = getattr(self, "_edge_stack", None)
+        if es is None or es.kink != self.edge_kink:
+            es = self._edge_stack = EdgeStack(self.world, self.edge_kink)
+        return es
+
+    def _near_edge(self, k, hub_xy, reach) -> np.ndarray:
+        """(N,) bool: some hub (N, 6, 2) of the rover lies within ``reach`` [m] of a DEM edge."""
+        es = self._edges()
+        if es is None:
+            return np.zeros(len(k), dtype=bool)
+        return es.near(k, hub_xy, reach)
+
     def _contact_search(self, k, hub_xy, e, R):
         """Rim against the profile in the wheel plane: hub height, contact offset s* [m],
-        and the profile samples (s, H) (compiled: :func:`._kernels.contact_search`)."""
+        and the profile samples (s, H) (compiled: :func:`._kernels.contact_search`).
+
+        Rovers with a hub within R of a DEM edge are searched with ``edge_samples`` samples
+        (every wheel of such a rover); the other rovers' sample arrays are padded to that
+        width with samples at s = 0 far below the rim (H = -1e30 m), which carry no weight
+        in the contact patch of :meth:`place`."""
         w = self.world
-        return contact_search(
-            w.heights,
-            w.cell,
-            w.origin,
-            w.shape,
-            np.ascontiguousarray(k, dtype=np.int64),
-            np.ascontiguousarray(hub_xy, dtype=float),
-            np.ascontiguousarray(e, dtype=float),
-            np.ascontiguousarray(np.broadcast_to(R, hub_xy.shape[:2]), dtype=float),
-            self.contact_samples,
-            self.golden_iters,
-        )
+        R = np.ascontiguousarray(np.broadcast_to(R, hub_xy.shape[:2]), dtype=float)
+        k = np.ascontiguousarray(k, dtype=np.int64)
+        hub_xy = np.ascontiguousarray(hub_xy, dtype=float)
+        e = np.ascontiguousarray(e, dtype=float)
+
+        def search(rows, K):
+            return contact_search(
+                w.heights, w.cell, w.origin, w.shape, k[rows], hub_xy[rows], e[rows], R[rows], K,
+                self.golden_iters,
+            )
+
+        K, Kf = self.contact_samples, self.edge_samples
+        fine = self._near_edge(k, hub_xy, R.max(axis=-1)) if Kf > K else np.zeros(len(k), dtype=bool)
+        if not fine.any():
+            return search(slice(None), K)
+        out_f = search(np.flatnonzero(fine), Kf)
+        coarse = np.flatnonzero(~fine)
+        N = len(k)
+        z_hub, s_star = np.empty((N, 6)), np.empty((N, 6))
+        S, HS = np.zeros((N, 6, Kf)), np.full((N, 6, Kf), -1e30)
+        z_hub[fine], s_star[fine], S[fine], HS[fine] = out_f
+        if len(coarse):
+            zc, sc, Sc, Hc = search(coarse, K)
+            z_hub[coarse], s_star[coarse] = zc, sc
+            S[coarse, :, :K], HS[coarse, :, :K] = Sc, Hc
+        return z_hub, s_star, S, HS
 
     def place(self, state: RoverState, rovers=None) -> Placement:
         """Place the rovers of ``state`` on the DEM (``rovers``: indices of the sim's rovers
@@ -719,27 +781,31 @@ class RoverSim:
             raise ValueError(f"dt = {dt!r} must be a finite number > 0 s")
         idx = np.arange(N)
         ev = self._evaluate(state, om, idx)
-        step_len = self.rover.radius / 4 if self.max_substep is None else np.full(N, self.max_substep)
-        speed = np.max(np.linalg.norm(ev.hub_velocity, axis=-1), axis=-1)
-        nsub = np.clip(np.ceil(speed * dt / step_len), 1, self.max_substeps).astype(np.int64)
         pose = state.pose.copy()
         last = ev
         newton = ev.drive.newton_iterations.copy()
-        for it in range(int(nsub.max())):
-            act = np.flatnonzero(nsub > it)
-            if it == 0:
-                cur = Evaluation(*(take_rows(v, act) for v in ev))
+        nsub = np.zeros(N, dtype=np.int64)
+        plan = _SubstepPlan(self, ev, dt)
+        act = idx
+        first = True
+        while len(act):
+            if first:  # the first sub-step of every rover reuses ev
+                cur, first = ev, False
             else:
                 cur = self._evaluate(RoverState(pose[act], state.time[act]), om[act], act)
                 newton[act] += cur.drive.newton_iterations
                 last = Evaluation(*(scatter_rows(a, b, act) for a, b in zip(last, cur, strict=True)))
+                plan.update(cur, act, nsub)
             pl, twist = cur.placement, cur.twist
-            h = dt / nsub[act]
+            h = plan.h[act]
             V, Om = twist[:, :3], twist[:, 3:]
             vb = V + cross(Om, pl.origin - pl.com)  # velocity of the reference point B
             pose[act, 0] += vb[:, 0] * h
             pose[act, 1] += vb[:, 1] * h
             pose[act, 2] += Om[:, 2] * h
+            nsub[act] += 1
+            plan.advance(act)
+            act = act[plan.left[act] > 0]
         pose[:, 2] = (pose[:, 2] + np.pi) % (2 * np.pi) - np.pi
         new = RoverState(pose=pose, time=state.time + dt)
         pl, cf, wr, v_hub, twist, limited, drive = last
@@ -775,6 +841,69 @@ class RoverSim:
             newton_iterations=newton,
         )
         return new, info
+
+
+class _SubstepPlan:
+    """The sub-step rule of :meth:`RoverSim.step`, per rover: ``left`` sub-steps of ``h``
+    seconds remain. Away from DEM edges a step of ``dt`` is cut into
+    ``ceil(v dt / L)`` equal sub-steps (v: the fastest hub at the start of the step; L:
+    ``max_substep``, default R / 4; at most ``max_substeps``), planned once, exactly as before
+    edge refinement existed. A rover with a hub within R + L of an edge (:mod:`.edges`) is
+    re-planned, at the start of any sub-step, over the time left with L = ``edge_substep``
+    (at most ``edge_max_substeps`` in the whole step), and back to the coarse length when it
+    leaves the edge: no sub-step can then carry a hub over a zero-speed band at an edge that
+    is wider than ``edge_substep`` (docs/physics.md section 4)."""
+
+    def __init__(self, sim: RoverSim, ev: Evaluation, dt: float):
+        N = sim.n
+        self.sim = sim
+        self.coarse = sim.rover.radius / 4 if sim.max_substep is None else np.full(N, sim.max_substep)
+        self.fine = np.zeros(N, dtype=bool)
+        self.left = np.zeros(N, dtype=np.int64)
+        self.h = np.zeros(N)
+        self.remaining = np.full(N, float(dt))
+        self._plan(ev, np.arange(N), np.zeros(N, dtype=np.int64), force=True)
+
+    def _plan(self, ev, act, nsub, force=False):
+        sim = self.sim
+        speed = np.max(np.linalg.norm(ev.hub_velocity, axis=-1), axis=-1)
+        near = sim._near_edge(
+            sim.terrain_index[act], ev.placement.hubs[..., :2], sim.rover.radius[act] + self.coarse[act]
+        )
+        if near.any():
+            # ... and pressing on it: a loaded wheel at the soil's limit, or slowing down
+            sat = np.any(ev.wheels.saturated & ev.contacts.loaded, axis=-1)
+            slowed = speed < (1.0 - EDGE_SLOWDOWN) * sim._edge_speed[act]
+            near &= sat | slowed
+        sim._edge_speed[act] = speed
+        redo = near != self.fine[act]
+        if force:
+            redo[:] = True
+        if not redo.any():
+            return
+        rows = act[redo]
+        near = near[redo]
+        L = np.where(near, sim.edge_substep, self.coarse[rows])
+        cap = np.where(near, sim.edge_max_substeps, sim.max_substeps) - nsub[rows]
+        n = np.clip(np.ceil(speed[redo] * self.remaining[rows] / L), 1, np.maximum(cap, 1)).astype(np.int64)
+        self.fine[rows] = near
+        self.left[rows] = n
+        # (dt / n exactly for a plan made at the start of the step: the coarse rule as it was)
+        self.h[rows] = self.remaining[rows] / n
+
+    def update(self, ev, act, nsub):
+        """Before a later sub-step of the rovers ``act`` (``ev``: their evaluation there)."""
+        self._plan(ev, act, nsub)
+
+    def advance(self, act):
+        """After a sub-step of the rovers ``act``."""
+        self.left[act] -= 1
+        self.remaining[act] -= self.h[act]
+
+
+#: Relative drop of a rover's fastest hub speed between two evaluations that, near a DEM edge,
+#: switches it to the short sub-steps (with a saturated loaded wheel, the other trigger).
+EDGE_SLOWDOWN = 0.02
 
 
 def take_rows(full, rows):
