@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from rover_slip_env.limits import slope_progress, step_crossing
 from rover_slip_env.physics import (
     RoverSim,
     available_rovers,
@@ -15,6 +14,7 @@ from rover_slip_env.physics import (
     single_wheel,
 )
 from rover_slip_env.physics import terrain as T
+from rover_slip_env.tools.limits import slope_progress, step_crossing
 
 IARES = load_rover("iares")
 
