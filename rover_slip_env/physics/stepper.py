@@ -186,7 +186,7 @@ SIM_OPTION_BOUNDS: dict[str, tuple[str, float, float, str, str]] = {
     "golden_iters": ("int", 1, 100, "-", "golden-section iterations of the contact search"),
     "traction_iters": ("int", 1, 100, "-", "fixed-point iterations of the traction solve"),
     "v_eps": ("float", 1e-6, 0.1, "m/s", "regularisation speed of the coupled model's slip denominators"),
-    "edge_kink": ("float?", 1e-3, 1e3, "-", "slope change per cell marking a DEM edge (None: no edge refinement)"),
+    "edge_kink": ("float?", 1e-3, 1e3, "-", "slope change per cell at a DEM edge (None: no edge refinement)"),
     "edge_samples": ("int", 3, 1001, "-", "samples of the contact search for a wheel near an edge"),
     "edge_substep": ("float", 1e-5, 1.0, "m", "largest hub displacement per sub-step near an edge"),
     "edge_max_substeps": ("int", 1, 65536, "-", "most sub-steps per env step near an edge"),
