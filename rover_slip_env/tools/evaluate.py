@@ -1109,7 +1109,67 @@ def summary_tables(rows: list[dict[str, str]]) -> str:
                     return f"{np.median(v):.3f} ({len(v)})" if v else "-"
 
                 out.append(f"| {s} | {c} | {n} | {better} | {worse} | {same} | {med(succ)} | {med(blk)} |")
+        out += ["", *paired_differences(rows)]
     return "\n".join(out) + "\n"
+
+
+#: paired differences: bootstrap resamples and confidence level of the CI
+BOOTSTRAP_RESAMPLES, BOOTSTRAP_LEVEL = 2000, 0.95
+
+
+def _mean_ci(d) -> str:
+    """Mean of the paired differences ``d`` with a percentile bootstrap CI (scipy; fixed seed)."""
+    d = np.asarray([x for x in d if math.isfinite(x)], dtype=float)
+    if d.size == 0:
+        return "-"
+    if d.size < 2 or np.all(d == d[0]):
+        return f"{d.mean():+.3g} (n {d.size})"
+    from scipy.stats import bootstrap
+
+    ci = bootstrap(
+        (d,),
+        np.mean,
+        n_resamples=BOOTSTRAP_RESAMPLES,
+        confidence_level=BOOTSTRAP_LEVEL,
+        method="percentile",
+        rng=np.random.default_rng(0),
+    ).confidence_interval
+    return f"{d.mean():+.3g} [{ci.low:+.3g}, {ci.high:+.3g}] (n {d.size})"
+
+
+def paired_differences(rows: list[dict[str, str]]) -> list[str]:
+    """Markdown lines: per set and controller, the mean paired difference (controller minus
+    open_loop, same scenario and episode seed) of success, energy per metre and mean slip,
+    with a 95 % percentile bootstrap CI over the pairs. Energy per metre is paired where both
+    episodes moved at least :data:`MIN_MEAN_DISTANCE`."""
+    ep = {(r["scenario"], r["controller"], r["episode"]): r for r in rows}
+    ctrls = [c for c in _ordered(r["controller"] for r in rows) if c != "open_loop"]
+    out = [
+        "## Paired differences against open_loop (controller - open_loop, same episode seeds)",
+        "",
+        f"Mean over the paired episodes, [{BOOTSTRAP_LEVEL:.0%} percentile bootstrap CI, "
+        f"{BOOTSTRAP_RESAMPLES} resamples] (n pairs). Success in fraction of episodes; energy/m "
+        f"where both moved >= {MIN_MEAN_DISTANCE * 100:g} cm.",
+        "",
+        "| set | controller | d success | d energy/m (J/m) | d mean slip |",
+        "|---|---|---|---|---|",
+    ]
+    for s in _ordered(r["set"] for r in rows):
+        for c in ctrls:
+            ds, de, dl = [], [], []
+            for r in rows:
+                if r["set"] != s or r["controller"] != c:
+                    continue
+                o = ep.get((r["scenario"], "open_loop", r["episode"]))
+                if o is None:
+                    continue
+                ds.append((r["success"] == "1") - (o["success"] == "1"))
+                if min(_f(r, "distance_m"), _f(o, "distance_m")) >= MIN_MEAN_DISTANCE:
+                    de.append(_f(r, "energy_per_m") - _f(o, "energy_per_m"))
+                dl.append(_f(r, "mean_slip") - _f(o, "mean_slip"))
+            if ds:
+                out.append(f"| {s} | {c} | {_mean_ci(ds)} | {_mean_ci(de)} | {_mean_ci(dl)} |")
+    return out
 
 
 def write_summary(rows: list[dict[str, str]], path: str | Path, command: str | None = None) -> Path:
