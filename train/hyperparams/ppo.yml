@@ -44,3 +44,27 @@ RoverSlip/SlopeClimb-v0:
   policy_kwargs:
     net_arch: [64, 64]
     log_std_init: -0.5
+
+# The same task on the coupled model (-v1: wheel rates set the slip; sinkage is state). Its
+# sensors observation adds the six axle torques (21 values), the lever a slip- or
+# sinkage-aware policy can read. Same hyperparameters as -v0 (issue 11: retrained policy).
+RoverSlip/SlopeClimb-v1:
+  env_kwargs:
+    obs_mode: sensors
+  n_envs: 16
+  n_timesteps: !!float 1.4e6
+  policy: MlpPolicy
+  normalize: {norm_obs: true, norm_reward: true}
+  n_steps: 256
+  batch_size: 512
+  n_epochs: 10
+  gamma: 0.995
+  gae_lambda: 0.95
+  learning_rate: lin_3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  policy_kwargs:
+    net_arch: [64, 64]
+    log_std_init: -0.5
