@@ -248,10 +248,11 @@ class RoverSim:
         (:mod:`.edges`, docs/physics.md section 4). A wheel whose hub lies within R (plus one
         cell) of a DEM edge node (slope change per cell > ``edge_kink``) is searched with
         ``edge_samples`` rim samples instead of ``contact_samples``; a rover with a hub within
-        R plus one coarse sub-step of an edge moves at most ``edge_substep`` per sub-step (at
-        most ``edge_max_substeps`` per step) instead of ``max_substep``. Planar ground has no
+        R plus one coarse sub-step of an edge that presses on it (a saturated wheel or
+        slowing down) moves at most ``edge_substep`` per sub-step (at most
+        ``edge_max_substeps`` per step) instead of ``max_substep``. Planar ground has no
         edge node, so it runs exactly the coarse rule. ``edge_kink=None`` turns this off (the
-        behaviour before 0.3: blocking then depends on dt and wheel speed).
+        behaviour before issue 11: blocking then depends on dt and wheel speed).
     """
 
     def __init__(
@@ -848,11 +849,15 @@ class _SubstepPlan:
     seconds remain. Away from DEM edges a step of ``dt`` is cut into
     ``ceil(v dt / L)`` equal sub-steps (v: the fastest hub at the start of the step; L:
     ``max_substep``, default R / 4; at most ``max_substeps``), planned once, exactly as before
-    edge refinement existed. A rover with a hub within R + L of an edge (:mod:`.edges`) is
-    re-planned, at the start of any sub-step, over the time left with L = ``edge_substep``
-    (at most ``edge_max_substeps`` in the whole step), and back to the coarse length when it
-    leaves the edge: no sub-step can then carry a hub over a zero-speed band at an edge that
-    is wider than ``edge_substep`` (docs/physics.md section 4)."""
+    edge refinement existed. A rover with a hub within R + L of an edge (:mod:`.edges`) that
+    presses on it (a loaded wheel saturated, or its fastest hub :data:`EDGE_SLOWDOWN` slower
+    than at its previous evaluation) is re-planned, at the start of any sub-step, over the
+    time left with L = ``edge_substep`` (at most ``edge_max_substeps`` in the whole step),
+    and back to the coarse length when that no longer holds: a sub-step cannot then carry a
+    hub over a zero-speed band wider than ``edge_substep`` (docs/physics.md section 4). The
+    zero-speed bands at step edges lie at the bottom of a speed dip some centimetres long in
+    which wheels saturate (EXOMADER on dry sand, 0.5 R step: the dip is ~4 cm, the band
+    ~4 mm), so the coarse sub-steps end in the dip, not past the band."""
 
     def __init__(self, sim: RoverSim, ev: Evaluation, dt: float):
         N = sim.n
