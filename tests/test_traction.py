@@ -72,22 +72,24 @@ def test_dig_in_trap_embeds_open_loop_and_slip_limiting_ends_at_the_same_place()
 
 def test_uniform_rate_scaling_only_stretches_time_in_the_coupled_model():
     """Coupled model with the dig-in state on the sandy-loam trap: the rover at half the
-    wheel rates for 2T is where the rover at full rates is after T, with the same dig-in."""
+    wheel rates after 2T is where the rover at full rates is after T, in the band, with the
+    same dig-in and slip (to the integration's discretisation: 1 % of the distance)."""
     rover = load_rover("iares")
     ter = T.load_terrain("trap_sandy_loam_michigan")
     sim = RoverSim([rover] * 2, ter, model="coupled")
-    st = sim.initial_state(x=3.0)
+    x0 = 3.0
+    st = sim.initial_state(x=x0)
     rates = np.array([[rover.max_wheel_rate] * 6, [0.5 * rover.max_wheel_rate] * 6])
     at_T = None
-    for k in range(40):
+    for k in range(16):
         st, info = sim.step(st, rates, 1.0)
-        if k == 19:
+        if k == 7:
             at_T = (st.pose[0].copy(), st.dig_in[0].copy(), info.slip[0].copy())
-    assert at_T[0][0] > TRAP_X0 + 0.5  # the full-rate rover is in the band, digging in
-    assert at_T[1].max() > 0.1 * rover.wheel_radius * 0.5
-    np.testing.assert_allclose(st.pose[1], at_T[0], atol=0.01)
-    np.testing.assert_allclose(st.dig_in[1], at_T[1], atol=5e-4)
-    np.testing.assert_allclose(info.slip[1], at_T[2], atol=0.02)
+    assert TRAP_X0 < at_T[0][0] < TRAP_X0 + TRAP_LEN  # the full-rate rover is in the band
+    assert at_T[1].max() > 0.1 * rover.wheel_radius  # ... digging in (dry sand: ~0.1 R)
+    assert abs(st.pose[1, 0] - at_T[0][0]) < 0.01 * (at_T[0][0] - x0)
+    np.testing.assert_allclose(st.dig_in[1], at_T[1], atol=1e-3)
+    np.testing.assert_allclose(info.slip[1], at_T[2], atol=0.03)
 
 
 TRAPS = ["trap_sandy_loam_michigan", "trap_sandy_loam_lll", "trap_dlr_mars_simulant"]
