@@ -50,8 +50,10 @@ def _gravity(soils, g):
     return np.array([s.g if g is None else g for s in soils])
 
 
-#: RoverSim options of ``--fine``: a smooth rim-profile search and 2 mm sub-steps, so that a
-#: rover cannot step over the narrow zero-velocity zones at step edges (slow: for measuring).
+#: RoverSim options of ``--fine``: a smooth rim-profile search and 2 mm sub-steps EVERYWHERE,
+#: so that a rover cannot step over the narrow zero-velocity zones at step edges (slow: for
+#: measuring). The default RoverSim already does both near DEM edges (edge refinement,
+#: physics/edges.py); ``--fine`` is the reference it is checked against.
 FINE = {"contact_samples": 61, "max_substep": 0.002, "max_substeps": 512}
 
 
@@ -222,7 +224,7 @@ def build_parser(prog: str = "rover-slip limits") -> argparse.ArgumentParser:
     p.add_argument(
         "--fine",
         action="store_true",
-        help="61-sample rim search and 2 mm sub-steps: blocking heights independent of dt (about 2x slower)",
+        help="61-sample rim search and 2 mm sub-steps everywhere (the default refines both near DEM edges)",
     )
     p.add_argument(
         "--angles",
