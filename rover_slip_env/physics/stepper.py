@@ -466,7 +466,7 @@ class RoverSim:
     def _near_edge(self, k, hub_xy, reach) -> np.ndarray:
         """(N,) bool: some hub (N, 6, 2) of the rover lies within ``reach`` [m] of a DEM edge."""
         es = self._edges()
-        if es is None:
+        if es is None or not es.any[k].any():  # (planar ground: no edge on any rover's terrain)
             return np.zeros(len(k), dtype=bool)
         return es.near(k, hub_xy, reach)
     def _dig_of(self, state: RoverState):
