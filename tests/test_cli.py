@@ -134,7 +134,8 @@ def test_demo_bar_ends_at_the_steps_run_when_the_episode_ends_early(capsys):
     s = run_demo(out=None, progress=True, immobilised_time=1.0, task_options={"step_x": 2.7})
     assert s["end"] == "blocked" and s["steps"] < 200
     err = capsys.readouterr().err.replace("\r", "\n")
-    last = [ln for ln in err.splitlines() if "step/s" in ln or "it/s" in ln][-1]
+    # (tqdm shows "s/step" instead of "step/s" when a step takes over a second: a loaded machine)
+    last = [ln for ln in err.splitlines() if any(u in ln for u in ("step/s", "s/step", "it/s", "s/it"))][-1]
     assert f"{s['steps']}/{s['steps']} " in last and "100%" in last, last
 
 
