@@ -311,7 +311,7 @@ class RoverSim:
         edge_kink: float | None = EDGE_KINK,
         edge_samples: int = 61,
         edge_substep: float = 0.002,
-        edge_max_substeps: int = 512,
+        edge_max_substeps: int = 64,
         dig_in: DigInParams = DEFAULT_DIG_IN,
     ):
         if model not in MODELS:
