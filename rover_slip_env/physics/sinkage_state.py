@@ -186,6 +186,15 @@ def _power_fit(s, depth, R_mm):
     return popt, np.sqrt(np.diag(pcov)), float(np.sqrt(np.mean(r**2))), pcov
 
 
+
+def _power_law_summary(p, sd, rms_mm, rows) -> dict:
+    """A power-law fit's (datum [mm], coefficient, exponent) with their standard errors, its
+    RMS residual [mm] and the number of trials it used (``rows``: a boolean mask)."""
+    names = ("datum_mm", "coeff", "exponent")
+    out = {k: float(v) for k, v in zip(names, p, strict=True)}
+    out |= {f"{k.removesuffix('_mm')}_std": float(v) for k, v in zip(names, sd, strict=True)}
+    return out | {"rms_mm": rms_mm, "n": int(np.sum(rows))}
+
 def fit_dig_in(data=None, radius=None, width=None, soil=None) -> DigInFit:
     """Fit the dig-in law to a single-wheel slip sweep (default: the shipped K10 table).
 
@@ -247,26 +256,8 @@ def fit_dig_in(data=None, radius=None, width=None, soil=None) -> DigInFit:
     )
     return DigInFit(
         params=params,
-        drive=dict(
-            datum_mm=float(pd[0]),
-            coeff=float(pd[1]),
-            exponent=float(pd[2]),
-            datum_std=float(sd[0]),
-            coeff_std=float(sd[1]),
-            exponent_std=float(sd[2]),
-            rms_mm=rms_d,
-            n=int(np.sum(drv | free)),
-        ),
-        brake=dict(
-            datum_mm=float(pb[0]),
-            coeff=float(pb[1]),
-            exponent=float(pb[2]),
-            datum_std=float(sb[0]),
-            coeff_std=float(sb[1]),
-            exponent_std=float(sb[2]),
-            rms_mm=rms_b,
-            n=int(np.sum(brk | free)),
-        ),
+        drive=_power_law_summary(pd, sd, rms_d, drv | free),
+        brake=_power_law_summary(pb, sb, rms_b, brk | free),
         compaction=dict(
             kappa=float(kp[0]),
             std=float(np.sqrt(kc[0, 0])),
