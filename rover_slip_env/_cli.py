@@ -13,6 +13,7 @@ command, and run it through :func:`run`.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import threading
 import warnings
@@ -67,6 +68,17 @@ def missing_extra(e: ModuleNotFoundError) -> str | None:
     )
 
 
+def _without_v0_warning(show):
+    """``warnings.showwarning`` that drops gymnasium's "-v0 is out of date" message."""
+
+    def showwarning(message, category, *args, **kwargs):
+        if issubclass(category, DeprecationWarning) and re.match(V0_WARNING, str(message)):
+            return
+        show(message, category, *args, **kwargs)
+
+    return showwarning
+
+
 def run(prog: str, fn: Callable[[], int | None], extra: tuple[type[BaseException], ...] = ()) -> int:
     """Call ``fn()``; a user error becomes one line on stderr and exit code 2.
 
@@ -75,6 +87,9 @@ def run(prog: str, fn: Callable[[], int | None], extra: tuple[type[BaseException
     try:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=V0_WARNING, category=DeprecationWarning)
+            # gymnasium's import puts its own "once" filter for its warnings in front of this
+            # one, and the ids import gymnasium lazily (inside fn): drop the message at display
+            warnings.showwarning = _without_v0_warning(warnings.showwarning)
             return int(fn() or 0)
     except ModuleNotFoundError as e:
         hint = missing_extra(e)

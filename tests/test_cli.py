@@ -306,3 +306,24 @@ def test_busy_line_closes_and_stops_its_thread_on_an_error(capsys):
     assert ours() == before
     err = capsys.readouterr().err
     assert err.endswith("\n") and "working: 00:00" in err
+
+
+def test_cli_run_hides_gymnasium_v0_warning_when_gymnasium_is_imported_inside():
+    """The ids import gymnasium lazily, inside the command, and gymnasium's import puts its own
+    "once" filter in front of ours: the "-v0 is out of date" line must still not be printed,
+    while another warning of the same command still is."""
+    code = (
+        "import warnings\n"
+        "from rover_slip_env import _cli\n"
+        "def f():\n"
+        "    import gymnasium as gym\n"
+        "    import rover_slip_env\n"
+        "    gym.make('RoverSlip/ObstacleCrossing-v0').close()\n"
+        "    warnings.warn('another warning', DeprecationWarning)\n"
+        "raise SystemExit(_cli.run('x', f))\n"
+    )
+    cmd = [sys.executable, "-W", "default", "-c", code]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert "out of date" not in out.stderr
+    assert "another warning" in out.stderr
