@@ -40,6 +40,11 @@ def _ours(record) -> list[str]:
     return [str(w.message) for w in record if "deprecated" in str(w.message) and "config=" in str(w.message)]
 
 
+def _tuples(x):
+    """A TOML array (nested lists) as the config stores it: nested tuples."""
+    return tuple(_tuples(v) for v in x) if isinstance(x, (list, tuple)) else x
+
+
 def _toml(stem: str) -> dict:
     return tomllib.loads((ENVS / f"{stem}.toml").read_text())
 
@@ -59,7 +64,7 @@ def test_every_shipped_scenario_set_builds_through_keyword_overrides():
                 for k, v in sc.env_kwargs.items():  # every scenario keyword reached the config
                     if k == "task_options":
                         for o, x in v.items():
-                            assert cfg.task_options[o] == tuple(x), (sc.name, o)
+                            assert cfg.task_options[o] == _tuples(x), (sc.name, o)
                     elif k == "max_episode_steps":
                         assert cfg.max_episode_steps == v and env.unwrapped.core.time_limit == v
                     else:
