@@ -79,7 +79,7 @@ def _end(env, action=FORWARD, steps=60):
     "reason, make",
     [
         ("blocked", lambda: RoverSlipEnv("obstacle_crossing", immobilised_time=2.0)),
-        ("tipped", lambda: RoverSlipEnv("cross_slope", config={"tip_roll_deg": 1.0})),
+        ("tipped", lambda: RoverSlipEnv("cross_slope", tip_roll_deg=1.0)),
         (
             "success",
             lambda: RoverSlipEnv(
