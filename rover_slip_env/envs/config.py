@@ -210,17 +210,9 @@ def _check_value(name: str, v: Any, spec: _Spec, where: str, task: str) -> Any:
         if not isinstance(v, str) or v not in spec.choices:
             raise bad()
         return v
-    if k == "rover":
-        if isinstance(v, Mapping):
-            try:
-                return Rover.from_mapping(dict(v), name=str(v.get("name", "custom")))
-            except (TypeError, ValueError) as e:
-                raise bad(f"is not a valid rover table ({e})") from None
-        if isinstance(v, (str, os.PathLike, Rover)):
-            return v
-        raise bad()
-    if k == "soil":
-        if isinstance(v, (list, tuple)) and not isinstance(v, str):
+    if k in ("rover", "soil"):
+        cls = Rover if k == "rover" else Soil
+        if k == "soil" and isinstance(v, (list, tuple)):
             if not hasattr(TASKS.get(task), "set_base_soils"):
                 raise bad("is a list: only a task that draws its soils (SoilRandomized) takes several")
             if not v:
@@ -228,10 +220,10 @@ def _check_value(name: str, v: Any, spec: _Spec, where: str, task: str) -> Any:
             return tuple(_check_value(name, x, spec, where, task) for x in v)
         if isinstance(v, Mapping):
             try:
-                return Soil.from_mapping(dict(v), name=str(v.get("name", "custom")))
+                return cls.from_mapping(dict(v), name=str(v.get("name", "custom")))
             except (TypeError, ValueError) as e:
-                raise bad(f"is not a valid soil table ({e})") from None
-        if isinstance(v, (str, os.PathLike, Soil)):
+                raise bad(f"is not a valid {k} table ({e})") from None
+        if isinstance(v, (str, os.PathLike, cls)):
             return v
         raise bad()
     if k == "terrain":
