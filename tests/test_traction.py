@@ -42,7 +42,7 @@ def _run(ctrl_spec, immobilised_time=12.0, max_steps=90):
         a = ctrl.act(obs)
         obs, _, term, trunc, info = env.step(a)
         xs.append(float(core.state.pose[0, 0]))
-        sink.append(float(np.max(core.sinkage[0])))
+        sink.append(float(np.max(core.episode.sinkage[0])))
         cmd.append(float(np.mean(np.abs(a))))
         if term or trunc:
             break
