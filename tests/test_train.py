@@ -122,6 +122,35 @@ def test_loader_never_evaluates_strings(tr, tmp_path):
     assert hp["n_envs"] == 4
 
 
+def test_episode_metrics_against_a_hand_count(tr):
+    """Two envs; env 0 ends after 3 steps (3-4-5 path legs), env 1 never moves."""
+    acc = tr.EpisodeMetrics(2)
+    poses0 = [(0.0, 0.0, 0.0), (3.0, 4.0, 0.0), (3.0, 4.0, 1.0), (6.0, 8.0, 0.0)]
+    out = []
+    for k, p in enumerate(poses0):
+        infos = [
+            {
+                "pose": np.array(p),
+                "energy": 10.0 * (k + 1),
+                "mean_slip": 0.1 * k,
+                "max_sinkage": [0.01, 0.03, 0.02, 0.0][k],
+                "is_success": k == 3,
+            },
+            {"pose": np.zeros(3), "energy": 1.0, "mean_slip": 0.5, "max_sinkage": 0.0},
+        ]
+        out += acc.update(infos, [k == 3, False])
+    assert len(out) == 1
+    m = out[0]
+    assert m["path_length"] == pytest.approx(10.0)  # 5 + 0 + 5
+    assert m["energy_per_m"] == pytest.approx((10 + 20 + 30 + 40) / 10.0)
+    assert m["mean_slip"] == pytest.approx((0 + 0.1 + 0.2 + 0.3) / 4)
+    assert m["max_sinkage"] == 0.03 and m["is_success"] == 1.0
+    # after the end env 0 starts afresh: its first pose is not a path leg from the old episode
+    out = acc.update([{"pose": np.array([100.0, 0, 0])}, {"pose": np.zeros(3)}], [True, True])
+    assert out[0]["path_length"] == 0.0 and np.isnan(out[0]["energy_per_m"])
+    assert out[1]["path_length"] == 0.0 and out[1]["mean_slip"] == pytest.approx(0.5 * 4 / 5)
+
+
 # --- the gymnasium -> SB3 vector adapter ------------------------------------------------------
 def test_native_adapter_matches_dummy_vec_env():
     """Same-step autoreset, terminal_observation and TimeLimit.truncated as SB3's DummyVecEnv
@@ -177,7 +206,12 @@ def test_ppo_train_checkpoint_resume(tr, tmp_path, capsys):
     assert (run / "checkpoints" / "rl_model_512_steps.zip").exists()
     assert (run / "checkpoints" / "rl_model_vecnormalize_1024_steps.npz").exists()
     assert (run / "best" / "best_model.zip").exists() and (run / "best" / "vecnormalize.npz").exists()
-    assert list((run / "tb").glob("PPO_1/events.out.tfevents.*"))
+    events = list((run / "tb").glob("PPO_1/events.out.tfevents.*"))
+    assert events
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    tags = EventAccumulator(str(events[0])).Reload().Tags()["scalars"]
+    assert {"rover/energy_per_m", "rover/mean_slip", "rover/is_success"} <= set(tags), tags
     cfg = _cfg(run)
     assert cfg["algo"] == "ppo" and cfg["env_id"] == ENV_ID and cfg["seed"] == 3
     assert cfg["env_kwargs"] == {"obs_mode": "sensors", "max_episode_steps": 40}

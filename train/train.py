@@ -658,6 +658,63 @@ def __getattr__(name):  # lazy: importing this module does not import SB3
 # ============================================================================================
 # Callbacks
 # ============================================================================================
+class EpisodeMetrics:
+    """Per-env accumulators of the domain metrics of a training run, fed with each vector step's
+    ``infos`` and ``dones`` (the env's info keys, docs/envs.md "Info"): when an env's episode
+    ends, :meth:`update` returns its metrics
+
+    ============== ====== ==========================================================
+    key            unit   meaning
+    ============== ====== ==========================================================
+    energy_per_m   J/m    motor work of the episode / horizontal path length driven
+    mean_slip      -      mean over the episode's steps of the loaded wheels' mean slip
+    max_sinkage    m      largest loaded-wheel sinkage seen in the episode
+    path_length    m      horizontal path length of the body reference point
+    is_success     0/1    the task's success flag at the episode's end
+    ============== ====== ==========================================================
+
+    ``energy_per_m`` is NaN for an episode that did not move (no path). The path is summed
+    from ``info["pose"]``; SB3's auto-reset hands the last step's info of an ended episode to
+    this step, so the reset pose never enters the path.
+    """
+
+    def __init__(self, n_envs: int):
+        self.n = int(n_envs)
+        self.energy = np.zeros(self.n)
+        self.path = np.zeros(self.n)
+        self.slip = np.zeros(self.n)
+        self.steps = np.zeros(self.n, dtype=np.int64)
+        self.sink = np.zeros(self.n)
+        self.last = [None] * self.n
+
+    def update(self, infos, dones) -> list[dict[str, float]]:
+        done_metrics = []
+        for i, (info, done) in enumerate(zip(infos, dones, strict=True)):
+            pose = np.asarray(info.get("pose", (np.nan, np.nan, 0.0)), dtype=float)
+            if self.last[i] is not None:
+                self.path[i] += float(np.hypot(*(pose[:2] - self.last[i][:2])))
+            self.last[i] = pose
+            self.energy[i] += float(info.get("energy", 0.0))
+            self.slip[i] += float(info.get("mean_slip", 0.0))
+            self.sink[i] = max(self.sink[i], float(info.get("max_sinkage", 0.0)))
+            self.steps[i] += 1
+            if done:
+                path = self.path[i]
+                done_metrics.append(
+                    {
+                        "energy_per_m": self.energy[i] / path if path > 0 else float("nan"),
+                        "mean_slip": self.slip[i] / self.steps[i],
+                        "max_sinkage": self.sink[i],
+                        "path_length": path,
+                        "is_success": float(bool(info.get("is_success", False))),
+                    }
+                )
+                self.energy[i] = self.path[i] = self.slip[i] = self.sink[i] = 0.0
+                self.steps[i] = 0
+                self.last[i] = None  # the next info is the first step of a new episode
+        return done_metrics
+
+
 def _callbacks():
     from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 
@@ -777,7 +834,22 @@ def _callbacks():
             if self.bar is not None:
                 self.bar.close()
 
-    return SaveVecNormalize, SeededEvalCallback, WallTimeLimit, StopAtTotal, TotalProgressBar
+    class DomainMetrics(BaseCallback):
+        """TensorBoard scalars ``rover/<key>`` of :class:`EpisodeMetrics` (energy per metre,
+        mean slip, max sinkage, path length, success), averaged over the episodes that ended
+        since the last log dump (SB3's ``logger.record_mean``)."""
+
+        def _on_training_start(self) -> None:
+            self.acc = EpisodeMetrics(self.training_env.num_envs)
+
+        def _on_step(self) -> bool:
+            for m in self.acc.update(self.locals["infos"], self.locals["dones"]):
+                for k, v in m.items():
+                    if np.isfinite(v):
+                        self.logger.record_mean(f"rover/{k}", v)
+            return True
+
+    return SaveVecNormalize, SeededEvalCallback, WallTimeLimit, StopAtTotal, TotalProgressBar, DomainMetrics
 
 
 # ============================================================================================
@@ -1309,10 +1381,13 @@ def _train(
         )
 
     # --- callbacks --------------------------------------------------------------------------
-    SaveVecNormalize, SeededEvalCallback, WallTimeLimit, StopAtTotal, TotalProgressBar = _callbacks()
+    SaveVecNormalize, SeededEvalCallback, WallTimeLimit, StopAtTotal, TotalProgressBar, DomainMetrics = (
+        _callbacks()
+    )
     # on-policy algorithms collect whole rollouts (n_steps x n_envs): stop at the total instead;
     # off-policy ones already stop within train_freq steps of it (and must store the last step)
     callbacks = [StopAtTotal(n_timesteps)] if algo in ("ppo", "a2c") else []
+    callbacks.append(DomainMetrics())  # rover/energy_per_m, mean_slip, ... in TensorBoard and the log
     if args.progress_bar:
         callbacks.append(TotalProgressBar(n_timesteps))
     ckpt_dir = run_dir / "checkpoints"
