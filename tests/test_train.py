@@ -384,3 +384,24 @@ def test_demo_with_the_shipped_policy_drives_its_own_task(tmp_path):
     assert (tmp_path / "p.png").stat().st_size > 10_000
     with pytest.raises(FileNotFoundError, match="does not exist"):
         run_demo(out=None, policy=tmp_path / "missing.zip")
+
+
+@pytest.mark.slow  # ~25 s: rl_zoo3's own start-up
+def test_rl_zoo3_trains_from_the_shipped_yaml_with_gym_packages(tmp_path):
+    """rl_zoo3 drives the envs with the same YAML (``--gym-packages rover_slip_env``): its
+    training runs, and the model it saves loads and was trained on the YAML's env_kwargs."""
+    pytest.importorskip("rl_zoo3")
+    from stable_baselines3 import PPO
+
+    cmd = [
+        sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", ENV_ID,
+        "--gym-packages", "rover_slip_env", "-conf", str(ROOT / "train" / "hyperparams" / "ppo.yml"),
+        "-n", "128", "--hyperparams", "n_envs:2", "n_steps:64", "batch_size:64", "n_epochs:1",
+        "--env-kwargs", "max_episode_steps:20", "obs_mode:'sensors'", "--eval-freq", "-1",
+        "-f", str(tmp_path / "logs"), "--seed", "1",
+    ]  # fmt: skip
+    out = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    run = tmp_path / "logs" / "ppo" / f"{ENV_ID.replace('/', '-')}_1"
+    model = PPO.load(run / f"{ENV_ID.replace('/', '-')}.zip")
+    assert model.num_timesteps == 128 and model.observation_space.shape == (15,)  # the sensors obs
