@@ -280,3 +280,28 @@ def test_a_scenario_sets_any_override_and_its_own_episode_limit(tmp_path):
     f.write_text(f.read_text().replace("goal_radius = 0.5", "goal_radius = -0.5"))
     with pytest.raises(ValueError, match=r"scenario 'a'.*goal_radius = -0\.5.*\(0, inf\) m"):
         make_env(load_scenario_set(f).scenarios[0])
+
+
+# --- spec.kwargs ----------------------------------------------------------------------------------
+def test_spec_kwargs_hold_every_resolved_default_and_rebuild_the_same_env():
+    """``gymnasium.spec(id).kwargs`` is the resolved config of the id's TOML layers (read here
+    from the files, not from the registration), and a keyword given to make replaces its entry."""
+    for env_id, task in ENV_TASKS.items():
+        kw = gym.spec(env_id).kwargs
+        model = "coupled" if env_id.endswith("-v1") else "edres"
+        assert kw["task"] == task and kw["model"] == model
+        assert EnvConfig.resolve(**kw) == EnvConfig.resolve(task, model=model), env_id
+        common, own = _toml("common"), _toml(task)
+        for k, v in {**common["env"], **own.get("env", {})}.items():
+            if k != "model":
+                assert kw[k] == v, (env_id, k)
+        for k, v in own.get("reward", {}).items():
+            assert kw["reward_weights"][k] == v, (env_id, k)
+    env = gym.make("RoverSlip/SlopeClimb-v0", goal_radius=0.5)
+    assert env.spec.kwargs["goal_radius"] == 0.5 and env.unwrapped.config.goal_radius == 0.5
+    again = gym.make(env.spec)
+    assert again.unwrapped.config == env.unwrapped.config
+    # the deprecated table still applies over a registered default that make passes along
+    with pytest.warns(DeprecationWarning):
+        old = gym.make("RoverSlip/SlopeClimb-v0", config={"goal_radius": 0.45})
+    assert old.unwrapped.config.goal_radius == 0.45

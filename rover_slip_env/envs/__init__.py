@@ -5,7 +5,10 @@ The ids are ``RoverSlip/<Name>-v0`` for each task of ``TASKS`` (``ENV_TASKS``: i
 registered as ``-v1`` (e.g. ``RoverSlip/FlatTraction-v1``): the same task with the
 kinematically coupled rover model and wheel motors (``model="coupled"``,
 ``docs/coupled-model.md``); the ``-v0`` ids keep the paper's EDRES chain. The env keyword
-``model`` overrides either.
+``model`` overrides either. ``gymnasium.spec(id).kwargs`` holds every resolved default of the
+id (common.toml -> the task's TOML), so ``gymnasium.pprint_registry`` and a saved spec show
+them; a keyword given to ``make`` replaces its default (a table replaces the table, which
+then merges key by key over the task's, as before).
 
 ``gymnasium.make(id, **overrides)`` builds :class:`RoverSlipEnv` (one rover) and
 ``gymnasium.make_vec(id, num_envs=N, **overrides)`` the native :class:`RoverSlipVectorEnv`
@@ -80,7 +83,8 @@ def register_envs() -> None:
             entry_point="rover_slip_env.envs.base:RoverSlipEnv",
             vector_entry_point="rover_slip_env.envs.vector:RoverSlipVectorEnv",
             max_episode_steps=load_env_config(task)["env"]["max_episode_steps"],
-            kwargs={"task": task, "model": ENV_MODELS[env_id]},
+            # every default visible in gymnasium.spec(id).kwargs (the resolved TOML layers)
+            kwargs={**resolved_defaults(task), "task": task, "model": ENV_MODELS[env_id]},
         )
 
 

@@ -339,7 +339,7 @@ class EnvConfig:
     def resolve(cls, task: str = "flat_traction", **overrides: Any) -> EnvConfig:
         """common.toml -> ``<task>.toml`` -> ``overrides``, checked key by key (see the module)."""
         _check_task(task)
-        given = _normalise_overrides(overrides)
+        given = _normalise_overrides(overrides, task)
         layers = [(_where(stem), _read(stem)) for stem in ("common", task)]
         env: dict[str, Any] = {}
         where_of: dict[str, str] = {}
@@ -380,7 +380,7 @@ class EnvConfig:
     def replace(self, **overrides: Any) -> EnvConfig:
         """A new config with ``overrides`` applied over this one (tables merge key by key)."""
         d = self.to_dict(plain=False)
-        return EnvConfig.resolve(**_apply(d, _normalise_overrides(overrides)))
+        return EnvConfig.resolve(**_apply(d, _normalise_overrides(overrides, self.task)))
 
     # --- reading ---------------------------------------------------------------------------
     def to_dict(self, plain: bool = True) -> dict[str, Any]:
@@ -466,9 +466,11 @@ def _user_level() -> int:
     return level
 
 
-def _normalise_overrides(overrides: Mapping[str, Any]) -> dict[str, Any]:
+def _normalise_overrides(overrides: Mapping[str, Any], task: str | None = None) -> dict[str, Any]:
     """Unknown keys refused; ``None`` dropped (keep the default) except for ``soil``; the
-    deprecated ``config=`` mapped (with a warning) to keyword overrides, which it does not beat."""
+    deprecated ``config=`` mapped (with a warning) to keyword overrides, which it does not beat,
+    except a keyword equal to ``task``'s registered default: ``gymnasium.make`` passes every
+    default of ``spec.kwargs`` as a keyword, which must not hide the table."""
     from .core import DEFAULT  # the "not given" sentinel of the former keyword signature
 
     allowed = override_keys()
@@ -480,6 +482,7 @@ def _normalise_overrides(overrides: Mapping[str, Any]) -> dict[str, Any]:
         )
     out: dict[str, Any] = {}
     old = overrides.get("config")
+    registered: dict[str, Any] = {}
     if old is not None:
         warnings.warn(
             "config= is deprecated: pass " + DEPRECATED_KEYS["config"],
@@ -493,11 +496,21 @@ def _normalise_overrides(overrides: Mapping[str, Any]) -> dict[str, Any]:
             if k not in env_keys:
                 raise UnknownKeyError(f"config: unknown key {k!r}; allowed: {sorted(env_keys)}")
             out[k] = v
+        registered = resolved_defaults(task) if task in TASKS else {}
     for k, v in overrides.items():
         if k == "config" or v is DEFAULT or (v is None and k != "soil"):
             continue
+        if old is not None and k in old and k in registered and _same(v, registered[k]):
+            continue  # a registered default (spec.kwargs), not the user's: the table applies
         out[k] = v
     return out
+
+
+def _same(a: Any, b: Any) -> bool:
+    try:
+        return bool(a == b)
+    except (TypeError, ValueError):  # e.g. arrays compared element-wise
+        return False
 
 
 def _reward_weights(table: Any, where: str) -> RewardWeights:
