@@ -39,31 +39,33 @@ from .._kernels import _bilinear, contact_search_wheel
 from .layout import PLACEMENT_DTYPE
 from .soil_law import sinkage_soil
 
-__all__ = ["scratch_dtype", "placement_scratch", "place_row", "place_batch"]
+__all__ = ["SCRATCH_SAMPLES", "SCRATCH_DTYPE", "placement_scratch", "place_row", "place_batch", "place"]
 
 
-def scratch_dtype(kmax: int) -> np.dtype:
-    """Working memory of one :func:`place_row` call for at most ``kmax`` rim samples."""
-    return np.dtype(
-        [
-            ("S", "f8", (6, kmax)),  # m, rim sample offsets s of the last search
-            ("HS", "f8", (6, kmax)),  # m, hub heights H(s) of the samples
-            ("hub_xy", "f8", (6, 2)),  # m, hub positions of the current pass
-            ("z_hub", "f8", (6,)),  # m
-            ("s_star", "f8", (6,)),  # m
-            ("susp", "f8", (6,)),  # m
-            ("reach", "u1", (6,)),
-            ("plane", "u1", (6,)),  # the wheel took the planar fast path in the last pass
-        ]
-    )
+#: Rim samples a scratch record holds per wheel: the most that the sim's options allow
+#: (``contact_samples`` and ``edge_samples`` <= 1001, stepper.SIM_OPTION_BOUNDS), so that one
+#: record type (one compilation) serves every setting.
+SCRATCH_SAMPLES = 1001
+
+#: Working memory of one :func:`place_row` call (96 kB; one per thread or row block, not per
+#: row: only the first K samples of each wheel are touched).
+SCRATCH_DTYPE = np.dtype(
+    [
+        ("S", "f8", (6, SCRATCH_SAMPLES)),  # m, rim sample offsets s of the last search
+        ("HS", "f8", (6, SCRATCH_SAMPLES)),  # m, hub heights H(s) of the samples
+        ("hub_xy", "f8", (6, 2)),  # m, hub positions of the current pass
+        ("z_hub", "f8", (6,)),  # m
+        ("s_star", "f8", (6,)),  # m
+        ("susp", "f8", (6,)),  # m
+        ("reach", "u1", (6,)),
+        ("plane", "u1", (6,)),  # the wheel took the planar fast path in the current pass
+    ]
+)
 
 
-def placement_scratch(n: int, opts) -> np.ndarray:
-    """(n,) scratch records for :func:`place_row` sized for the options record ``opts``
-    (:data:`.layout.OPTIONS_DTYPE`: the larger of ``contact_samples`` and ``edge_samples``);
-    one per thread or row block."""
-    o = np.asarray(opts).reshape(-1)[0]
-    return np.zeros(n, scratch_dtype(int(max(o["contact_samples"], o["edge_samples"]))))
+def placement_scratch(n: int = 1) -> np.ndarray:
+    """(n,) :data:`SCRATCH_DTYPE` records for :func:`place_row` (one per thread or row block)."""
+    return np.zeros(n, SCRATCH_DTYPE)
 
 
 @nb.njit(cache=True)
@@ -150,7 +152,7 @@ def place_row(T, rover, opts, soils, pose, dig_in, out, scr):
     dig_in : (6,) m, each wheel's dig-in below the surface (the coupled model's
         ``STATE_DTYPE.dig_in``; zeros on EDRES, which leaves the placement unchanged)
     out : one :data:`.layout.PLACEMENT_DTYPE` record, written
-    scr : one record of :func:`placement_scratch` (working memory, overwritten)
+    scr : one :data:`SCRATCH_DTYPE` record (:func:`placement_scratch`; working memory, overwritten)
 
     Planar patches take the exact fast path (module docstring) where the terrain's planarity
     map allows it; everywhere else the general search.
@@ -374,6 +376,6 @@ def place(sim, state, terrain=None) -> np.ndarray:
     out = np.zeros(n, PLACEMENT_DTYPE)
     place_batch(
         T, pack_rovers(sim), opts, pack_soils(sim.soils), np.ascontiguousarray(state.pose, dtype=float),
-        np.ascontiguousarray(dig), out, placement_scratch(1, opts),
+        np.ascontiguousarray(dig), out, placement_scratch(1),
     )
     return out
