@@ -47,7 +47,7 @@ __all__ = ["SCRATCH_SAMPLES", "SCRATCH_DTYPE", "placement_scratch", "place_row",
 #: record type (one compilation) serves every setting.
 SCRATCH_SAMPLES = 1001
 
-#: Working memory of one :func:`place_row` call (96 kB; one per thread or row block, not per
+#: Working memory of one :func:`place_row` call (~130 kB; one per thread or row block, not per
 #: row: only the first K samples of each wheel are touched).
 SCRATCH_DTYPE = np.dtype(
     [
@@ -59,6 +59,10 @@ SCRATCH_DTYPE = np.dtype(
         ("susp", "f8", (6,)),  # m
         ("reach", "u1", (6,)),
         ("plane", "u1", (6,)),  # the wheel took the planar fast path in the current pass
+        ("s_tab", "f8", (SCRATCH_SAMPLES,)),  # m, the sample offsets s_j of the row's K
+        ("rim_tab", "f8", (SCRATCH_SAMPLES,)),  # m, sqrt(R^2 - s_j^2)
+        ("dep", "f8", (SCRATCH_SAMPLES,)),  # m, depth of each sample in the contact patch (one wheel)
+        ("prof", "f8", (SCRATCH_SAMPLES,)),  # m, terrain height of each sample (one wheel)
     ]
 )
 
@@ -68,70 +72,70 @@ def placement_scratch(n: int = 1) -> np.ndarray:
     return np.zeros(n, SCRATCH_DTYPE)
 
 
-@nb.njit(cache=True)
-def _near_edge(T, k, hub_xy, reach):
+# The helpers take the arrays they read, not the CompiledTerrain, and are inlined: passing a
+# tuple of arrays to a compiled call costs a reference-count update per array.
+
+
+@nb.njit(cache=True, inline="always")
+def _near_edge(edge_dist, k, c, ox, oy, ny, nx, hub_xy, reach):
     """Some hub lies within ``reach`` (+ one cell for the nearest-node look-up) of an edge node
-    (:meth:`..edges.EdgeStack.near`: nearest node by round-half-even, clamped)."""
-    if not T.edge_any[k]:
-        return False
-    c = T.cell[k]
-    ox, oy = T.origin[k, 0], T.origin[k, 1]
-    ny, nx = T.shape[k, 0], T.shape[k, 1]
+    of terrain k (:meth:`..edges.EdgeStack.near`: nearest node by round-half-even, clamped)."""
     r = reach + c
     for w in range(6):
         i = np.int64(min(max(np.rint((hub_xy[w, 0] - ox) / c), 0.0), nx - 1.0))
         j = np.int64(min(max(np.rint((hub_xy[w, 1] - oy) / c), 0.0), ny - 1.0))
-        if T.edge_dist[k, j, i] <= r:
+        if edge_dist[k, j, i] <= r:
             return True
     return False
 
 
-@nb.njit(cache=True)
-def _planar_at(T, k, hx, hy, R):
-    """The terrain within R of the hub (hx, hy) is one plane (planarity reach map)."""
-    c = T.cell[k]
-    fx = (hx - T.origin[k, 0]) / c
-    fy = (hy - T.origin[k, 1]) / c
-    if not (0.0 <= fx < T.shape[k, 1] - 1.0 and 0.0 <= fy < T.shape[k, 0] - 1.0):
+@nb.njit(cache=True, inline="always")
+def _planar_at(planar_reach, k, c, ox, oy, ny, nx, r_need, hx, hy):
+    """The terrain k within ``r_need`` cells of the cell under the hub (hx, hy) is one plane."""
+    fx = (hx - ox) / c
+    fy = (hy - oy) / c
+    if not (0.0 <= fx < nx - 1.0 and 0.0 <= fy < ny - 1.0):
         return False
-    return T.planar_reach[k, int(fy), int(fx)] >= math.ceil(R / c) + 1
+    return planar_reach[k, int(fy), int(fx)] >= r_need
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _node(coord, origin, cell, n):
     """:func:`..terrain.grid.node_index`: nearest node, rounded half up, clamped."""
     return np.int64(min(max(math.floor((coord - origin) / cell + 0.5), 0.0), n - 1.0))
 
 
-@nb.njit(cache=True)
-def _soil_label(T, k, x, y):
+@nb.njit(cache=True, inline="always")
+def _soil_label(labels, k, c, ox, oy, ny, nx, x, y):
     """``TerrainStack.soil_label`` at (x, y) on terrain k."""
-    c = T.cell[k]
-    i = _node(x, T.origin[k, 0], c, T.shape[k, 1])
-    j = _node(y, T.origin[k, 1], c, T.shape[k, 0])
-    return T.labels[k, j, i]
+    return labels[k, _node(y, oy, c, ny), _node(x, ox, c, nx)]
 
 
 @nb.njit(cache=True)
-def _solve3(A, b):
-    """x with A x = b (3x3, Gaussian elimination with partial pivoting; A, b overwritten)."""
-    for col in range(3):
-        p = col
-        for r in range(col + 1, 3):
-            if abs(A[r, col]) > abs(A[p, col]):
-                p = r
-        if p != col:
-            for cc in range(3):
-                A[col, cc], A[p, cc] = A[p, cc], A[col, cc]
-            b[col], b[p] = b[p], b[col]
-        for r in range(col + 1, 3):
-            f = A[r, col] / A[col, col]
-            for cc in range(col, 3):
-                A[r, cc] -= f * A[col, cc]
-            b[r] -= f * b[col]
-    x2 = b[2] / A[2, 2]
-    x1 = (b[1] - A[1, 2] * x2) / A[1, 1]
-    x0 = (b[0] - A[0, 1] * x1 - A[0, 2] * x2) / A[0, 0]
+def _solve3(a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2):
+    """x with A x = b (3x3; Gaussian elimination with partial pivoting, on scalars)."""
+    # pivot column 0
+    if abs(a10) > abs(a00) and abs(a10) >= abs(a20):
+        a00, a01, a02, b0, a10, a11, a12, b1 = a10, a11, a12, b1, a00, a01, a02, b0
+    elif abs(a20) > abs(a00):
+        a00, a01, a02, b0, a20, a21, a22, b2 = a20, a21, a22, b2, a00, a01, a02, b0
+    f = a10 / a00
+    a11 -= f * a01
+    a12 -= f * a02
+    b1 -= f * b0
+    f = a20 / a00
+    a21 -= f * a01
+    a22 -= f * a02
+    b2 -= f * b0
+    # pivot column 1
+    if abs(a21) > abs(a11):
+        a11, a12, b1, a21, a22, b2 = a21, a22, b2, a11, a12, b1
+    f = a21 / a11
+    a22 -= f * a12
+    b2 -= f * b1
+    x2 = b2 / a22
+    x1 = (b1 - a12 * x2) / a11
+    x0 = (b0 - a01 * x1 - a02 * x2) / a00
     return x0, x1, x2
 
 
@@ -166,6 +170,10 @@ def place_row(T, rover, opts, soils, pose, dig_in, out, scr):
     if max(K, Kf) > scr.S.shape[1]:
         raise ValueError("place_row: scratch too small for the options' sample counts")
     H = T.heights
+    labels = T.labels
+    planar_reach = T.planar_reach
+    edge_dist = T.edge_dist
+    edge_any = opts.edge_on and T.edge_any[k]
     c = T.cell[k]
     ox, oy = T.origin[k, 0], T.origin[k, 1]
     ny, nx = T.shape[k, 0], T.shape[k, 1]
@@ -178,6 +186,12 @@ def place_row(T, rover, opts, soils, pose, dig_in, out, scr):
     reach = scr.reach
     plane = scr.plane
     rot = out.rotation
+    hub_b = rover.hub_xy
+    origin = out.origin
+    hubs = out.hubs
+    contacts = out.contacts
+    frames = out.frames
+    r_need = math.ceil(R / c) + 1  # cells of one plane the fast path needs around a hub
     # body axes as columns: first Rz(yaw)
     rot[0, 0], rot[0, 1], rot[0, 2] = ex, -ey, 0.0
     rot[1, 0], rot[1, 1], rot[1, 2] = ey, ex, 0.0
@@ -185,21 +199,32 @@ def place_row(T, rover, opts, soils, pose, dig_in, out, scr):
     for w in range(6):
         susp[w] = 0.0
         reach[w] = 1
-    A = np.empty((3, 3))
-    bvec = np.empty(3)
     Ku = K
-    o2 = 0.0
+    tab_K = -1  # the sample count of the tables s_tab, rim_tab (the same s_j and sqrt(R^2 - s_j^2)
+    # as the general search computes, so both paths see the same samples)
+    s_tab = scr.s_tab
+    rim_tab = scr.rim_tab
+    S_all = scr.S
+    HS_all = scr.HS
+    dep = scr.dep
+    prof = scr.prof
     for ps in range(2):
         for w in range(6):
-            hbx, hby, hbz = rover.hub_xy[w, 0], rover.hub_xy[w, 1], susp[w]
+            hbx, hby, hbz = hub_b[w, 0], hub_b[w, 1], susp[w]
             hub_xy[w, 0] = x + (rot[0, 0] * hbx + rot[0, 1] * hby + rot[0, 2] * hbz)
             hub_xy[w, 1] = y + (rot[1, 0] * hbx + rot[1, 1] * hby + rot[1, 2] * hbz)
         Ku = K
-        if Kf > K and opts.edge_on and _near_edge(T, k, hub_xy, R):
+        if Kf > K and edge_any and _near_edge(edge_dist, k, c, ox, oy, ny, nx, hub_xy, R):
             Ku = Kf
+        if ps == 1 and Ku != tab_K:
+            for j in range(Ku):
+                sj = R * (-1.0 + 2.0 * j / (Ku - 1))
+                s_tab[j] = sj
+                rim_tab[j] = np.sqrt(max(R * R - sj * sj, 0.0))
+            tab_K = Ku
         for w in range(6):
             hx, hy = hub_xy[w, 0], hub_xy[w, 1]
-            if _planar_at(T, k, hx, hy, R):
+            if _planar_at(planar_reach, k, c, ox, oy, ny, nx, r_need, hx, hy):
                 plane[w] = 1
                 h0, gx, gy = _bilinear(H, c, ox, oy, ny, nx, k, hx, hy)
                 m = gx * ex + gy * ey
@@ -208,40 +233,34 @@ def place_row(T, rover, opts, soils, pose, dig_in, out, scr):
                 s_star[w] = m * R / q
                 if ps == 1:  # the samples feed the contact normal of the last pass only
                     for j in range(Ku):
-                        s = R * (-1.0 + 2.0 * j / (Ku - 1))
-                        scr.S[w, j] = s
-                        scr.HS[w, j] = h0 + m * s + np.sqrt(max(R * R - s * s, 0.0))
+                        S_all[w, j] = s_tab[j]
+                        HS_all[w, j] = h0 + m * s_tab[j] + rim_tab[j]
             else:
                 plane[w] = 0
                 z_hub[w], s_star[w] = contact_search_wheel(
-                    H, c, ox, oy, ny, nx, k, hx, hy, ex, ey, R, Ku, iters, scr.S[w], scr.HS[w]
+                    H, c, ox, oy, ny, nx, k, hx, hy, ex, ey, R, Ku, iters, S_all[w], HS_all[w]
                 )
             z_hub[w] -= dig_in[w]
         # least-squares plane z = c0 + c1 dx + c2 dy through the in-reach hubs
-        for i in range(3):
-            bvec[i] = 0.0
-            for j in range(3):
-                A[i, j] = 0.0
+        a00 = a01 = a02 = a11 = a12 = a22 = b0 = b1 = b2 = 0.0
         for w in range(6):
             if reach[w]:
                 dx = hub_xy[w, 0] - x
                 dy = hub_xy[w, 1] - y
                 zw = z_hub[w]
-                A[0, 0] += 1.0
-                A[0, 1] += dx
-                A[0, 2] += dy
-                A[1, 1] += dx * dx
-                A[1, 2] += dx * dy
-                A[2, 2] += dy * dy
-                bvec[0] += zw
-                bvec[1] += dx * zw
-                bvec[2] += dy * zw
-        for i in range(3):
-            A[i, i] += 1e-12
-        A[1, 0] = A[0, 1]
-        A[2, 0] = A[0, 2]
-        A[2, 1] = A[1, 2]
-        c0, c1, c2 = _solve3(A, bvec)
+                a00 += 1.0
+                a01 += dx
+                a02 += dy
+                a11 += dx * dx
+                a12 += dx * dy
+                a22 += dy * dy
+                b0 += zw
+                b1 += dx * zw
+                b2 += dy * zw
+        a00 += 1e-12
+        a11 += 1e-12
+        a22 += 1e-12
+        c0, c1, c2 = _solve3(a00, a01, a02, a01, a11, a12, a02, a12, a22, b0, b1, b2)
         nn = np.sqrt(c1 * c1 + c2 * c2 + 1.0)
         nz0, nz1, nz2 = -c1 / nn, -c2 / nn, 1.0 / nn
         d = ex * nz0 + ey * nz1
@@ -261,17 +280,18 @@ def place_row(T, rover, opts, soils, pose, dig_in, out, scr):
                 smax = s_
         # a bump beyond the travel lifts the body; ground beyond the travel lets a wheel hang
         lift = max(smax - travel, 0.0)
-        out.origin[0] = x + lift * nz0
-        out.origin[1] = y + lift * nz1
-        o2 = c0 + lift * nz2
-        out.origin[2] = o2
+        origin[0] = x + lift * nz0
+        origin[1] = y + lift * nz1
+        origin[2] = c0 + lift * nz2
         for w in range(6):
             s_ = susp[w] - lift
             reach[w] = 1 if s_ >= -travel else 0
             susp[w] = max(s_, -travel)
-    o = out.origin
+    o = origin
+    com_b = rover.com
+    com = out.com
     for i in range(3):
-        out.com[i] = o[i] + (rot[i, 0] * rover.com[0] + rot[i, 1] * rover.com[1] + rot[i, 2] * rover.com[2])
+        com[i] = o[i] + (rot[i, 0] * com_b[0] + rot[i, 1] * com_b[1] + rot[i, 2] * com_b[2])
     # the nominal-load sinkage z0 on the soil under each hub (of the last pass)
     W0 = rover.mass * rover.g / 6.0
     so = rover.soil_override
@@ -279,38 +299,40 @@ def place_row(T, rover, opts, soils, pose, dig_in, out, scr):
     inside = True
     x1 = ox + (nx - 1) * c
     y1 = oy + (ny - 1) * c
+    last_soil = -1
+    z0 = 0.0
     for w in range(6):
-        hbx, hby, hbz = rover.hub_xy[w, 0], rover.hub_xy[w, 1], susp[w]
+        hbx, hby, hbz = hub_b[w, 0], hub_b[w, 1], susp[w]
         for i in range(3):
-            out.hubs[w, i] = o[i] + (rot[i, 0] * hbx + rot[i, 1] * hby + rot[i, 2] * hbz)
+            hubs[w, i] = o[i] + (rot[i, 0] * hbx + rot[i, 1] * hby + rot[i, 2] * hbz)
         out.in_reach[w] = reach[w]
         out.suspension[w] = susp[w]
         hx, hy = hub_xy[w, 0], hub_xy[w, 1]
-        si0 = so if so >= 0 else _soil_label(T, k, hx, hy)
-        z0 = sinkage_soil(W0, soils[si0], R, rover.width)
+        si0 = so if so >= 0 else _soil_label(labels, k, c, ox, oy, ny, nx, hx, hy)
+        if si0 != last_soil:  # (the same inputs give the same sinkage: one solve per soil)
+            z0 = sinkage_soil(W0, soils[si0], R, rover.width)
+            last_soil = si0
         # depth-weighted least-squares line through the profile points within z0 of the rim
-        S = scr.S[w]
-        HS = scr.HS[w]
+        S = S_all[w]
+        HS = HS_all[w]
         top = -np.inf
         for j in range(Ku):
             top = max(top, HS[j])
         thr = top - z0 - 1e-12
         wsum = sws = swp = 0.0
         for j in range(Ku):
-            dep = max(HS[j] - thr, 0.0)
-            prof = HS[j] - np.sqrt(max(R * R - S[j] * S[j], 0.0))
-            wsum += dep
-            sws += dep * S[j]
-            swp += dep * prof
+            dep[j] = max(HS[j] - thr, 0.0)
+            prof[j] = HS[j] - rim_tab[j]
+            wsum += dep[j]
+            sws += dep[j] * S[j]
+            swp += dep[j] * prof[j]
         s_c = sws / wsum
         p_c = swp / wsum
         var = cov = 0.0
         for j in range(Ku):
-            dep = max(HS[j] - thr, 0.0)
-            prof = HS[j] - np.sqrt(max(R * R - S[j] * S[j], 0.0))
             dsj = S[j] - s_c
-            var += dep * dsj * dsj
-            cov += dep * dsj * (prof - p_c)
+            var += dep[j] * dsj * dsj
+            cov += dep[j] * dsj * (prof[j] - p_c)
         if var > 0:
             n_e, n_z = -cov, var
         else:
@@ -326,9 +348,9 @@ def place_row(T, rover, opts, soils, pose, dig_in, out, scr):
         cx = hx + s_c * ex
         cy = hy + s_c * ey
         h, gx, gy = _bilinear(H, c, ox, oy, ny, nx, k, cx, cy)
-        out.contacts[w, 0] = cx
-        out.contacts[w, 1] = cy
-        out.contacts[w, 2] = h - dig_in[w]
+        contacts[w, 0] = cx
+        contacts[w, 1] = cy
+        contacts[w, 2] = h - dig_in[w]
         t0, t1, t2 = n_z * ex, n_z * ey, -n_e
         l0, l1, l2 = lat0x, lat0y, gx * lat0x + gy * lat0y
         n0 = t1 * l2 - t2 * l1
@@ -336,13 +358,12 @@ def place_row(T, rover, opts, soils, pose, dig_in, out, scr):
         n2 = t0 * l1 - t1 * l0
         nn = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
         n0, n1, n2 = n0 / nn, n1 / nn, n2 / nn
-        fr = out.frames[w]
-        fr[0, 0], fr[0, 1], fr[0, 2] = n0, n1, n2
-        fr[1, 0], fr[1, 1], fr[1, 2] = t0, t1, t2
-        fr[2, 0] = n1 * t2 - n2 * t1
-        fr[2, 1] = n2 * t0 - n0 * t2
-        fr[2, 2] = n0 * t1 - n1 * t0
-        out.soil_index[w] = so if so >= 0 else _soil_label(T, k, cx, cy)
+        frames[w, 0, 0], frames[w, 0, 1], frames[w, 0, 2] = n0, n1, n2
+        frames[w, 1, 0], frames[w, 1, 1], frames[w, 1, 2] = t0, t1, t2
+        frames[w, 2, 0] = n1 * t2 - n2 * t1
+        frames[w, 2, 1] = n2 * t0 - n0 * t2
+        frames[w, 2, 2] = n0 * t1 - n1 * t0
+        out.soil_index[w] = so if so >= 0 else _soil_label(labels, k, c, ox, oy, ny, nx, cx, cy)
         if not (cx >= ox and cx <= x1 and cy >= oy and cy <= y1):
             inside = False
     out.inside = inside
