@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import numba as nb
 import numpy as np
 from scipy.ndimage import distance_transform_cdt
 
@@ -53,22 +54,22 @@ class CompiledTerrain(NamedTuple):
 
     @classmethod
     def from_sim(cls, sim, planar: bool = True) -> CompiledTerrain:
-        """The packed terrain of a :class:`..stepper.RoverSim` (its terrain stack and edge
-        option ``edge_kink``; None: no edge node anywhere). ``planar=False`` gives an
-        all -1 planarity map: the placement then never takes the fast path (for tests and
-        timings of the general search)."""
-        return cls.build(sim.world, sim.edge_kink, planar)
+        """The packed terrain of a :class:`..stepper.RoverSim` (its terrain stack and its edge
+        distances ``sim._edges()``, built once per sim; ``edge_kink=None``: no edge node).
+        ``planar=False`` gives an all -1 planarity map: the placement then never takes the
+        fast path (for tests and timings of the general search)."""
+        return cls.build(sim.world, sim._edges(), planar)
 
     @classmethod
-    def build(cls, world, edge_kink, planar: bool = True) -> CompiledTerrain:
-        """From a :class:`..world.TerrainStack` and the edge kink (None: edge refinement off)."""
+    def build(cls, world, edges: EdgeStack | None, planar: bool = True) -> CompiledTerrain:
+        """From a :class:`..world.TerrainStack` and its :class:`..edges.EdgeStack` (None: edge
+        refinement off, no edge node anywhere)."""
         T = len(world)
-        if edge_kink is None:
+        if edges is None:
             dist = np.full(world.heights.shape, np.inf)
             anye = np.zeros(T, dtype=bool)
         else:
-            es = EdgeStack(world, edge_kink)
-            dist, anye = es.dist, es.any
+            dist, anye = edges.dist, edges.any
         reach = np.full(world.heights.shape, -1, dtype=np.int64)
         if planar:
             for k, t in enumerate(world.terrains):
@@ -85,6 +86,38 @@ class CompiledTerrain(NamedTuple):
         return cls(*out)
 
 
+@nb.njit(cache=True)
+def _plane_of_cell(h, j, i):
+    """(a, b, d, c) of cell (j, i): ``h = d + a I + b J + c u v`` over it."""
+    h00 = h[j, i]
+    a = h[j, i + 1] - h00
+    b = h[j + 1, i] - h00
+    c = h[j + 1, i + 1] - h[j, i + 1] - h[j + 1, i] + h00
+    return a, b, h00 - a * i - b * j, c
+
+
+@nb.njit(cache=True)
+def _irregular_cells(h, tol):
+    """(ny-1, nx-1) bool: a cell's twist |c| > tol, or its plane (a, b, d) differs by more
+    than tol from one of its 8 neighbours' (each differing pair marks both cells)."""
+    ny, nx = h.shape
+    bad = np.zeros((ny - 1, nx - 1), dtype=np.bool_)
+    for j in range(ny - 1):
+        for i in range(nx - 1):
+            a, b, d, c = _plane_of_cell(h, j, i)
+            if abs(c) > tol:
+                bad[j, i] = True
+            for dj, di in ((0, 1), (1, -1), (1, 0), (1, 1)):
+                jj, ii = j + dj, i + di
+                if jj > ny - 2 or ii < 0 or ii > nx - 2:
+                    continue
+                a2, b2, d2, _ = _plane_of_cell(h, jj, ii)
+                if abs(a - a2) > tol or abs(b - b2) > tol or abs(d - d2) > tol:
+                    bad[j, i] = True
+                    bad[jj, ii] = True
+    return bad
+
+
 def planarity_reach(heights: np.ndarray, rtol: float = PLANAR_RTOL) -> np.ndarray:
     """(ny, nx) int64 planarity reach of one height grid (module docstring); the last row and
     column (no cell) are -1."""
@@ -93,26 +126,8 @@ def planarity_reach(heights: np.ndarray, rtol: float = PLANAR_RTOL) -> np.ndarra
     out = np.full((ny, nx), -1, dtype=np.int64)
     if ny < 2 or nx < 2:
         return out
-    h00, h10, h01, h11 = h[:-1, :-1], h[:-1, 1:], h[1:, :-1], h[1:, 1:]
-    a = h10 - h00
-    b = h01 - h00
-    c = h11 - h10 - h01 + h00
-    J, I = np.mgrid[0 : ny - 1, 0 : nx - 1]
-    d = h00 - a * I - b * J
     tol = rtol * (float(np.max(np.abs(h))) + 1.0)
-    bad = np.abs(c) > tol
-    for v in (a, b, d):
-        diff = np.zeros(v.shape, dtype=bool)
-        # any of the 8 neighbours differs (each pair marks both cells)
-        for dj, di in ((0, 1), (1, 0), (1, 1), (1, -1)):
-            sj = slice(dj, None) if dj >= 0 else slice(None, dj)
-            si = slice(di, None) if di >= 0 else slice(None, di)
-            tj = slice(None, v.shape[0] - dj) if dj >= 0 else slice(-dj, None)
-            ti = slice(None, v.shape[1] - di) if di >= 0 else slice(-di, None)
-            dd = np.abs(v[sj, si] - v[tj, ti]) > tol
-            diff[sj, si] |= dd
-            diff[tj, ti] |= dd
-        bad |= diff
+    bad = _irregular_cells(h, tol)
     # cells outside the grid are irregular: pad one ring
     padded = np.zeros((ny + 1, nx + 1), dtype=bool)
     padded[1:-1, 1:-1] = ~bad
