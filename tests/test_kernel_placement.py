@@ -5,7 +5,10 @@ Tolerances: the general search runs the numpy path's own compiled contact search
 pairwise sums, LAPACK's 3x3 solve) and math.lgamma for scipy's gammaln in the nominal
 sinkage, a few ulp: every PLACEMENT field is held to 1e-12 (m, unit vectors, flags exactly).
 The planar fast path is the exact maximum of the rim problem, the general search its
-golden-section approximation, ~1e-10 m lower (placement.py docstring): held to 1e-9 m.
+golden-section approximation, lower by at most ``|H''| w^2 / 2`` (w the final golden bracket,
+H'' = -(1 + m^2)^(3/2) / R the rim profile's curvature at the maximum; :func:`_golden_bound`):
+the fast path is held to that bound (~3e-9 m at the defaults; seen: ~1e-10 m), and to the
+closed form itself to 1e-12.
 """
 
 from __future__ import annotations
@@ -66,11 +69,36 @@ def _diff(a, b):
     return {f: float(np.max(np.abs(np.asarray(a[f], float) - b[f]))) for f in PLACEMENT_DTYPE.names}
 
 
+GOLD = 0.5 * (np.sqrt(5.0) - 1.0)
+
+
+def _golden_bound(sim):
+    """(length [m], unit-vector) bound of the general search's error against the exact rim
+    maximum on a plane: the final golden bracket ``w = 2 ds GOLD^iters`` (``ds = 2 R / (K-1)``,
+    the coarse K) holds the maximiser, so the returned height lies at most ``q^3 w^2 / (2 R)``
+    below it (q^2 = 1 + m^2, m at most the steepest slope of the sim's terrains). The attitude
+    is fitted through hubs >= 0.1 m apart: unit vectors move by at most 2 length / 0.1 m."""
+    R = pack_rovers(sim)["radius"]
+    w = 2.0 * (2.0 * R / (sim.contact_samples - 1)) * GOLD**sim.golden_iters
+    g = max(float(np.max(np.hypot(*np.gradient(np.asarray(t.heights), t.cell_size))))
+            for t in sim.world.terrains)
+    length = float(np.max((1.0 + g * g) ** 1.5 * w**2 / (2.0 * R)))
+    return length, 2.0 * length / 0.1
+
+
+def _assert_close(d, tol):
+    """Every field of ``_diff`` within tol (a (length, unit) pair for the golden bound:
+    the unit vectors and rotation take the second)."""
+    lt, ut = (tol, tol) if np.isscalar(tol) else tol
+    for f, v in d.items():
+        assert v <= (ut if f in ("rotation", "frames") else lt), (f, v, d)
+
+
 def _check(sim, st, tol=1e-12, planar=False):
     ref = placement_to_records(sim.place(st))
     got = place(sim, st, CompiledTerrain.from_sim(sim, planar=planar))
     d = _diff(got, ref)
-    assert max(d.values()) <= tol, d
+    _assert_close(d, _golden_bound(sim) if planar else tol)
     for f in ("in_reach", "soil_index", "inside"):
         assert np.array_equal(got[f], ref[f]), f
     return ref, got
@@ -131,7 +159,7 @@ def test_planar_fast_path_exact_on_planes(angle, direction):
     """On a plane every hub sits at h + R sqrt(1 + m^2) above the ground under it (m the slope
     along the heading; a plane's hubs need no suspension) and every contact normal is the
     plane's: the fast path to 1e-12 (it is closed form), the general search only to its
-    golden-section resolution; the two placements agree to 1e-9 m."""
+    golden-section resolution (:func:`_golden_bound`), to which the two placements agree."""
     rng = np.random.default_rng(int(angle * 10 + direction + 200))
     base = terrain.flat(size=(8.0, 5.0), cell_size=0.05)
     ter = base if angle == 0.0 else terrain.slope(angle, direction, base=base)
@@ -140,8 +168,7 @@ def test_planar_fast_path_exact_on_planes(angle, direction):
     assert (T.planar_reach[0] >= 3).mean() > 0.8
     fast = place(sim, st, T)
     gen = place(sim, st, CompiledTerrain.from_sim(sim, planar=False))
-    d = _diff(fast, gen)
-    assert max(d.values()) <= 1e-9, d
+    _assert_close(_diff(fast, gen), _golden_bound(sim))
     for f in ("in_reach", "soil_index", "inside"):
         assert np.array_equal(fast[f], gen[f]), f
     # independent: the closed form of the rim on a plane
@@ -160,7 +187,7 @@ def test_planar_fast_path_exact_on_planes(angle, direction):
     assert np.max(np.abs(fast["frames"][:, :, 0, :] - nrm)) < 1e-12
     # the general search sits at most its resolution below the exact maximum
     low = expect - gen["hubs"][..., 2]
-    assert low.min() > -1e-12 and low.max() < 1e-9
+    assert low.min() > -1e-12 and low.max() < _golden_bound(sim)[0]
     if angle != 0.0:
         assert low.max() > 1e-13  # (so the fast path, not the search, gave the exact value)
 
@@ -175,19 +202,17 @@ def test_planar_fast_path_firm_soil_single_point_patch():
     sim.set_soils(load_soil("wong_heavy_clay_wes"))
     ref = placement_to_records(sim.place(st))
     fast = place(sim, st)
-    d = _diff(fast, ref)
-    assert max(d.values()) <= 1e-9, d
+    _assert_close(_diff(fast, ref), _golden_bound(sim))
 
 
 def test_planar_fast_path_valid_on_shipped_terrains(common):
     """Wherever the map lets the fast path run (planar parts of slope_ramp, step_field, the
-    shipped flat zones), the placement stays the reference's to 1e-9 m."""
+    shipped flat zones), the placement stays the reference's within the golden bound."""
     rng = np.random.default_rng(21)
     sim, st = _sim(common, 6, rng)
     T = CompiledTerrain.from_sim(sim)
     assert (T.planar_reach >= 3).any()
-    d = _diff(place(sim, st, T), placement_to_records(sim.place(st)))
-    assert max(d.values()) <= 1e-9, d
+    _assert_close(_diff(place(sim, st, T), placement_to_records(sim.place(st))), _golden_bound(sim))
 
 
 def test_rows_independent():
@@ -276,7 +301,7 @@ def test_place_row_matches_numpy_sweep(common, model):
         rng = np.random.default_rng(100 + seed)
         sim, st = _sim(common, 30, rng, model=model, **kw)
         _check(sim, st)
-        _check(sim, st, tol=1e-9, planar=True)
+        _check(sim, st, planar=True)
     rng = np.random.default_rng(7)
     sim, st = _sim([load_terrain("step_field")], 60, rng, model=model)
     _check(sim, st)
