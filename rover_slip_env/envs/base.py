@@ -32,10 +32,13 @@ def check_reset_options(options, allowed=RESET_OPTIONS) -> None:
         raise ValueError(f"reset(options=...): unknown key(s) {bad}; allowed: {sorted(allowed)}")
 
 
-def build_core(env, n: int, task: str, render_mode: str | None, overrides: Mapping[str, Any]) -> None:
+def build_core(
+    env, n: int, task: str, render_mode: str | None, overrides: Mapping[str, Any], trajectory: bool = True
+) -> None:
     """The one constructor of both envs: check ``render_mode``, resolve the
     :class:`~.config.EnvConfig` once (common -> task file -> ``overrides``) and build the core
-    (``env.core``) and the settings the two envs share."""
+    (``env.core``; ``trajectory``: keep the positions for rendering) and the settings the two
+    envs share."""
     modes = type(env).metadata["render_modes"]
     if render_mode is not None and render_mode not in modes:
         raise ValueError(f"render_mode = {render_mode!r}; allowed: {modes} or None")
@@ -45,7 +48,7 @@ def build_core(env, n: int, task: str, render_mode: str | None, overrides: Mappi
         if not str(e).startswith("unknown keyword"):
             raise
         raise UnknownKeyError(f"{type(env).__name__}: {e}") from None
-    env.core = RoverSlipCore(n, config)
+    env.core = RoverSlipCore(n, config, trajectory=trajectory)
     env.render_mode = render_mode
     env.metadata = {**type(env).metadata, "render_fps": max(1, round(1.0 / env.core.dt))}
 
@@ -215,19 +218,21 @@ class RoverSlipEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         check_reset_options(options)
         super().reset(seed=seed)
-        obs, infos = self.core.reset_rows([0], [self.np_random], options)
+        obs, res = self.core.reset_rows(_ROW0, [self.np_random], options)
         if self.render_mode == "human":
             self.render()
-        return _row(obs), infos[0]
+        return _row(obs), self.core.info_dict(0, res[0], stepped=False)
 
     def step(self, action):
         a = np.asarray(action)  # the core refuses non-real dtypes (complex, strings, objects)
         if a.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
-        _, obs, rew, term, trunc, infos = self.core.step_rows(a[None], [self.np_random])
+        _, obs, res = self.core.step_rows(a[None], [self.np_random])
         if self.render_mode == "human":
             self.render()
-        return _row(obs), float(rew[0]), bool(term[0]), bool(trunc[0]), infos[0]
+        r = res[0]
+        info = self.core.info_dict(0, r)
+        return _row(obs), float(r["reward"]), bool(r["terminated"]), bool(r["truncated"]), info
 
     def render(self):
         if self.render_mode is None:
@@ -253,6 +258,9 @@ class RoverSlipEnv(gym.Env):
     @staticmethod
     def observation_table(obs_mode: str = "state", torques: bool = False) -> str:
         return observation_table(obs_mode, torques=torques)
+
+
+_ROW0 = np.zeros(1, dtype=np.int64)
 
 
 def _row(obs):

@@ -25,16 +25,16 @@ from gymnasium import spaces
 
 from ..physics import SLIDE_SPEED, RoverSim, RoverState, load_rover
 from ..physics.motion import immobilised, max_hub_speed
-from ..physics.stepper import take_rows
+from ..physics.stepper import SINKAGE_VALIDITY, take_rows
 from . import observations as O
-from . import rewards as rw
 from .actions import ACTION_CLIP_TOL, check_actions, skid_wheel_rates
-from .config import EnvConfig
-from .episode import EpisodeState
-from .infos import row_info
-from .observations import Bounds, bounds_arrays, groups
+from .config import REWARD_TERMS, EnvConfig
+from .episode import EpisodeState, put_rows
+from .infos import info_arrays, reset_results, row_dict
+from .observations import Bounds, bounds_arrays, groups, layout_code
 from .render_data import RenderData, render_data
-from .tasks import Episode, Task, make_task
+from .step_kernel import RESULT_DTYPE, pack_params, post_step
+from .tasks import PROGRESS_MODES, Episode, Task, make_task
 
 __all__ = ["DEFAULT", "RoverSlipCore", "RenderData"]
 
@@ -56,9 +56,13 @@ class RoverSlipCore:
 
     ``config``: an :class:`~rover_slip_env.envs.config.EnvConfig`, or a task key resolved
     with ``overrides`` (the keywords of :class:`~rover_slip_env.envs.base.RoverSlipEnv`).
+    ``trajectory``: keep each row's last ``history`` positions for rendering
+    (:meth:`trajectory`; the vector env keeps them only with a render mode).
     """
 
-    def __init__(self, n: int, config: EnvConfig | str = "flat_traction", **overrides: Any):
+    def __init__(
+        self, n: int, config: EnvConfig | str = "flat_traction", *, trajectory: bool = True, **overrides: Any
+    ):
         if not isinstance(config, EnvConfig):
             config = EnvConfig.resolve(config, **overrides)
         elif overrides:
@@ -82,7 +86,7 @@ class RoverSlipCore:
         self.max_episode_steps = c.max_episode_steps
         # steps after which the core itself truncates (the vector env); the single env leaves
         # that to gymnasium's TimeLimit (registration or make(max_episode_steps=...))
-        self.time_limit = c.max_episode_steps
+        self._time_limit = c.max_episode_steps
         self.action_mode, self.obs_mode, self.model = c.action_mode, c.obs_mode, c.model
         # the coupled model's sensors include the wheel torques (motor current sensing)
         self.torque_sensing = self.model == "coupled"
@@ -133,9 +137,33 @@ class RoverSlipCore:
         # --- per-row episode state (one dataclass, read-only outside: core.episode) ------------
         self.state = self.sim.initial_state()
         self._ep = EpisodeState.zeros(self.n, self.task.max_waypoints, self.sim.place(self.state))
-        self.trajectory: list[list[np.ndarray]] = [[] for _ in range(self.n)]
+        self._traj = np.zeros((self.n, self.history, 3)) if trajectory and self.history > 0 else None
+        self._traj_count = np.zeros(self.n, dtype=np.int64)
         self.action_clipped = np.zeros(self.n, dtype=np.int64)
         self._clip_warned = False
+        # --- what the compiled step reads (fixed for the core's life) ---------------------------
+        self._all_rows = np.arange(self.n, dtype=np.int64)
+        self.terrain_names = np.array([t.name for t in self.terrains] + [""], dtype=object)[:-1]
+        self.obs_code = layout_code(self.obs_mode, self.torque_sensing)
+        self._params = pack_params(
+            dt=self.dt,
+            radius=self.R,
+            w_max=self.w_max,
+            mass=self.rover.mass,
+            goal_radius=self.goal_radius,
+            tip_roll=self.tip_roll,
+            tip_pitch=self.tip_pitch,
+            immobilised_time=self.immobilised_time,
+            vo_std=self.vo_std,
+            vo_rel=self.vo_rel,
+            vo_yaw_std=self.vo_yaw_std,
+            sinkage_limit=SINKAGE_VALIDITY * self.R,
+            weights=[self.weights[k] for k in REWARD_TERMS],
+            time_limit=0,
+            obs_code=self.obs_code,
+            progress_code=PROGRESS_MODES[self.task.progress_mode],
+        )
+        self.time_limit = self.time_limit  # packs the limit (property)
 
     # --- pickling -----------------------------------------------------------------------
     # RoverSim holds SoilBatch objects, which do not unpickle (immutable __slots__ class), so
@@ -167,6 +195,17 @@ class RoverSlipCore:
         self.task.check_extent(self.rover)
 
     @property
+    def time_limit(self) -> int | None:
+        """Steps after which the core itself truncates (None: never; the single env leaves
+        that to gymnasium's TimeLimit)."""
+        return self._time_limit
+
+    @time_limit.setter
+    def time_limit(self, steps: int | None) -> None:
+        self._time_limit = steps
+        self._params[0]["time_limit"] = int(steps or 0)
+
+    @property
     def episode(self) -> EpisodeState:
         """The per-row episode state, read-only (a view: it follows the episode)."""
         return self._ep.readonly()
@@ -194,7 +233,12 @@ class RoverSlipCore:
 
     # --- reset ---------------------------------------------------------------------------
     def reset_rows(self, rows: Sequence[int], rngs: Sequence[np.random.Generator], options=None):
-        """Start new episodes on ``rows`` drawing from ``rngs`` (one per row)."""
+        """Start new episodes on ``rows`` drawing from ``rngs`` (one per row).
+
+        Returns (obs, results): the rows' observations and their (len(rows),)
+        :data:`~.step_kernel.RESULT_DTYPE` results (zero reward and flags, the info values of
+        the start; :meth:`info_dict` / :meth:`info_arrays` make the infos).
+        """
         rows = np.asarray(rows, dtype=np.int64)
         ep = self._ep
         eps: list[Episode] = [self.task.sample(rng, self.soil, dict(options or {})) for rng in rngs]
@@ -218,14 +262,18 @@ class RoverSlipCore:
         ev = self.sim.evaluate(self.state[rows], np.zeros((len(rows), 6)), rows)
         pl, cf, wr = ev.placement, ev.contacts, ev.wheels
         self._store(rows, pl, cf.forces, cf.loaded, wr, ev.drive.torque)
-        for j, r in enumerate(rows):
-            self.trajectory[r] = [pl.origin[j].copy()]
+        if self._traj is not None:
+            self._traj_count[rows] = 0
+            self._trajectory_append(rows, pl.origin)
         obs, clipped = self.observe(rows, rngs)
-        return obs, [self._info(r, clipped[j]) for j, r in enumerate(rows)]
+        res = reset_results(self, rows)
+        res["obs_clipped"] = clipped
+        return obs, res
 
     def _store(self, rows, pl, forces, loaded, w, torque):
         """The rows' last wheel-soil diagnostics (zero on unloaded wheels; ``w``: slips and
-        sinkage of a WheelResponse or StepInfo) and placement."""
+        sinkage of a WheelResponse) and placement (at a reset; a step stores them in
+        :func:`~.step_kernel.post_step`)."""
         self._ep.put(
             rows,
             slip=w.slip,
@@ -243,79 +291,93 @@ class RoverSlipCore:
         """Step the sim (all N rovers; rows not ``active`` get zero rates and are not reported).
 
         ``rngs``: one generator per row (all N; the sensors mode draws its noise from them).
-        Returns (rows, obs, rewards, terminated, truncated, infos) for the active rows.
+        Returns (rows, obs, results) for the active rows: their observations and their
+        (len(rows),) :data:`~.step_kernel.RESULT_DTYPE` results (``reward``, ``terminated``,
+        ``truncated``, the flags and info values).
         """
-        active = np.ones(self.n, dtype=bool) if active is None else np.asarray(active, dtype=bool)
-        om = np.where(active[:, None], self.wheel_rates(actions), 0.0)
-        if not self._ep.started[active].all():
-            raise RuntimeError("step() called before reset()")
-        rows, ep = np.flatnonzero(active), self._ep
-        old_xy = self.state.pose[rows, :2].copy()
-        new, info = self.sim.step(self.state, om, self.dt)
-        self.state = RoverState.where(active, new, self.state)
-        info, om = take_rows(info, rows), om[rows]
+        ep = self._ep
+        om = self.wheel_rates(actions)
+        if active is None or active.all():
+            rows = self._all_rows
+            if not ep.started.all():
+                raise RuntimeError("step() called before reset()")
+            old_xy = self.state.pose[:, :2].copy()
+            new, info = self.sim.step(self.state, om, self.dt)
+            self.state = new
+        else:
+            active = np.asarray(active, dtype=bool)
+            om[~active] = 0.0
+            if not ep.started[active].all():
+                raise RuntimeError("step() called before reset()")
+            rows = np.flatnonzero(active)
+            old_xy = self.state.pose[rows, :2]
+            new, info = self.sim.step(self.state, om, self.dt)
+            self.state = RoverState.where(active, new, self.state)
         pl = info.placement
-        self._record(rows, info, om)
         lever, rule = pl.hubs - pl.com[:, None], (self.R, self.w_max, self.imm_frac, self.imm_cmd)
         imm = immobilised(info.twist, lever, om, *rule)
-        ep.put(rows, stall=rw.stall_time(ep.stall[rows], imm, self.dt), steps=ep.steps[rows] + 1)
-        xy = self.state.pose[rows, :2]
-        prog = self.task.progress(old_xy, xy, ep.current_waypoint(rows), ep.segment_start[rows])
-        idx, seg, success = self.task.advance(ep, rows, xy, self.goal_radius)
-        ep.put(rows, waypoint=idx, segment_start=seg)
-        flags = dict(
-            success=success,
-            tipped=rw.tipped(pl.roll, pl.pitch, pl.in_reach, self.tip_roll, self.tip_pitch),
-            out=~pl.inside,
-            blocked=rw.blocked(ep.stall[rows], self.immobilised_time),
-        )
-        term, trunc, reason = rw.termination(**flags, steps=ep.steps[rows], time_limit=self.time_limit)
-        rewards, step = self._reward(rows, info, prog, success, term & ~success)
-        step.update(flags, termination=reason)
-        obs, clipped = self.observe(rows, [rngs[r] for r in rows])
-        infos = [self._info(r, clipped[j], step, j) for j, r in enumerate(rows)]
-        return rows, obs, rewards, term, trunc, infos
+        roll, pitch = pl.roll, pl.pitch
+        if len(rows) != self.n:
+            roll, pitch = roll[rows], pitch[rows]
+        obs = np.empty((len(rows), len(self.obs_low)), dtype=np.float32)
+        res = np.empty(len(rows), RESULT_DTYPE)
+        post_step(
+            rows, self._params, om, old_xy, self.state.pose, roll, pitch, imm,
+            info.twist, pl.origin, pl.com, pl.rotation, pl.in_reach, pl.inside,
+            info.Fn, info.Ft, info.Fl, info.slip, info.lateral_slip, info.sinkage, info.loaded, info.torque,
+            info.motor_power, self.sim.g, self.draw_noise([rngs[r] for r in rows]),
+            self.obs_low, self.obs_high,
+            ep.steps, ep.stall, ep.waypoints, ep.n_waypoints, ep.waypoint, ep.segment_start, ep.odometry,
+            ep.wheel_rates, ep.v_body, ep.slip, ep.lateral_slip, ep.sinkage, ep.normal_load, ep.forces,
+            ep.loaded, ep.torque, obs, res,
+        )  # fmt: skip
+        put_rows(ep.placement, pl if len(rows) == self.n else take_rows(pl, rows), rows)
+        if self._traj is not None:
+            self._trajectory_append(rows, pl.origin if len(rows) == self.n else pl.origin[rows])
+        return rows, self.split_obs(obs), res
 
-    def _reward(self, rows, info, progress, success, failure):
-        """(rewards, the step's per-row values for the infos) from the stepper's ``info``."""
-        energy = rw.motor_energy(info.motor_power, self.dt)
-        mean_slip, mean_sink = rw.loaded_means(info.slip, info.sinkage, info.loaded)
-        weight = self.rover.mass * self.sim.g[rows]
-        raw = rw.reward_terms(
-            progress, energy, weight, mean_slip, mean_sink, self.R, self.dt, success, failure
-        )
-        rewards, terms = rw.weigh(raw, self.weights)
-        return rewards, dict(terms=terms, energy=energy, progress=progress, mean_slip=mean_slip)
+    # --- infos ---------------------------------------------------------------------------
+    def info_dict(self, r: int, res, stepped: bool = True) -> dict[str, Any]:
+        """Row ``r``'s info dict (docs/envs.md, Info) from its result record ``res``."""
+        return row_dict(self, r, res, bool(res["obs_clipped"]), stepped)
 
-    def _record(self, rows, info, om):
-        """Store the step's diagnostics (``info``: the rows' StepInfo), rates, body velocity,
-        odometry and trajectory of ``rows``."""
-        ep, pl = self._ep, info.placement
-        self._store(rows, pl, np.stack([info.Fn, info.Ft, info.Fl], -1), info.loaded, info, info.torque)
-        # velocities: twist at G (world) -> reference point B, body frame
-        V, Om = info.twist[:, :3], info.twist[:, 3:]
-        vB = V + np.cross(Om, pl.origin - pl.com)
-        v_body = np.empty((len(rows), 3))
-        v_body[:, :2] = np.einsum("nji,nj->ni", pl.rotation, vB)[:, :2]
-        v_body[:, 2] = np.einsum("nji,nj->ni", pl.rotation, Om)[:, 2]
-        # odometry: wheel rates along the IMU heading (projected with the IMU pitch)
-        yaw = self.state.pose[rows, 2]
-        v_odo = self.R * np.mean(om, axis=-1) * np.cos(pl.pitch)
-        odo = ep.odometry[rows] + (v_odo * self.dt)[:, None] * np.stack([np.cos(yaw), np.sin(yaw)], -1)
-        ep.put(rows, wheel_rates=om, v_body=v_body, odometry=odo)
-        for j, r in enumerate(rows):
-            tr = self.trajectory[r]
-            tr.append(pl.origin[j].copy())
-            if len(tr) > self.history:
-                del tr[0]
+    def info_arrays(self, rows, res, stepped: bool = True) -> dict[str, Any]:
+        """The infos of ``rows`` as arrays by key (:func:`~.infos.info_arrays`)."""
+        return info_arrays(self, rows, res, res["obs_clipped"], stepped)
+
+    # --- trajectory (rendering) ----------------------------------------------------------
+    def _trajectory_append(self, rows, origin):
+        k = self._traj_count[rows]
+        self._traj[rows, k % self._traj.shape[1]] = origin
+        self._traj_count[rows] = k + 1
+
+    def trajectory(self, r: int) -> np.ndarray:
+        """(M, 3) m: row ``r``'s last ``history`` positions of B, oldest first (empty when
+        the core keeps none: a vector env without a render mode, or ``history = 0``)."""
+        if self._traj is None:
+            return np.zeros((0, 3))
+        h, k = self._traj.shape[1], int(self._traj_count[r])
+        if k <= h:
+            return self._traj[r, :k].copy()
+        return np.roll(self._traj[r], -(k % h), axis=0)
 
     # --- observations --------------------------------------------------------------------
     def observe(self, rows, rngs):
         """Observations of ``rows`` (float32, fresh) and whether any value was clipped."""
         return O.observe(self, rows, rngs)
 
-    def _info(self, r, clipped, step=None, j=0) -> dict[str, Any]:
-        return row_info(self, r, clipped, step, j)
+    def draw_noise(self, rngs) -> np.ndarray:
+        """(len(rngs), 3) standard normals of the visual odometry, one draw per row's
+        generator in the sensors mode; zeros (no draw) otherwise."""
+        if self.obs_code == 0:
+            return np.zeros((len(rngs), 3))
+        return np.array([rng.standard_normal(3) for rng in rngs]).reshape(len(rngs), 3)
+
+    def split_obs(self, x):
+        """The flat float32 rows ``x``, split into the Dict space's groups in ``"dict"`` mode."""
+        if self.obs_mode == "dict":
+            return {k: x[:, s].copy() for k, s in self.obs_groups.items()}
+        return x
 
     # --- rendering -----------------------------------------------------------------------
     def render_data(self, r: int) -> RenderData:

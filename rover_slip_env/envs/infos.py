@@ -1,4 +1,11 @@
-"""The info dict of one row of the core, at a reset or after a step (docs/envs.md, Info)."""
+"""The info of the core's rows at a reset or after a step (docs/envs.md, Info).
+
+Built outside the compiled step from its per-row results (:data:`~.step_kernel.RESULT_DTYPE`)
+and the episode arrays, as arrays with one entry per row and key (:func:`info_arrays`): the
+vector env hands them over as they are (each key with its ``_key`` mask, the layout of
+gymnasium's ``VectorEnv._add_info``, so the infos equal ``SyncVectorEnv``'s key for key,
+dtype for dtype), the single env converts its one row to Python scalars (:func:`row_dict`).
+"""
 
 from __future__ import annotations
 
@@ -8,57 +15,162 @@ from typing import Any
 import numpy as np
 
 from ..physics.stepper import SINKAGE_VALIDITY
-from .config import REWARD_TERMS
-from .rewards import REASONS
+from .rewards import REASONS, TERM_NAMES
+from .step_kernel import RESULT_DTYPE, info_values_rows
 
-__all__ = ["row_info", "sinkage_validity"]
+__all__ = ["INFO_KEYS", "info_arrays", "reset_results", "row_dict", "sinkage_validity", "vector_info"]
+
+#: the keys of every info, in order (docs/envs.md, Info); ``reward_terms`` is a dict by term
+INFO_KEYS = (
+    "reward_terms",
+    "is_success",
+    "blocked",
+    "tipped",
+    "out_of_map",
+    "termination",
+    "distance_to_goal",
+    "waypoint",
+    "progress",
+    "energy",
+    "mean_slip",
+    "max_sinkage",
+    "stall_time",
+    "pose",
+    "sim_time",
+    "soil",
+    "terrain",
+    "g",
+    "obs_clipped",
+    "action_clipped",
+    "wheel_invalid",
+)
+_REASONS = np.array(REASONS, dtype=object)
 
 
-def row_info(core, r, clipped, step=None, j=0) -> dict[str, Any]:
-    """The info dict of row ``r`` of a :class:`~.core.RoverSlipCore` (docs/envs.md, Info);
-    ``step``: the step's per-row arrays, ``j`` the row's index in them (None at a reset: zero
-    terms, no flags)."""
-    ep, e = core._ep, {} if step is None else {k: v[j] for k, v in step.items() if k != "terms"}
-    terms = {k: 0.0 if step is None else float(step["terms"][k][j]) for k in REWARD_TERMS}
+def reset_results(core, rows) -> np.ndarray:
+    """The per-row results of a reset (no reward, no flags; the info values of the start)."""
+    res = np.zeros(len(rows), RESULT_DTYPE)
+    ep = core._ep
+    goal = np.empty((len(rows), 2))
+    info_values_rows(
+        np.asarray(rows, np.int64), core.state.pose, ep.waypoints, ep.waypoint, ep.sinkage, ep.loaded,
+        SINKAGE_VALIDITY * core.R, goal, res,
+    )  # fmt: skip
+    return res
+
+
+def info_arrays(core, rows, res, clipped, stepped: bool) -> dict[str, Any]:
+    """The infos of ``rows`` as arrays (len(rows), ...) by key (``reward_terms``: a dict of
+    arrays by term), dtypes as gymnasium's ``_add_info`` batches the single env's values:
+    float64, int64, bool, object (strings). ``res``: the rows' :data:`RESULT_DTYPE` results,
+    ``clipped`` their observation clipping, ``stepped``: False at a reset (no clipped actions)."""
+    ep, st = core._ep, core.state
+    terms = res["terms"]
     return {
-        "reward_terms": terms,
-        "is_success": bool(e.get("success", False)),
-        "blocked": bool(e.get("blocked", False)),
-        "tipped": bool(e.get("tipped", False)),
-        "out_of_map": bool(e.get("out", False)),
-        "termination": REASONS[e.get("termination", 0)],
-        "distance_to_goal": float(np.linalg.norm(ep.current_waypoint(r) - core.state.pose[r, :2])),
-        "waypoint": int(ep.waypoint[r]),
-        "progress": float(e.get("progress", 0.0)),
-        "energy": float(e.get("energy", 0.0)),
-        "mean_slip": float(e.get("mean_slip", 0.0)),
-        "max_sinkage": float(np.max(np.where(ep.loaded[r], ep.sinkage[r], 0.0))),
-        "stall_time": float(ep.stall[r]),
-        "pose": core.state.pose[r].copy(),
-        "sim_time": float(core.state.time[r]),
-        "soil": str(ep.soil_names[r]),
-        "terrain": core.terrains[int(core.sim.terrain_index[r])].name,
-        "g": float(core.sim.g[r]),
-        "obs_clipped": bool(clipped),
-        "action_clipped": int(core.action_clipped[r]) if step is not None else 0,
-        "wheel_invalid": sinkage_validity(core, r),
+        "reward_terms": {k: terms[:, i].copy() for i, k in enumerate(TERM_NAMES)},
+        "is_success": res["success"].copy(),
+        "blocked": res["blocked"].copy(),
+        "tipped": res["tipped"].copy(),
+        "out_of_map": res["out_of_map"].copy(),
+        "termination": _REASONS[res["reason"]],
+        "distance_to_goal": res["distance_to_goal"].copy(),
+        "waypoint": ep.waypoint[rows],
+        "progress": res["progress"].copy(),
+        "energy": res["energy"].copy(),
+        "mean_slip": res["mean_slip"].copy(),
+        "max_sinkage": res["max_sinkage"].copy(),
+        "stall_time": ep.stall[rows],
+        "pose": st.pose[rows],
+        "sim_time": st.time[rows],
+        "soil": ep.soil_names[rows],
+        "terrain": core.terrain_names[core.sim.terrain_index[rows]],
+        "g": core.sim.g[rows],
+        "obs_clipped": np.asarray(clipped, dtype=bool).copy(),
+        "action_clipped": core.action_clipped[rows] if stepped else np.zeros(len(rows), dtype=np.int64),
+        "wheel_invalid": sinkage_validity(core, rows, res["wheel_invalid"].astype(bool)),
     }
 
 
-def sinkage_validity(core, r) -> np.ndarray:
-    """(6,) bool, loaded wheels sunk beyond the contact model's validity (warned once per
-    episode and row)."""
-    ep = core._ep
-    invalid = ep.loaded[r] & (ep.sinkage[r] > SINKAGE_VALIDITY * core.R)
-    if invalid.any() and not ep.validity_warned[r]:
-        ep.validity_warned[r] = True
-        z = float(np.max(ep.sinkage[r]))
-        warnings.warn(
-            f"{core.rover.name} on {ep.soil_names[r]}: wheel sinkage {z:.3g} m "
-            f"= {z / core.R:.2f} R exceeds {SINKAGE_VALIDITY:g} R, the limit of "
-            "the contact model's validity (info['wheel_invalid']); results of this episode are "
-            "outside the model (warned once per episode)",
-            RuntimeWarning,
-            stacklevel=4,  # the core's step_rows / reset_rows
-        )
+def row_dict(core, r: int, res, clipped: bool, stepped: bool) -> dict[str, Any]:
+    """The info dict of row ``r`` (its :data:`RESULT_DTYPE` record ``res``) with Python
+    scalars (what gymnasium's ``_add_info`` batches into :func:`info_arrays`' dtypes)."""
+    ep, st = core._ep, core.state
+    t = res["terms"]
+    invalid = sinkage_validity(core, [r], res["wheel_invalid"][None].astype(bool))[0]
+    return {
+        "reward_terms": dict(zip(TERM_NAMES, t.tolist(), strict=True)),
+        "is_success": bool(res["success"]),
+        "blocked": bool(res["blocked"]),
+        "tipped": bool(res["tipped"]),
+        "out_of_map": bool(res["out_of_map"]),
+        "termination": REASONS[res["reason"]],
+        "distance_to_goal": float(res["distance_to_goal"]),
+        "waypoint": int(ep.waypoint[r]),
+        "progress": float(res["progress"]),
+        "energy": float(res["energy"]),
+        "mean_slip": float(res["mean_slip"]),
+        "max_sinkage": float(res["max_sinkage"]),
+        "stall_time": float(ep.stall[r]),
+        "pose": st.pose[r].copy(),
+        "sim_time": float(st.time[r]),
+        "soil": str(ep.soil_names[r]),
+        "terrain": core.terrain_names[core.sim.terrain_index[r]],
+        "g": float(core.sim.g[r]),
+        "obs_clipped": bool(clipped),
+        "action_clipped": int(core.action_clipped[r]) if stepped else 0,
+        "wheel_invalid": invalid,
+    }
+
+
+def vector_info(n: int, parts) -> dict[str, Any]:
+    """The vector env's info from ``parts``: (rows, :func:`info_arrays`) pairs covering all
+    ``n`` sub-envs once: each key's (n, ...) array followed by its ``_key`` mask (all True:
+    every sub-env reports every key), as ``VectorEnv._add_info`` lays them out."""
+
+    def merge(arrays_by_part):
+        first = arrays_by_part[0][1]
+        if len(arrays_by_part) == 1 and len(arrays_by_part[0][0]) == n and _is_identity(arrays_by_part[0][0]):
+            return first
+        out = np.empty((n, *first.shape[1:]), dtype=first.dtype)
+        for rows, a in arrays_by_part:
+            out[rows] = a
+        return out
+
+    info: dict[str, Any] = {}
+    keys = parts[0][1].keys()
+    for k in keys:
+        if k == "reward_terms":
+            sub: dict[str, Any] = {}
+            for t in TERM_NAMES:
+                sub[t] = merge([(rows, a[k][t]) for rows, a in parts])
+                sub["_" + t] = np.ones(n, dtype=bool)
+            info[k] = sub
+        else:
+            info[k] = merge([(rows, a[k]) for rows, a in parts])
+        info["_" + k] = np.ones(n, dtype=bool)
+    return info
+
+
+def _is_identity(rows) -> bool:
+    rows = np.asarray(rows)
+    return bool(rows[0] == 0 and np.all(np.diff(rows) == 1))
+
+
+def sinkage_validity(core, rows, invalid) -> np.ndarray:
+    """(len(rows), 6) bool ``invalid``: loaded wheels sunk beyond the contact model's
+    validity; the first such step of an episode warns (once per episode and row)."""
+    if invalid.any():
+        ep = core._ep
+        for j, r in enumerate(rows):
+            if invalid[j].any() and not ep.validity_warned[r]:
+                ep.validity_warned[r] = True
+                z = float(np.max(ep.sinkage[r]))
+                warnings.warn(
+                    f"{core.rover.name} on {ep.soil_names[r]}: wheel sinkage {z:.3g} m "
+                    f"= {z / core.R:.2f} R exceeds {SINKAGE_VALIDITY:g} R, the limit of "
+                    "the contact model's validity (info['wheel_invalid']); results of this episode are "
+                    "outside the model (warned once per episode)",
+                    RuntimeWarning,
+                    stacklevel=4,  # the env's step / reset
+                )
     return invalid

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from ..physics import WHEEL_NAMES
@@ -27,9 +28,12 @@ __all__ = [
     "groups",
     "layout",
     "observation_table",
+    "layout_code",
+    "observation_row",
     "observe",
-    "sensors_observation",
-    "state_observation",
+    "observe_rows",
+    "vo_velocity_row",
+    "wrap_angle",
 ]
 
 OBS_MODES = ("state", "sensors", "dict")
@@ -185,49 +189,118 @@ def observation_table(obs_mode: str = "state", bounds: Bounds | None = None, tor
     return "\n".join(lines)
 
 
-def _wrap(a):
+#: ``obs_mode`` (and torque sensing) -> the layout code of the compiled assembly
+#: (:func:`observation_row`): 0 state (also "dict"), 1 sensors, 2 sensors with wheel torques
+def layout_code(obs_mode: str, torques: bool = False) -> int:
+    if obs_mode not in OBS_MODES:
+        raise ValueError(f"obs_mode = {obs_mode!r} is not allowed; allowed: {list(OBS_MODES)}")
+    return 0 if obs_mode in ("state", "dict") else (2 if torques else 1)
+
+
+@nb.njit(cache=True)
+def wrap_angle(a):
+    """rad, ``a`` wrapped into [-pi, pi)."""
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
-def _heading(roll, pitch, yaw):
-    return [roll[:, None], pitch[:, None], np.sin(yaw)[:, None], np.cos(yaw)[:, None]]
+@nb.njit(cache=True)
+def vo_velocity_row(v_body, noise, std, rel, yaw_std, out):
+    """Visual-odometry reading of one row into ``out`` (3,): ``v_body`` (3,) plus ``noise``
+    (3,) standard normals scaled by ``std + rel |v|`` [m/s] (v_x, v_y) and ``yaw_std``
+    [rad/s] (yaw rate)."""
+    out[0] = v_body[0] + (std + rel * abs(v_body[0])) * noise[0]
+    out[1] = v_body[1] + (std + rel * abs(v_body[1])) * noise[1]
+    out[2] = v_body[2] + yaw_std * noise[2]
 
 
-def _goal(rel, yaw):
-    """Distance and bearing (relative to the heading, left positive) of the vectors ``rel``."""
-    return [np.linalg.norm(rel, axis=-1)[:, None], _wrap(np.arctan2(rel[:, 1], rel[:, 0]) - yaw)[:, None]]
+@nb.njit(cache=True)
+def _put(out, low, high, i, v):
+    """out[i] = float32 v clipped into [low[i], high[i]]; True when it was outside."""
+    x = np.float32(v)
+    lo, hi = low[i], high[i]
+    out[i] = min(max(x, lo), hi)
+    return x < lo or x > hi
 
 
-def state_observation(roll, pitch, yaw, v_body, rel_goal, rates, slip, lateral_slip, sinkage, loads):
-    """(N, 40) float64 rows of the ``state`` layout from per-row arrays: attitude [rad], yaw
-    [rad], body velocity (N, 3), goal vector (N, 2) m, normalised wheel rates, slips,
-    sinkage [m] and normalised normal loads (N, 6) each."""
-    parts = [*_heading(roll, pitch, yaw), v_body, *_goal(rel_goal, yaw), rates, slip, lateral_slip]
-    return np.concatenate(parts + [sinkage, loads], axis=-1)
+@nb.njit(cache=True)
+def _put6(out, low, high, i, v, scale):
+    c = False
+    for w in range(6):
+        c |= _put(out, low, high, i + w, v[w] / scale)
+    return c
 
 
-def sensors_observation(roll, pitch, yaw, rates, vo, rel_odometry, torques=None):
-    """Rows of the ``sensors`` layout: IMU attitude and yaw [rad], normalised encoder rates
-    (N, 6), visual-odometry velocity (N, 3), the odometry's goal vector (N, 2) m, and with
-    ``torques`` (N, 6) the normalised axle torques (coupled model)."""
-    parts = [*_heading(roll, pitch, yaw), rates, vo, *_goal(rel_odometry, yaw)]
-    return np.concatenate(parts + ([] if torques is None else [torques]), axis=-1)
+@nb.njit(cache=True)
+def observation_row(
+    code, roll, pitch, yaw, v_body, rel_goal, rates, slip, lateral_slip, sinkage, loads, vo, torques,
+    low, high, out,
+):
+    """One row of the layout ``code`` (:func:`layout_code`) into ``out`` (float32, clipped into
+    [``low``, ``high``]); returns True when a value was clipped.
+
+    State layout (code 0): attitude ``roll``, ``pitch`` [rad], ``yaw`` [rad], body velocity
+    ``v_body`` (3,), goal vector ``rel_goal`` (2,) m, then (6,) each: normalised wheel
+    ``rates``, ``slip``, ``lateral_slip``, ``sinkage`` [m] and normalised normal ``loads``.
+    Sensors layout (codes 1, 2): attitude and yaw, ``rates``, the visual-odometry velocity
+    ``vo`` (3,), the goal vector ``rel_goal`` (2,) m of the odometry estimate, and with code
+    2 the normalised axle ``torques`` (6,). Unused arguments are ignored."""
+    c = _put(out, low, high, 0, roll)
+    c |= _put(out, low, high, 1, pitch)
+    c |= _put(out, low, high, 2, np.sin(yaw))
+    c |= _put(out, low, high, 3, np.cos(yaw))
+    dist = np.sqrt(rel_goal[0] * rel_goal[0] + rel_goal[1] * rel_goal[1])
+    bearing = wrap_angle(np.arctan2(rel_goal[1], rel_goal[0]) - yaw)
+    if code == 0:
+        for k in range(3):
+            c |= _put(out, low, high, 4 + k, v_body[k])
+        c |= _put(out, low, high, 7, dist)
+        c |= _put(out, low, high, 8, bearing)
+        c |= _put6(out, low, high, 9, rates, 1.0)
+        c |= _put6(out, low, high, 15, slip, 1.0)
+        c |= _put6(out, low, high, 21, lateral_slip, 1.0)
+        c |= _put6(out, low, high, 27, sinkage, 1.0)
+        c |= _put6(out, low, high, 33, loads, 1.0)
+    else:
+        c |= _put6(out, low, high, 4, rates, 1.0)
+        for k in range(3):
+            c |= _put(out, low, high, 10 + k, vo[k])
+        c |= _put(out, low, high, 13, dist)
+        c |= _put(out, low, high, 14, bearing)
+        if code == 2:
+            c |= _put6(out, low, high, 15, torques, 1.0)
+    return c
 
 
-def vo_velocity(v_body, noise, std, rel, yaw_std):
-    """Visual-odometry reading: ``v_body`` (N, 3) plus ``noise`` (N, 3) standard normals
-    scaled by ``std + rel |v|`` [m/s] (v_x, v_y) and ``yaw_std`` [rad/s] (yaw rate)."""
-    sd = np.empty_like(v_body)
-    sd[:, :2] = std + rel * np.abs(v_body[:, :2])
-    sd[:, 2] = yaw_std
-    return v_body + sd * noise
-
-
-def clip_observation(x, low, high):
-    """(float32 x clipped into [low, high], (N,) bool: some value was outside)."""
-    x = x.astype(np.float32)
-    clipped = np.any((x < low) | (x > high), axis=-1)
-    return np.clip(x, low, high), clipped
+@nb.njit(cache=True)
+def observe_rows(
+    code, rows, roll, pitch, pose, goal, v_body, odometry, wheel_rates, slip, lateral_slip, sinkage,
+    normal_load, torque, g, mass, radius, w_max, noise, vo_std, vo_rel, vo_yaw_std, low, high, out, clipped,
+):
+    """Observations of rows ``rows`` of the per-row arrays (leading axis N; ``roll``,
+    ``pitch`` [rad] and ``goal`` (len(rows), 2) m, the current waypoints, and ``noise``
+    (len(rows), 3) standard normals for the sensors' visual odometry, by position in ``rows``)
+    into ``out`` (len(rows), D) float32 and ``clipped`` (len(rows),) bool. ``mass`` kg,
+    ``radius`` m, ``w_max`` rad/s (normalisers: ``M g / 6`` for loads, ``R M g / 6`` for
+    torques), ``vo_*`` the visual-odometry noise (:func:`vo_velocity_row`)."""
+    rates, loads, torques = np.empty(6), np.empty(6), np.empty(6)
+    rel, vo = np.empty(2), np.empty(3)
+    for j in range(rows.shape[0]):
+        r = rows[j]
+        mg6 = mass * g[r] / 6.0
+        tref = radius * mass * g[r] / 6.0
+        for w in range(6):
+            rates[w] = wheel_rates[r, w] / w_max
+            loads[w] = normal_load[r, w] / mg6
+            torques[w] = torque[r, w] / tref
+        if code == 0:
+            rel[0], rel[1] = goal[j, 0] - pose[r, 0], goal[j, 1] - pose[r, 1]
+        else:
+            rel[0], rel[1] = goal[j, 0] - odometry[r, 0], goal[j, 1] - odometry[r, 1]
+            vo_velocity_row(v_body[r], noise[j], vo_std, vo_rel, vo_yaw_std, vo)
+        clipped[j] = observation_row(
+            code, roll[j], pitch[j], pose[r, 2], v_body[r], rel, rates, slip[r], lateral_slip[r],
+            sinkage[r], loads, vo, torques, low, high, out[j],
+        )
 
 
 def observe(core, rows, rngs):
@@ -236,30 +309,14 @@ def observe(core, rows, rngs):
     row (the sensors mode draws its noise from them)."""
     rows = np.asarray(rows, dtype=np.int64)
     ep = core._ep
-    roll, pitch = ep.placement.roll[rows], ep.placement.pitch[rows]
-    pose = core.state.pose[rows]
-    wp, yaw, rates = ep.current_waypoint(rows), pose[:, 2], ep.wheel_rates[rows] / core.w_max
-    mg6 = core.rover.mass * core.sim.g[rows] / 6.0
-    if core.obs_mode in ("state", "dict"):
-        x = state_observation(
-            roll,
-            pitch,
-            yaw,
-            ep.v_body[rows],
-            wp - pose[:, :2],
-            rates,
-            ep.slip[rows],
-            ep.lateral_slip[rows],
-            ep.sinkage[rows],
-            ep.normal_load[rows] / mg6[:, None],
-        )
-    else:
-        noise = np.stack([rng.standard_normal(3) for rng in rngs])
-        vo = vo_velocity(ep.v_body[rows], noise, core.vo_std, core.vo_rel, core.vo_yaw_std)
-        tref = core.R * core.rover.mass * core.sim.g[rows] / 6.0
-        tq = ep.torque[rows] / tref[:, None] if core.torque_sensing else None
-        x = sensors_observation(roll, pitch, yaw, rates, vo, wp - ep.odometry[rows], tq)
-    x, clipped = clip_observation(x, core.obs_low, core.obs_high)
-    if core.obs_mode == "dict":
-        return {k: x[:, s].copy() for k, s in core.obs_groups.items()}, clipped
-    return x, clipped
+    pl = ep.placement
+    roll, pitch = pl.roll[rows], pl.pitch[rows]
+    out = np.empty((len(rows), len(core.obs_low)), dtype=np.float32)
+    clipped = np.empty(len(rows), dtype=bool)
+    observe_rows(
+        core.obs_code, rows, roll, pitch, core.state.pose, ep.current_waypoint(rows), ep.v_body,
+        ep.odometry, ep.wheel_rates, ep.slip, ep.lateral_slip, ep.sinkage, ep.normal_load, ep.torque,
+        core.sim.g, core.rover.mass, core.R, core.w_max, core.draw_noise(rngs), core.vo_std, core.vo_rel,
+        core.vo_yaw_std, core.obs_low, core.obs_high, out, clipped,
+    )
+    return core.split_obs(out), clipped

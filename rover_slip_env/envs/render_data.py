@@ -42,11 +42,10 @@ def render_data(core: Any, r: int) -> RenderData:
     pl = ep.placement
     t = core.terrains[int(core.sim.terrain_index[r])]
     soils = str(ep.soil_names[0])
-    traj = core.trajectory[r]
     return RenderData(
         terrain=t,
         pose=core.state.pose[r].copy(),
-        trajectory=np.array(traj) if traj else np.zeros((0, 3)),
+        trajectory=core.trajectory(r),
         hubs=pl.hubs[0],
         contacts=pl.contacts[0],
         frames=pl.frames[0],

@@ -5,8 +5,10 @@ A task builds its candidate terrains once, at construction (so that the batched 
 holds them all and a reset only switches an index), and draws an :class:`Episode` at reset
 from the env's ``np_random``. During an episode the core asks it for the step's progress
 (:meth:`Task.progress`) and for the waypoint advance and success (:meth:`Task.advance`);
-both are plain functions on per-row arrays (:func:`progress_distance`, :func:`progress_path`,
-:func:`advance_waypoints`). Observations, reward weighting and failures live in :mod:`.core`
+both are plain per-row functions compiled by numba (:func:`progress_row`,
+:func:`advance_waypoints_row`), with batched forms on (N, ...) arrays
+(:func:`progress_distance`, :func:`progress_path`, :func:`advance_waypoints`); the env's
+compiled step calls the row forms. Observations, reward weighting and failures live in :mod:`.core`
 and :mod:`.rewards`.
 
 Progress (the ``progress`` reward term, m per step):
@@ -25,13 +27,27 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numba as nb
 import numpy as np
 
 from ..physics import Soil, available_soils, load_soil
 from ..physics.terrain import Terrain, flat, load_terrain, slope, step
 from .randomization import check_reachable, randomize_soil, validate_ranges
 
-__all__ = ["Episode", "Task", "TASKS", "advance_waypoints", "make_task", "progress_distance", "progress_path"]
+__all__ = [
+    "Episode",
+    "PROGRESS_MODES",
+    "Task",
+    "TASKS",
+    "advance_waypoints",
+    "advance_waypoints_row",
+    "make_task",
+    "progress_distance",
+    "progress_distance_row",
+    "progress_path",
+    "progress_path_row",
+    "progress_row",
+]
 
 
 @dataclass(frozen=True)
@@ -64,36 +80,108 @@ def resolve_soil(soil: Any) -> Soil | None:
     return load_soil(soil)
 
 
+#: ``progress_mode`` -> the code the compiled step takes (:func:`progress_row`)
+PROGRESS_MODES = {"distance": 0, "path": 1}
+
+
+@nb.njit(cache=True)
+def progress_distance_row(ox, oy, nx, ny, wx, wy):
+    """m: decrease of the horizontal distance to the waypoint (wx, wy) from the position
+    (ox, oy) to (nx, ny) (all m)."""
+    ax, ay, bx, by = wx - ox, wy - oy, wx - nx, wy - ny
+    return math.sqrt(ax * ax + ay * ay) - math.sqrt(bx * bx + by * by)
+
+
+@nb.njit(cache=True)
+def progress_path_row(ox, oy, nx, ny, wx, wy, sx, sy):
+    """m: advance from (ox, oy) to (nx, ny) along the segment (sx, sy) -> (wx, wy) minus the
+    growth of the cross-track error |e| (all m)."""
+    dx, dy = wx - sx, wy - sy
+    d = max(math.sqrt(dx * dx + dy * dy), 1e-9)
+    ux, uy = dx / d, dy / d
+    along = (nx - ox) * ux + (ny - oy) * uy
+    cross_old = abs(ux * (oy - sy) - uy * (ox - sx))
+    cross_new = abs(ux * (ny - sy) - uy * (nx - sx))
+    return along - (cross_new - cross_old)
+
+
+@nb.njit(cache=True)
+def progress_row(mode, old, new, wp, seg0):
+    """m, one row's progress in ``mode`` (:data:`PROGRESS_MODES`) from ``old`` to ``new``
+    towards ``wp`` on the segment from ``seg0`` (each (2,) m)."""
+    if mode == 0:
+        return progress_distance_row(old[0], old[1], new[0], new[1], wp[0], wp[1])
+    return progress_path_row(old[0], old[1], new[0], new[1], wp[0], wp[1], seg0[0], seg0[1])
+
+
+@nb.njit(cache=True)
+def advance_waypoints_row(waypoints, n_waypoints, index, segment_start, x, y, radius):
+    """One row's waypoint switching: (index, success), ``segment_start`` (2,) updated in
+    place. ``waypoints`` (K, 2) m, ``n_waypoints``, current ``index``, position (x, y) m,
+    ``radius`` m. Within ``radius`` of the current waypoint the row moves on to the next one
+    (whose segment starts at the reached waypoint); reaching the last one is a success (the
+    index stays on it)."""
+    wx, wy = waypoints[index, 0], waypoints[index, 1]
+    dx, dy = wx - x, wy - y
+    reached = math.sqrt(dx * dx + dy * dy) < radius
+    success = reached and index + 1 >= n_waypoints
+    if reached and not success:
+        segment_start[0], segment_start[1] = wx, wy
+        return index + 1, False
+    return index, success
+
+
+@nb.njit(cache=True)
+def _progress(mode, old, new, wp, seg0):
+    out = np.empty(old.shape[0])
+    for i in range(out.shape[0]):
+        out[i] = progress_row(mode, old[i], new[i], wp[i], seg0[i])
+    return out
+
+
+def _xy(a):
+    return np.ascontiguousarray(np.atleast_2d(np.asarray(a, dtype=float)))
+
+
 def progress_distance(old, new, wp):
     """(N,) m: decrease of the horizontal distance to the waypoint ``wp`` (N, 2) from the
     position ``old`` to ``new`` (N, 2)."""
-    return np.linalg.norm(wp - old, axis=-1) - np.linalg.norm(wp - new, axis=-1)
+    old = _xy(old)
+    return _progress(0, old, _xy(new), _xy(wp), old)
 
 
 def progress_path(old, new, wp, seg0):
     """(N,) m: advance from ``old`` to ``new`` along the segment ``seg0`` -> ``wp`` minus the
     growth of the cross-track error |e| (all (N, 2) m)."""
-    d = wp - seg0
-    u = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9)
-    along = np.sum((new - old) * u, -1)
-    cross_old = np.abs(u[:, 0] * (old[:, 1] - seg0[:, 1]) - u[:, 1] * (old[:, 0] - seg0[:, 0]))
-    cross_new = np.abs(u[:, 0] * (new[:, 1] - seg0[:, 1]) - u[:, 1] * (new[:, 0] - seg0[:, 0]))
-    return along - (cross_new - cross_old)
+    return _progress(1, _xy(old), _xy(new), _xy(wp), _xy(seg0))
+
+
+@nb.njit(cache=True)
+def _advance(waypoints, n_waypoints, index, segment_start, xy, radius):
+    n = index.shape[0]
+    idx, ok = np.empty(n, np.int64), np.empty(n, np.bool_)
+    seg = segment_start.copy()
+    for i in range(n):
+        idx[i], ok[i] = advance_waypoints_row(
+            waypoints[i], n_waypoints[i], index[i], seg[i], xy[i, 0], xy[i, 1], radius
+        )
+    return idx, seg, ok
 
 
 def advance_waypoints(waypoints, n_waypoints, index, segment_start, xy, radius):
     """Waypoint switching of one step, per row: (index, segment_start, success).
 
     ``waypoints`` (N, K, 2) m, ``n_waypoints`` (N,), current ``index`` (N,), ``segment_start``
-    (N, 2) m, position ``xy`` (N, 2) m, ``radius`` m. A row within ``radius`` of its current
-    waypoint moves on to the next one (whose segment starts at the reached waypoint); reaching
-    the last one is a success (the index stays on it).
+    (N, 2) m, position ``xy`` (N, 2) m, ``radius`` m (:func:`advance_waypoints_row`).
     """
-    wp = waypoints[np.arange(len(index)), index]
-    reached = np.linalg.norm(wp - xy, axis=-1) < radius
-    success = reached & (index + 1 >= n_waypoints)
-    moved = reached & ~success
-    return index + moved, np.where(moved[:, None], wp, segment_start), success
+    return _advance(
+        np.asarray(waypoints, float),
+        np.asarray(n_waypoints, np.int64),
+        np.asarray(index, np.int64),
+        _xy(segment_start),
+        _xy(xy),
+        float(radius),
+    )
 
 
 #: the type of every task option (checked before any value is used): "pair" = 2 finite

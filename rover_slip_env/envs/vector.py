@@ -4,8 +4,10 @@ Sub-env i is exactly ``RoverSlipEnv`` seeded with ``seed + i`` (its own generato
 task draw); autoreset follows gymnasium 1.4's default NEXT_STEP mode, as
 ``gymnasium.vector.SyncVectorEnv`` does: the step after a sub-env terminates or truncates
 resets it (its action is ignored) and returns the reset observation, reward 0,
-``terminated = truncated = False`` and the reset info. Infos are merged the way
-``SyncVectorEnv`` merges them (``VectorEnv._add_info``), so the two agree step by step.
+``terminated = truncated = False`` and the reset info. Infos have the layout
+``SyncVectorEnv`` gives them (``VectorEnv._add_info``: each key an array over the
+sub-envs, then its ``_key`` mask), built once per key from the core's arrays, so the two
+agree step by step.
 
 All N rovers are stepped in one batched call; rows being reset get zero wheel rates and
 their result is discarded.
@@ -24,6 +26,7 @@ from gymnasium.vector.utils import batch_space
 
 from .base import RESET_OPTIONS, build_core, check_reset_options, override_signature
 from .config import EnvConfig
+from .infos import vector_info
 
 #: reset options of the vector env: those of the single env, plus the rows to reset
 VECTOR_RESET_OPTIONS = {**RESET_OPTIONS, "reset_mask": "bool array (num_envs,): reset only these rows"}
@@ -44,7 +47,7 @@ class RoverSlipVectorEnv(gym.vector.VectorEnv):
         render_mode: str | None = None,
         **overrides: Any,
     ):
-        build_core(self, num_envs, task, render_mode, overrides)
+        build_core(self, num_envs, task, render_mode, overrides, trajectory=render_mode is not None)
         self.num_envs = int(num_envs)
         self.single_action_space = self.core.single_action_space
         self.single_observation_space = self.core.single_observation_space
@@ -92,13 +95,10 @@ class RoverSlipVectorEnv(gym.vector.VectorEnv):
         for i in rows:
             if seeds[i] is not None or self._rngs[i] is None:
                 self._rngs[i], self._seeds[i] = seeding.np_random(seeds[i])
-        obs, infos = self.core.reset_rows(rows, [self._rngs[i] for i in rows], options)
+        obs, res = self.core.reset_rows(rows, [self._rngs[i] for i in rows], options)
         self._autoreset[rows] = False
         self._obs = self._scatter(self._obs, obs, rows)
-        vinfo: dict[str, Any] = {}
-        for j, i in enumerate(rows):
-            vinfo = self._add_info(vinfo, infos[j], int(i))
-        return self._copy(self._obs), vinfo
+        return self._copy(self._obs), self._info([(rows, self.core.info_arrays(rows, res, stepped=False))])
 
     def step(self, actions):
         N = self.num_envs
@@ -118,28 +118,37 @@ class RoverSlipVectorEnv(gym.vector.VectorEnv):
         active = ~resetting
         if not np.all(np.isfinite(actions[active])):
             self.core.wheel_rates(np.where(active[:, None], actions, 0.0))  # raises the clear error
-        acts = np.where(active[:, None], actions, 0.0)
+        acts = actions if not resetting.any() else np.where(active[:, None], actions, 0.0)
         rewards = np.zeros(N)
         term = np.zeros(N, dtype=bool)
         trunc = np.zeros(N, dtype=bool)
-        per_env: list[dict[str, Any] | None] = [None] * N
+        parts = []
         if active.any():
-            rows, obs, rew, te, tr, infos = self.core.step_rows(acts, self._rngs, active)
+            rows, obs, res = self.core.step_rows(acts, self._rngs, None if active.all() else active)
             self._obs = self._scatter(self._obs, obs, rows)
-            rewards[rows], term[rows], trunc[rows] = rew, te, tr
-            for j, i in enumerate(rows):
-                per_env[i] = infos[j]
+            rewards[rows], term[rows], trunc[rows] = res["reward"], res["terminated"], res["truncated"]
+            parts.append((rows, self.core.info_arrays(rows, res)))
         if resetting.any():
             rows = np.flatnonzero(resetting)
-            obs, infos = self.core.reset_rows(rows, [self._rngs[i] for i in rows], None)
+            obs, res = self.core.reset_rows(rows, [self._rngs[i] for i in rows], None)
             self._obs = self._scatter(self._obs, obs, rows)
-            for j, i in enumerate(rows):
-                per_env[i] = infos[j]
-        vinfo: dict[str, Any] = {}
-        for i in range(N):
-            vinfo = self._add_info(vinfo, per_env[i], i)
+            parts.append((rows, self.core.info_arrays(rows, res, stepped=False)))
         self._autoreset = term | trunc
-        return self._copy(self._obs), rewards, term, trunc, vinfo
+        return self._copy(self._obs), rewards, term, trunc, self._info(parts)
+
+    def _info(self, parts):
+        """The step's (or reset's) info: every key as one array over the sub-envs with its
+        ``_key`` mask (gymnasium's ``_add_info`` layout), from the rows' info arrays. A partial
+        reset (``reset_mask``) reports only its rows, as ``SyncVectorEnv`` does."""
+        rows = np.concatenate([r for r, _ in parts])
+        if len(rows) == self.num_envs:
+            return vector_info(self.num_envs, parts)
+        # a partial reset: the other rows carry no info (masks False), as _add_info leaves them
+        vinfo: dict[str, Any] = {}
+        for r, arrays in parts:
+            for j, i in enumerate(r):
+                vinfo = self._add_info(vinfo, _row_of(arrays, j), int(i))
+        return vinfo
 
     def render(self):
         if self.render_mode is None:
@@ -182,6 +191,19 @@ class RoverSlipVectorEnv(gym.vector.VectorEnv):
         if isinstance(obs, dict):
             return {k: v.copy() for k, v in obs.items()}
         return obs.copy()
+
+
+def _row_of(arrays, j):
+    """Row ``j`` of :func:`~.infos.info_arrays` with the types of the single env's info."""
+    out: dict[str, Any] = {}
+    for k, v in arrays.items():
+        if isinstance(v, dict):
+            out[k] = _row_of(v, j)
+        elif v.ndim > 1:
+            out[k] = v[j].copy()
+        else:
+            out[k] = v[j].item() if v.dtype != object else v[j]
+    return out
 
 
 RoverSlipVectorEnv.__init__.__signature__ = override_signature(
