@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import fields
 from typing import Any
 
 import numpy as np
@@ -27,7 +28,7 @@ from ..physics import SLIDE_SPEED, RoverSim, RoverState, load_rover
 from ..physics.motion import immobilised, max_hub_speed
 from ..physics.stepper import SINKAGE_VALIDITY, take_rows
 from . import observations as O
-from .actions import ACTION_CLIP_TOL, check_actions, skid_wheel_rates
+from .actions import ACTION_CLIP_TOL, check_actions, wheel_rates_rows
 from .config import REWARD_TERMS, EnvConfig
 from .episode import EpisodeState, put_rows
 from .infos import info_arrays, reset_results, row_dict
@@ -143,6 +144,7 @@ class RoverSlipCore:
         self._clip_warned = False
         # --- what the compiled step reads (fixed for the core's life) ---------------------------
         self._all_rows = np.arange(self.n, dtype=np.int64)
+        self._placement_fields = tuple(f.name for f in fields(self._ep.placement))
         self.terrain_names = np.array([t.name for t in self.terrains] + [""], dtype=object)[:-1]
         self.obs_code = layout_code(self.obs_mode, self.torque_sensing)
         self._params = pack_params(
@@ -216,9 +218,19 @@ class RoverSlipCore:
         finite values outside [-1, 1] are clipped to the Box's bounds and counted: the number
         of clipped components of each row is ``self.action_clipped`` (the step's
         ``info["action_clipped"]``), and the first clipping warns once (gymnasium's logger)."""
-        a = check_actions(actions, self.n, self.single_action_space.shape[0], self.action_mode)
-        self.action_clipped = np.sum(np.abs(a) > 1.0 + ACTION_CLIP_TOL, axis=1)
-        if self.action_clipped.any() and not self._clip_warned:
+        raw = np.asarray(actions)
+        adim = self.single_action_space.shape[0]
+        if raw.dtype.kind != "f" or raw.shape != (self.n, adim):
+            raw = check_actions(raw, self.n, adim, self.action_mode)  # refuses, or converts ints
+        a = np.asarray(raw, dtype=float)
+        om = np.empty((self.n, 6))
+        clipped = np.empty(self.n, dtype=np.int64)
+        skid = self.action_mode == "skid"
+        limits = (self.v_cmd_max, self.yaw_cmd_max, self.track, self.R, self.w_max, ACTION_CLIP_TOL)
+        if not wheel_rates_rows(a, skid, *limits, om, clipped):
+            check_actions(a, self.n, adim, self.action_mode)  # raises the clear error (non-finite)
+        self.action_clipped = clipped
+        if not self._clip_warned and clipped.any():
             self._clip_warned = True
             from gymnasium import logger
 
@@ -226,10 +238,7 @@ class RoverSlipCore:
                 f"action outside the action space [-1, 1] ({self.action_mode} mode): clipped; "
                 'info["action_clipped"] counts the clipped components of every step (warned once)'
             )
-        a = np.clip(a, -1.0, 1.0)
-        if self.action_mode == "wheels":
-            return a * self.w_max
-        return skid_wheel_rates(a, self.v_cmd_max, self.yaw_cmd_max, self.track, self.R, self.w_max)
+        return om
 
     # --- reset ---------------------------------------------------------------------------
     def reset_rows(self, rows: Sequence[int], rngs: Sequence[np.random.Generator], options=None):
@@ -331,7 +340,11 @@ class RoverSlipCore:
             ep.wheel_rates, ep.v_body, ep.slip, ep.lateral_slip, ep.sinkage, ep.normal_load, ep.forces,
             ep.loaded, ep.torque, obs, res,
         )  # fmt: skip
-        put_rows(ep.placement, pl if len(rows) == self.n else take_rows(pl, rows), rows)
+        if len(rows) == self.n:
+            for name in self._placement_fields:
+                np.copyto(getattr(ep.placement, name), getattr(pl, name))
+        else:
+            put_rows(ep.placement, take_rows(pl, rows), rows)
         if self._traj is not None:
             self._trajectory_append(rows, pl.origin if len(rows) == self.n else pl.origin[rows])
         return rows, self.split_obs(obs), res

@@ -7,10 +7,23 @@ Measures, in one run, with warm-up and the median over repeats:
   ``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")`` (one batched stepper);
 * the raw batched stepper (:class:`~rover_slip_env.physics.RoverSim`) without Gymnasium;
 * peak memory per sub-env (tracemalloc while building and stepping the vector env, over N,
-  the terrains it shares excluded);
-* start-up: a fresh interpreter's import + ``make`` + reset + first step (compiled caches warm);
+  the terrains it shares excluded), and, in a fresh interpreter, the bytes of every per-row
+  buffer of the vector env at that N (arrays with one row per sub-env: episode state, rover
+  state, stepper settings, observation and info buffers) and the process's resident-memory
+  growth (``/proc/self/statm``: tracemalloc does not see numba's allocations) over N;
+* start-up: a fresh interpreter's import + ``make`` + reset + first step (compiled caches warm),
+  and the first run's numba compile time: the same in a fresh interpreter with
+  ``NUMBA_CACHE_DIR`` pointed at an empty directory (cold) minus the warm time;
+* the env layer's own cost per step (everything but ``RoverSim.step``, whose result is
+  replayed): single env at N = 1 and the vector env at the largest N up to 1024;
 * when MuJoCo is installed, Gymnasium's ``HalfCheetah-v5`` single-env throughput in the same
   run and the ratios of ours to it.
+
+The single-env rates (and HalfCheetah's) run in a fresh interpreter with
+``NUMBA_NUM_THREADS=1`` (one thread, as the targets are stated); the vector env runs with
+the threads the process has, and its rate is also quoted per core (divided by the cores this
+process may run on). ``--backend numpy|numba`` selects RoverSim's stepper (its ``backend``
+option) for every measurement.
 
 Read it as: ``steps/s`` of one env is what an SB3 ``DummyVecEnv`` of one env sees;
 ``env-steps/s`` of the vector env is sub-envs x steps per second; ratios > 1 beat the
@@ -20,10 +33,13 @@ reference. Actions are random (seeded) and episodes auto-reset.
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
+import os
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 import tracemalloc
 from collections.abc import Sequence
@@ -34,6 +50,34 @@ import numpy as np
 from .._cli import UserError, run, write_text_atomic
 
 DEFAULT_ENV = "RoverSlip/FlatTraction-v0"
+BACKENDS = ("numpy", "numba")
+
+
+def check_backend(backend: str | None) -> None:
+    """``UserError`` unless ``backend`` is None or a backend RoverSim offers."""
+    if backend is None:
+        return
+    if backend not in BACKENDS:
+        raise UserError(f"--backend {backend!r}: allowed: {', '.join(BACKENDS)}")
+    from ..physics import RoverSim
+
+    if "backend" not in inspect.signature(RoverSim.__init__).parameters:
+        raise UserError(
+            f"--backend {backend}: this RoverSim has no 'backend' option yet (the compiled stepper "
+            "of issue 13 adds it); run without --backend (the numpy stepper)"
+        )
+
+
+def _env_kwargs(backend: str | None) -> dict:
+    return {} if backend is None else {"sim_options": {"backend": backend}}
+
+
+def cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
 
 
 def _median_rate(fn, count: int, repeats: int) -> float:
@@ -63,20 +107,43 @@ def _gym_env_rate(env, steps: int, repeats: int, warmup: int) -> float:
     return rate
 
 
-def single_env_rate(env_id: str, steps: int, repeats: int, warmup: int = 5) -> float:
+def single_env_rate(
+    env_id: str, steps: int, repeats: int, warmup: int = 5, backend: str | None = None
+) -> float:
     import gymnasium as gym
 
     import rover_slip_env  # noqa: F401
 
-    return _gym_env_rate(gym.make(env_id), steps, repeats, warmup)
+    return _gym_env_rate(gym.make(env_id, **_env_kwargs(backend)), steps, repeats, warmup)
 
 
-def vector_env_rate(env_id: str, n_envs: int, steps: int, repeats: int) -> float:
+def single_thread_rates(
+    env_ids: Sequence[str], steps: int, repeats: int, hc_steps: int | None, backend: str | None = None
+) -> dict:
+    """{"single": {id: steps/s}, "halfcheetah": steps/s or None}, measured in a fresh
+    interpreter with ``NUMBA_NUM_THREADS=1`` (and one BLAS / OpenMP thread)."""
+    code = (
+        "import json, sys; from rover_slip_env.tools import bench as b; a = json.loads(sys.argv[1]); "
+        "out = {'single': {i: b.single_env_rate(i, a['steps'], a['repeats'], backend=a['backend']) "
+        "for i in a['ids']}, 'halfcheetah': b.halfcheetah_rate(a['hc'], a['repeats']) if a['hc'] else None}; "
+        "print(json.dumps(out))"
+    )
+    args = {"ids": list(env_ids), "steps": steps, "repeats": repeats, "hc": hc_steps, "backend": backend}
+    env = {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    env.setdefault("PYTHONWARNINGS", "ignore")
+    out = subprocess.run(
+        [sys.executable, "-c", code, json.dumps(args)], check=True, capture_output=True, text=True, env=env
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def vector_env_rate(env_id: str, n_envs: int, steps: int, repeats: int, backend: str | None = None) -> float:
     import gymnasium as gym
 
     import rover_slip_env  # noqa: F401
 
-    env = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point")
+    kw = _env_kwargs(backend)
+    env = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", **kw)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     shape = env.action_space.shape
@@ -92,12 +159,14 @@ def vector_env_rate(env_id: str, n_envs: int, steps: int, repeats: int) -> float
     return rate
 
 
-def raw_stepper_rate(n_rovers: int, steps: int, repeats: int, dt: float = 0.5) -> float:
+def raw_stepper_rate(
+    n_rovers: int, steps: int, repeats: int, dt: float = 0.5, backend: str | None = None
+) -> float:
     from ..physics import RoverSim, load_rover, terrain
 
     rover = load_rover("iares")
     ter = terrain.flat(size=(400.0, 40.0), cell_size=0.1, origin=(-5.0, -20.0))
-    sim = RoverSim([rover] * n_rovers, ter)
+    sim = RoverSim([rover] * n_rovers, ter, **({} if backend is None else {"backend": backend}))
     rng = np.random.default_rng(0)
     y = np.linspace(-15, 15, n_rovers)
     state = sim.initial_state(y=y)
@@ -141,15 +210,138 @@ def memory_per_env(env_id: str, n_envs: int, steps: int = 3) -> dict:
     }
 
 
-def startup_seconds(env_id: str) -> float:
+def _rss_bytes() -> int:
+    """The process's resident memory [bytes] (``/proc/self/statm``; 0 where there is none)."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):  # pragma: no cover - not Linux
+        return 0
+
+
+def row_buffer_bytes(core) -> int:
+    """Bytes of every per-row array of a core: arrays with a leading axis of ``core.n`` rows
+    reachable from the core, its episode state, rover state and stepper (each buffer once)."""
+    from dataclasses import fields, is_dataclass
+
+    n, seen, total = core.n, set(), 0
+
+    def visit(x, depth=0):
+        nonlocal total
+        if isinstance(x, np.ndarray):
+            base = x
+            while isinstance(base.base, np.ndarray):
+                base = base.base
+            if x.ndim and x.shape[0] == n and id(base) not in seen:
+                seen.add(id(base))
+                total += base.nbytes
+        elif depth < 3 and is_dataclass(x) and not isinstance(x, type):
+            for f in fields(x):
+                visit(getattr(x, f.name), depth + 1)
+        elif depth < 2 and isinstance(x, (list, tuple)):
+            for v in x:
+                visit(v, depth + 1)
+
+    for obj in (core, core.sim):
+        for v in vars(obj).values():
+            visit(v)
+    return total
+
+
+def memory_rss(env_id: str, n_envs: int, steps: int = 3, backend: str | None = None) -> dict:
+    """In a fresh interpreter: the vector env's per-row buffer bytes and the resident-memory
+    growth of building, resetting and stepping it, each over ``n_envs`` (the terrains it
+    shares excluded from the growth)."""
     code = (
+        "import json, sys; import numpy as np, gymnasium as gym, rover_slip_env; "
+        "from rover_slip_env.tools import bench as b; a = json.loads(sys.argv[1]); "
+        "e0 = gym.make_vec(a['id'], num_envs=1, vectorization_mode='vector_entry_point', **a['kw']); "
+        "e0.reset(seed=0); e0.step(np.zeros(e0.action_space.shape, np.float32)); e0.close(); "
+        "r0 = b._rss_bytes(); "
+        "e = gym.make_vec(a['id'], num_envs=a['n'], vectorization_mode='vector_entry_point', **a['kw']); "
+        "e.reset(seed=0); z = np.zeros(e.action_space.shape, np.float32)\n"
+        "for _ in range(a['steps']): e.step(z)\n"
+        "c = e.unwrapped.core; w = c.sim.world; "
+        "print(json.dumps({'rss_growth_bytes': b._rss_bytes() - r0, "
+        "'row_buffer_bytes': b.row_buffer_bytes(c), "
+        "'shared_terrain_bytes': int(w.heights.nbytes + w.labels.nbytes)}))"
+    )
+    args = {"id": env_id, "n": n_envs, "steps": steps, "kw": _env_kwargs(backend)}
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    out = subprocess.run(
+        [sys.executable, "-c", code, json.dumps(args)], check=True, capture_output=True, text=True, env=env
+    )
+    m = json.loads(out.stdout.strip().splitlines()[-1])
+    growth = m["rss_growth_bytes"] - m["shared_terrain_bytes"]
+    return {
+        "n_envs": n_envs,
+        **m,
+        "row_buffer_bytes_per_env": m["row_buffer_bytes"] / n_envs,
+        "rss_growth_bytes_per_env": growth / n_envs,
+    }
+
+
+def _startup_code(env_id: str, backend: str | None) -> str:
+    return (
         "import time; t = time.perf_counter(); import gymnasium as gym, rover_slip_env; "
-        f"e = gym.make({env_id!r}); e.reset(seed=0); e.step(e.action_space.sample()); "
+        f"e = gym.make({env_id!r}, **{_env_kwargs(backend)!r}); e.reset(seed=0); "
+        "e.step(e.action_space.sample()); "
         "print(time.perf_counter() - t)"
     )
-    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)  # warm the caches
-    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
+
+
+def _run_timed(code: str, env: dict | None = None) -> float:
+    out = subprocess.run(
+        [sys.executable, "-c", code], check=True, capture_output=True, text=True, env=env
+    )
     return float(out.stdout.strip().splitlines()[-1])
+
+
+def startup_seconds(env_id: str, backend: str | None = None) -> float:
+    code = _startup_code(env_id, backend)
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)  # warm the caches
+    return _run_timed(code)
+
+
+def compile_seconds(env_id: str, backend: str | None = None) -> dict:
+    """The first run's start-up with an empty numba cache (``NUMBA_CACHE_DIR`` a fresh temp
+    directory: every compiled function compiles), the same once that cache is warm, and the
+    difference (the compile time a first run pays)."""
+    code = _startup_code(env_id, backend)
+    with tempfile.TemporaryDirectory(prefix="rover-slip-numba-") as d:
+        env = {**os.environ, "NUMBA_CACHE_DIR": d, "PYTHONWARNINGS": "ignore"}
+        cold = _run_timed(code, env)
+        warm = _run_timed(code, env)
+    return {"cold_s": cold, "warm_s": warm, "compile_s": cold - warm}
+
+
+def env_layer_seconds(env_id: str, n_envs: int, steps: int, repeats: int = 3) -> float:
+    """Median seconds per step of the env layer alone: ``RoverSim.step`` replaced by a replay
+    of one real step's result (so the rovers stand still; no episode ends:
+    ``immobilised_time`` and the step limit are lifted). ``n_envs = 0``: the single env through
+    ``gymnasium.make``; else the vector env of ``n_envs``."""
+    import gymnasium as gym
+
+    import rover_slip_env  # noqa: F401
+
+    kw = {"immobilised_time": 1e9, "max_episode_steps": 10**9}
+    if n_envs:
+        env = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", **kw)
+    else:
+        env = gym.make(env_id, **kw)
+    env.reset(seed=0)
+    core = env.unwrapped.core
+    sim = core.sim
+    result = sim.step(core.state, np.full((core.n, 6), 0.5 * core.w_max), core.dt)
+    sim.step = lambda state, rates, dt: result
+    a = np.full(env.action_space.shape, 0.5, np.float32)
+    times = []
+    for _ in range(steps + 3):
+        t = time.perf_counter()
+        env.step(a)
+        times.append(time.perf_counter() - t)
+    env.close()
+    return statistics.median(times[3:])
 
 
 def halfcheetah_rate(steps: int, repeats: int) -> float | None:
@@ -169,36 +361,54 @@ def run_benchmark(
     vector_steps: int = 5,
     repeats: int = 3,
     progress: bool = True,
+    compile_time: bool = True,
+    backend: str | None = None,
 ) -> dict:
     from tqdm.auto import tqdm
 
     import rover_slip_env
 
+    check_backend(backend)
     ids = list(rover_slip_env.ENV_IDS if env_ids is None else env_ids)
-    jobs = len(ids) + 2 * len(vector_sizes) + 3
+    jobs = 2 * len(vector_sizes) + 6 + int(compile_time)
     bar = tqdm(total=jobs, desc="bench", disable=not progress)
+    n_cores = cores()
     res: dict = {
-        "machine": {"python": sys.version.split()[0]},
+        "machine": {"python": sys.version.split()[0], "cores": n_cores, "backend": backend or "default"},
         "single_env_steps_per_s": {},
         "vector_env_steps_per_s": {},
+        "vector_env_steps_per_s_per_core": {},
         "raw_stepper_steps_per_s": {},
     }
-    hc = halfcheetah_rate(max(1000, 10 * single_steps), repeats)
+    one = single_thread_rates(ids, single_steps, repeats, max(1000, 10 * single_steps), backend)
+    hc = one["halfcheetah"]
     res["halfcheetah_v5_steps_per_s"] = hc
-    bar.update()
-    for env_id in ids:
-        res["single_env_steps_per_s"][env_id] = single_env_rate(env_id, single_steps, repeats)
-        bar.update()
+    res["single_env_steps_per_s"] = one["single"]
+    res["single_env_threads"] = 1
+    bar.update(2)
     for n in vector_sizes:
         steps = max(2, vector_steps if n > 64 else 10 * vector_steps)
-        res["vector_env_steps_per_s"][str(n)] = vector_env_rate(DEFAULT_ENV, n, steps, repeats)
+        rate = vector_env_rate(DEFAULT_ENV, n, steps, repeats, backend)
+        res["vector_env_steps_per_s"][str(n)] = rate
+        res["vector_env_steps_per_s_per_core"][str(n)] = rate / n_cores
         bar.update()
-        res["raw_stepper_steps_per_s"][str(n)] = raw_stepper_rate(n, steps, repeats)
+        res["raw_stepper_steps_per_s"][str(n)] = raw_stepper_rate(n, steps, repeats, backend=backend)
         bar.update()
-    res["memory"] = memory_per_env(DEFAULT_ENV, max(vector_sizes))
+    n_big = max(vector_sizes)
+    res["memory"] = memory_per_env(DEFAULT_ENV, n_big)
+    res["memory_rss"] = memory_rss(DEFAULT_ENV, n_big, backend=backend)
     bar.update()
-    res["startup_s"] = startup_seconds(DEFAULT_ENV)
+    n_layer = max([n for n in vector_sizes if n <= 1024] or [min(vector_sizes)])
+    res["env_layer_s_per_step"] = {
+        "single_N1": env_layer_seconds(DEFAULT_ENV, 0, max(20, single_steps)),
+        f"vector_N{n_layer}": env_layer_seconds(DEFAULT_ENV, n_layer, max(5, 2 * vector_steps)),
+    }
     bar.update()
+    res["startup_s"] = startup_seconds(DEFAULT_ENV, backend)
+    bar.update()
+    if compile_time:
+        res["numba_compile"] = compile_seconds(DEFAULT_ENV, backend)
+        bar.update()
     bar.close()
     if hc:
         res["ratios_to_halfcheetah"] = {
@@ -216,21 +426,41 @@ def format_table(res: dict) -> str:
         lines.append(f"| {name} | {v:,.0f} | {ratio} |")
 
     if hc:
-        lines.append(f"| HalfCheetah-v5, single env (reference) | {hc:,.0f} | 1 |")
+        lines.append(f"| HalfCheetah-v5, single env (reference, one thread) | {hc:,.0f} | 1 |")
     for k, v in res["single_env_steps_per_s"].items():
-        row(f"{k}, single env (gymnasium.make)", v)
+        row(f"{k}, single env (gymnasium.make, one thread)", v)
+    per_core = res.get("vector_env_steps_per_s_per_core", {})
+    n_cores = res.get("machine", {}).get("cores", 1)
     for k, v in res["vector_env_steps_per_s"].items():
-        row(f"{DEFAULT_ENV} vector env, N = {k} (env-steps/s)", v)
+        row(f"{DEFAULT_ENV} vector env, N = {k} (env-steps/s, {n_cores} cores)", v)
+        if k in per_core:
+            row(f"{DEFAULT_ENV} vector env, N = {k} (env-steps/s per core)", per_core[k])
     for k, v in res["raw_stepper_steps_per_s"].items():
         row(f"raw RoverSim.step, N = {k} (rover-steps/s)", v)
     m = res["memory"]
     lines += [
         "",
         f"memory: {m['per_env_bytes'] / 1024:.1f} kB per sub-env at N = {m['n_envs']} "
-        f"(peak {m['peak_bytes'] / 2**20:.1f} MiB, "
+        f"(tracemalloc peak {m['peak_bytes'] / 2**20:.1f} MiB, "
         f"shared terrain {m['shared_terrain_bytes'] / 2**20:.1f} MiB)",
-        f"start-up (import + make + reset + first step, caches warm): {res['startup_s']:.2f} s",
     ]
+    if "memory_rss" in res:
+        r = res["memory_rss"]
+        lines.append(
+            f"memory: per-row buffers {r['row_buffer_bytes_per_env'] / 1024:.2f} kB per sub-env, "
+            f"resident-memory growth {r['rss_growth_bytes_per_env'] / 1024:.2f} kB per sub-env "
+            f"at N = {r['n_envs']} (/proc/self/statm, shared terrain excluded)"
+        )
+    if "env_layer_s_per_step" in res:
+        parts = [f"{k}: {1e6 * v:,.0f} us" for k, v in res["env_layer_s_per_step"].items()]
+        lines.append("env layer per step (RoverSim.step excluded): " + ", ".join(parts))
+    lines.append(f"start-up (import + make + reset + first step, caches warm): {res['startup_s']:.2f} s")
+    if "numba_compile" in res:
+        c = res["numba_compile"]
+        lines.append(
+            f"first run (empty numba cache): {c['cold_s']:.2f} s, of which compiling {c['compile_s']:.2f} s "
+            f"(warm cache {c['warm_s']:.2f} s)"
+        )
     return "\n".join(lines)
 
 
@@ -283,6 +513,17 @@ def build_parser(prog: str = "rover-slip bench") -> argparse.ArgumentParser:
         "--vector-steps", type=int, default=5, help="timed steps per vector-env repeat (x10 for N <= 64)"
     )
     p.add_argument("--repeats", type=int, default=3, help="timed repeats; the median is reported")
+    p.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default=None,
+        help="RoverSim's stepper for every measurement (its backend option; default: RoverSim's default)",
+    )
+    p.add_argument(
+        "--no-compile-time",
+        action="store_true",
+        help="skip the first-run numba compile time (a fresh interpreter with an empty cache)",
+    )
     p.add_argument("--json", default=None, help="also write the results as JSON to this file (default: none)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
@@ -306,6 +547,8 @@ def main(argv: Sequence[str] | None = None, prog: str = "rover-slip bench") -> i
             a.vector_steps,
             a.repeats,
             not a.no_progress,
+            compile_time=not a.no_compile_time,
+            backend=a.backend,
         )
         print(format_table(res))
         if a.json:
