@@ -10,6 +10,10 @@ What differs from numpy is only the order of floating-point sums (numpy's pairwi
 3x3 Gaussian elimination instead of LAPACK), which moves results by a few ulp: the tests hold
 every field to 1e-12.
 
+Cost (``tools/bench_placement.py``, one thread, CPU time per row on a loaded 2-core machine):
+general search ~21-29 us, planar fast path ~4-7 us (the numpy reference ~220-480 us per row at
+N = 64).
+
 Exact planar fast path. Where the terrain around a hub is one plane (the planarity reach map
 of :class:`.terrain.CompiledTerrain` covers the wheel's reach, ``ceil(R / cell) + 1`` cells),
 the profile in the wheel plane is the line ``h(s) = h0 + m s`` (h0 the height at the hub, m
@@ -17,10 +21,11 @@ the slope along the heading) and the rim problem ``max_s h0 + m s + sqrt(R^2 - s
 closed-form solution ``z_hub = h0 + R sqrt(1 + m^2)`` at ``s* = m R / sqrt(1 + m^2)``. The
 rim samples the contact normal needs are evaluated on that line (no terrain look-ups). The
 general search returns the golden-section approximation of the same maximum, which lies below
-it by ``|H''| delta^2 / 2`` (delta the final golden bracket, ``2 ds GOLD^iters`` with
-``ds = 2 R / (K - 1)``; 14 iterations, K = 25: ~1e-10 m for the shipped wheels): the fast path
-is the more accurate one, and the two placements differ by that amount (hub heights, origin,
-attitude through the hub-plane fit), tested to 1e-9 m / 1e-8 rad. The contact normal on a plane
+it by at most ``|H''| w^2 / 2 = (1 + m^2)^(3/2) w^2 / (2 R)`` (w the final golden bracket,
+``2 ds GOLD^iters`` with ``ds = 2 R / (K - 1)``; at the defaults K = 25, 14 iterations: at most
+~3e-9 m for the shipped wheels on slopes up to 25 deg, ~6e-11 m seen): the fast path is the
+more accurate one, and the two placements differ by that amount (hub heights, origin, and the
+attitude through the hub-plane fit), which the tests hold them to. The contact normal on a plane
 is the plane's in both (the depth-weighted line through points of one line), except for a
 single-sample contact patch (very firm soil, nominal sinkage below the sample sag), where the
 reference takes the direction to the hub from the golden-section s*: there the fast path runs
