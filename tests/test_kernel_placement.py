@@ -215,6 +215,26 @@ def test_planar_fast_path_valid_on_shipped_terrains(common):
     _assert_close(_diff(place(sim, st, T), placement_to_records(sim.place(st))), _golden_bound(sim))
 
 
+def test_place_row_matches_numpy_at_the_border():
+    """Rovers straddling a terrain's border (contacts outside the grid read clamped heights,
+    ``inside`` is False): general search to 1e-12, fast path (a slope, whose clamped heights
+    leave the plane, and level ground) within the golden bound."""
+    rng = np.random.default_rng(8)
+    ts = [load_terrain("crater_field"), terrain.slope(15.0, 0.0, size=(8.0, 5.0), cell_size=0.05),
+          terrain.flat(size=(8.0, 5.0), cell_size=0.05)]
+    poses = []
+    for t in ts:
+        x0, x1, y0, y1 = t.extent
+        n = 6
+        lo, hi = rng.uniform(x0 - 0.2, x0 + 0.4, n), rng.uniform(x1 - 0.4, x1 + 0.2, n)
+        x = np.where(np.arange(n) % 2 == 0, lo, hi)
+        poses.append(np.stack([x, rng.uniform(y0 + 1.0, y1 - 1.0, n), rng.uniform(-np.pi, np.pi, n)], -1))
+    sim, st = _sim(ts, 6, rng, poses=poses)
+    ref, _ = _check(sim, st)
+    assert not ref["inside"].all()
+    _check(sim, st, planar=True)
+
+
 def test_rows_independent():
     """A batch equals each of its rows placed alone (bit for bit): rows on different
     terrains, rovers, soils, near and far from an edge."""
