@@ -10,9 +10,9 @@ What differs from numpy is only the order of floating-point sums (numpy's pairwi
 3x3 Gaussian elimination instead of LAPACK), which moves results by a few ulp: the tests hold
 every field to 1e-12.
 
-Cost (``tools/bench_placement.py``, one thread, CPU time per row on a loaded 2-core machine):
-general search ~21-29 us, planar fast path ~4-7 us (the numpy reference ~220-480 us per row at
-N = 64).
+Cost (``python -m rover_slip_env.tools.bench_placement``, one thread, CPU time per row on a
+loaded 2-core machine): general search ~21-29 us, planar fast path ~4-7 us (the numpy
+reference ~220-480 us per row at N = 64).
 
 Exact planar fast path. Where the terrain around a hub is one plane (the planarity reach map
 of :class:`.terrain.CompiledTerrain` covers the wheel's reach, ``ceil(R / cell) + 1`` cells),

@@ -1,6 +1,6 @@
 """Per-row cost of the compiled placement: general search vs the exact planar fast path.
 
-    NUMBA_NUM_THREADS=1 python tools/bench_placement.py
+    NUMBA_NUM_THREADS=1 python -m rover_slip_env.tools.bench_placement
 
 For each terrain, 64 seeded random IARES poses; for each pose one compiled loop of ``CALLS``
 ``place_row`` calls (the same row, so no Python in the timed path) timed with
