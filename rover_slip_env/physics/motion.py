@@ -11,11 +11,16 @@
 * :func:`max_hub_speed`: the fastest longitudinal hub speed the slip kinematics allows,
   ``R w_max / BRAKE_FLOOR + a`` (:mod:`.kinematics`), which sizes the envs' velocity bounds.
 
-Plain functions on numpy arrays (leading axis N rovers), nothing else inside.
+Plain functions on numpy arrays (leading axis N rovers), nothing else inside; the
+immobilisation rule is one compiled row function (:func:`immobilised_row`) that
+:func:`immobilised` runs over the rows and the compiled stepper (:mod:`.kernel.step`) calls.
 """
 
 from __future__ import annotations
 
+import math
+
+import numba as nb
 import numpy as np
 
 from .kinematics import BRAKE_FLOOR, SLIDE_SPEED
@@ -24,6 +29,7 @@ __all__ = [
     "IMMOBILISED_MIN_COMMAND",
     "IMMOBILISED_SPEED_FRACTION",
     "immobilised",
+    "immobilised_row",
     "max_hub_speed",
     "mean_hub_speed",
     "raw_traction",
@@ -66,10 +72,46 @@ def immobilised(
     ``wheel_rates`` (N, 6) rad/s, ``radius`` [m] and ``max_wheel_rate`` [rad/s] scalars or (N,).
     The hub speeds (not the speed of G) count, so a rover turning on the spot moves.
     """
-    rate = np.mean(np.abs(wheel_rates), axis=-1)
+    twist = np.ascontiguousarray(twist, dtype=float)
+    lever = np.ascontiguousarray(lever, dtype=float)
+    om = np.ascontiguousarray(wheel_rates, dtype=float)
+    N = om.shape[0]
+    R = np.ascontiguousarray(np.broadcast_to(np.asarray(radius, dtype=float), (N,)))
+    wmax = np.ascontiguousarray(np.broadcast_to(np.asarray(max_wheel_rate, dtype=float), (N,)))
+    return _immobilised_rows(twist, lever, om, R, wmax, float(speed_fraction), float(min_command))
+
+
+@nb.njit(cache=True)
+def immobilised_row(twist, lever, wheel_rates, radius, max_wheel_rate, speed_fraction, min_command):
+    """:func:`immobilised` of one rover: ``twist`` (6,), ``lever`` (6, 3) m, ``wheel_rates`` (6,)
+    rad/s, ``radius`` m and ``max_wheel_rate`` rad/s scalars. The means are sums over the six
+    wheels in wheel order divided by 6 (numpy's order for six numbers)."""
+    rate = 0.0
+    for i in range(6):
+        rate += abs(wheel_rates[i])
+    rate = rate / 6.0
     commanding = rate >= min_command * max_wheel_rate
-    still = mean_hub_speed(twist, lever) < speed_fraction * (rate * radius)
-    return commanding & still
+    V0, V1, V2, O0, O1, O2 = twist[0], twist[1], twist[2], twist[3], twist[4], twist[5]
+    hs = 0.0
+    for i in range(6):
+        r0, r1, r2 = lever[i, 0], lever[i, 1], lever[i, 2]
+        v0 = V0 + (O1 * r2 - O2 * r1)
+        v1 = V1 + (O2 * r0 - O0 * r2)
+        v2 = V2 + (O0 * r1 - O1 * r0)
+        hs += math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    hs = hs / 6.0
+    still = hs < speed_fraction * (rate * radius)
+    return commanding and still
+
+
+@nb.njit(cache=True)
+def _immobilised_rows(twist, lever, wheel_rates, radius, max_wheel_rate, speed_fraction, min_command):
+    out = np.empty(twist.shape[0], dtype=np.bool_)
+    for r in range(twist.shape[0]):
+        out[r] = immobilised_row(
+            twist[r], lever[r], wheel_rates[r], radius[r], max_wheel_rate[r], speed_fraction, min_command
+        )
+    return out
 
 
 def max_hub_speed(radius, max_wheel_rate, slide_speed=SLIDE_SPEED):

@@ -55,10 +55,12 @@ from .wheel_forward import V_EPS
 from .wheel_soil import saturation_force, sinkage
 from .world import TerrainStack
 
-__all__ = ["MODELS", "RoverState", "Placement", "Drive", "Evaluation", "StepInfo", "RoverSim"]
+__all__ = ["MODELS", "BACKENDS", "RoverState", "Placement", "Drive", "Evaluation", "StepInfo", "RoverSim"]
 
 #: Rover models of :class:`RoverSim`: the paper's chain and the kinematically coupled one.
 MODELS = ("edres", "coupled")
+#: Implementations of :meth:`RoverSim.step`: this module (the reference) and the compiled one.
+BACKENDS = ("numpy", "numba")
 
 
 @dataclass(frozen=True)
@@ -245,9 +247,16 @@ def check_sim_options(opts) -> None:
             if not isinstance(v, str) or v not in MODELS:
                 raise ValueError(f"sim_options.model = {v!r} is not a rover model; allowed: {list(MODELS)}")
             continue
+        if k == "backend":
+            if not isinstance(v, str) or v not in BACKENDS:
+                raise ValueError(
+                    f"sim_options.backend = {v!r} is not a stepper backend; allowed: {list(BACKENDS)}"
+                )
+            continue
         if k not in SIM_OPTION_BOUNDS:
             raise ValueError(
-                f"sim_options: unknown option {k!r}; allowed: {['model', 'dig_in', *SIM_OPTION_BOUNDS]}"
+                f"sim_options: unknown option {k!r}; "
+                f"allowed: {['model', 'dig_in', 'backend', *SIM_OPTION_BOUNDS]}"
             )
         kind, lo, hi, unit, meaning = SIM_OPTION_BOUNDS[k]
         if kind.endswith("?") and v is None:
@@ -314,6 +323,11 @@ class RoverSim:
     dig_in : the coupled model's dig-in law (:class:`.sinkage_state.DigInParams`, default the K10
         fit :data:`.sinkage_state.DEFAULT_DIG_IN`, or a mapping of some of its fields over that
         default); EDRES keeps the static sinkage
+    backend : "numpy" (default: this module, the readable reference) or "numba" (the
+        compiled step of :mod:`.kernel`, one call per step, rows independent; same
+        RoverState / StepInfo). What the compiled step does not cover runs on numpy for the
+        whole sim, the reason in :attr:`backend_note` (:attr:`backend_in_use` says which runs).
+        Only :meth:`step` is compiled; :meth:`place` and :meth:`evaluate` stay numpy.
     """
 
     def __init__(
@@ -336,7 +350,10 @@ class RoverSim:
         edge_substep: float = 0.002,
         edge_max_substeps: int = 64,
         dig_in: DigInParams | Mapping = DEFAULT_DIG_IN,
+        backend: str = "numpy",
     ):
+        if not isinstance(backend, str) or backend not in BACKENDS:
+            raise ValueError(f"backend = {backend!r} is not a stepper backend; allowed: {list(BACKENDS)}")
         if model not in MODELS:
             raise ValueError(f"model = {model!r} is not a rover model; allowed: {list(MODELS)}")
         v_eps = float(v_eps)
@@ -401,7 +418,22 @@ class RoverSim:
         self._warm_ok = np.zeros(N, dtype=bool)
         self._warm_cmd = np.zeros((N, 6))
         self._warm_mlim = np.zeros((N, 6), dtype=bool)
+        self._compiled = None
         self.set_soils(soils)
+        self.backend = backend
+        self.backend_note: str | None = None  # why backend="numba" runs on numpy (None: it does not)
+        if backend == "numba":
+            from .kernel.sim import CompiledStepper, unsupported_reason
+
+            self.backend_note = unsupported_reason(self)
+            if self.backend_note is None:
+                self._compiled = CompiledStepper(self)
+
+    @property
+    def backend_in_use(self) -> str:
+        """The backend that :meth:`step` runs: ``backend``, or "numpy" where the compiled
+        step does not cover this sim (:attr:`backend_note`)."""
+        return "numba" if self._compiled is not None else "numpy"
 
     # --- parameters -----------------------------------------------------------------------
     @property
@@ -437,6 +469,7 @@ class RoverSim:
         self._soil_batch = SoilBatch.stack(self.soils)
         self._place_cache = None
         self._warm_ok[idx] = False
+        self._repack()
 
     def set_terrain_index(self, rovers, k) -> None:
         k = np.broadcast_to(np.asarray(k, dtype=np.int64), np.shape(np.atleast_1d(rovers)))
@@ -445,6 +478,7 @@ class RoverSim:
         self.terrain_index[np.atleast_1d(rovers)] = k
         self._place_cache = None
         self._warm_ok[np.atleast_1d(rovers)] = False
+        self._repack()
 
     def set_gravity(self, g, rovers=None) -> None:
         """Gravity [m/s^2] of some rovers (default all), e.g. the body of a newly drawn soil."""
@@ -455,6 +489,12 @@ class RoverSim:
         self._g[idx] = g
         self._place_cache = None
         self._warm_ok[idx] = False
+        self._repack()
+
+    def _repack(self) -> None:
+        """The compiled step re-packs its records (soils, gravity, terrain index) before its next step."""
+        if getattr(self, "_compiled", None) is not None:
+            self._compiled.invalidate()
 
     def initial_state(self, x=0.0, y=0.0, yaw=0.0) -> RoverState:
         pose = np.stack(np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (x, y, yaw))), -1)
@@ -869,6 +909,8 @@ class RoverSim:
             )
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt = {dt!r} must be a finite number > 0 s")
+        if self._compiled is not None:
+            return self._compiled.step(state, om, float(dt))
         idx = np.arange(N)
         ev = self._evaluate(state, om, idx)
         pose = state.pose.copy()

@@ -19,10 +19,12 @@ import numpy as np
 from .statics import STATICS_WORK, chol_solve6, solve_contact_forces
 from .wheel import _sign, saturation_force_at, wheel_response
 
-__all__ = ["EDRES_WORK", "twist_fit", "evaluate_edres_row"]
+__all__ = ["EDRES_WORK", "EDRES_FLAGS", "twist_fit", "evaluate_edres_row"]
 
 #: float64 scratch of :func:`evaluate_edres_row` (statics work, then its own arrays).
-EDRES_WORK = STATICS_WORK + 6 + 18 + 18 + 18 + 18 + 6 + 6 + 6 + 36 + 6
+EDRES_WORK = STATICS_WORK + 6 + 18 + 18 + 18 + 18 + 6 + 36 + 6
+#: u1 scratch of :func:`evaluate_edres_row` (two loaded sets).
+EDRES_FLAGS = 12
 
 
 @nb.njit(cache=True)
@@ -83,11 +85,11 @@ def twist_fit(v_hub, hubs, com, loaded, M, rhs, out):
 
 
 @nb.njit(cache=True)
-def evaluate_edres_row(rover, opts, soils, pl, omega, ev, work):
+def evaluate_edres_row(rover, opts, soils, pl, omega, ev, work, flags):
     """EDRES evaluation of one rover at its placement ``pl`` (PLACEMENT_DTYPE record) with
     wheel rates ``omega`` (6,) rad/s: writes every field of the EVAL_DTYPE record ``ev``.
     ``rover``: ROVER_DTYPE record; ``opts``: OPTIONS_DTYPE record; ``soils``: SOIL_DTYPE
-    table (``pl.soil_index`` indexes it); ``work``: EDRES_WORK floats."""
+    table (``pl.soil_index`` indexes it); ``work``: EDRES_WORK floats, ``flags``: EDRES_FLAGS uint8."""
     R = rover.radius
     b = rover.width
     g = rover.g
@@ -104,10 +106,8 @@ def evaluate_edres_row(rover, opts, soils, pl, omega, ev, work):
     o += 18
     bal_f = work[o : o + 18].reshape(6, 3)
     o += 18
-    tact = work[o : o + 6]
-    o += 6
-    bal_loaded = work[o : o + 6]
-    o += 6
+    tact = flags[0:6]
+    bal_loaded = flags[6:12]
     fixed = work[o : o + 6]
     o += 6
     M = work[o : o + 36].reshape(6, 6)
@@ -124,13 +124,25 @@ def evaluate_edres_row(rover, opts, soils, pl, omega, ev, work):
         for c in range(3):
             fmask[i, c] = 0.0
             fval[i, c] = 0.0
-    stable, res = solve_contact_forces(pl.contacts, pl.com, pl.frames, wrench, loaded, fmask, fval, forces, sw)
+    stable, res = solve_contact_forces(
+        pl.contacts, pl.com, pl.frames, wrench, loaded, fmask, fval, forces, sw
+    )
     ev.stable = stable
     ev.residual = res
     for i in range(6):
         wheel_response(
-            forces[i, 0], forces[i, 1], forces[i, 2], omega[i], soils[pl.soil_index[i]], R, b, g, slide, False,
-            ev, i,
+            forces[i, 0],
+            forces[i, 1],
+            forces[i, 2],
+            omega[i],
+            soils[pl.soil_index[i]],
+            R,
+            b,
+            g,
+            slide,
+            False,
+            ev,
+            i,
         )
     # the balanced solution (the last traction solve that held the wrench)
     bal_stable = stable
@@ -168,17 +180,19 @@ def evaluate_edres_row(rover, opts, soils, pl, omega, ev, work):
             fmask[i, 1] = fixed[i]
             fmask[i, 2] = fixed[i]
             tact[i] = pl.in_reach[i]
-        tstable, tres = solve_contact_forces(pl.contacts, pl.com, pl.frames, wrench, tact, fmask, fval, tf, sw)
+        tstable, tres = solve_contact_forces(
+            pl.contacts, pl.com, pl.frames, wrench, tact, fmask, fval, tf, sw
+        )
         ok = tstable or not bal_stable  # infeasible: fall back to the balanced loads
         if not ok:
             limited = True
         for i in range(6):
             if ok:
-                loaded[i] = 1 if tact[i] != 0.0 else 0
+                loaded[i] = tact[i]
                 for c in range(3):
                     forces[i, c] = tf[i, c]
             else:
-                loaded[i] = 1 if bal_loaded[i] != 0.0 else 0
+                loaded[i] = bal_loaded[i]
                 forces[i, 0] = bal_f[i, 0]
                 for c in range(1, 3):
                     forces[i, c] = fval[i, c] if fixed[i] != 0.0 else 0.0
@@ -203,8 +217,18 @@ def evaluate_edres_row(rover, opts, soils, pl, omega, ev, work):
                 ev.residual = tres
         for i in range(6):
             wheel_response(
-                forces[i, 0], forces[i, 1], forces[i, 2], omega[i], soils[pl.soil_index[i]], R, b, g, slide,
-                fixed[i] != 0.0 and loaded[i] != 0, ev, i,
+                forces[i, 0],
+                forces[i, 1],
+                forces[i, 2],
+                omega[i],
+                soils[pl.soil_index[i]],
+                R,
+                b,
+                g,
+                slide,
+                fixed[i] != 0.0 and loaded[i] != 0,
+                ev,
+                i,
             )
     ev.stable = ev.stable and not limited
     ev.traction_limited = limited
@@ -235,6 +259,7 @@ def evaluate_edres_rows(rovers, opts1, soils, pls, omega, evs):
     """:func:`evaluate_edres_row` over the rows of a batch (for tests and the numpy bridge);
     ``opts1`` a 1-element OPTIONS_DTYPE array."""
     work = np.empty(EDRES_WORK)
+    flags = np.empty(EDRES_FLAGS, dtype=np.uint8)
     o = opts1[0]
     for r in range(pls.shape[0]):
-        evaluate_edres_row(rovers[r], o, soils, pls[r], omega[r], evs[r], work)
+        evaluate_edres_row(rovers[r], o, soils, pls[r], omega[r], evs[r], work, flags)

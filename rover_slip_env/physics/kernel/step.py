@@ -1,0 +1,266 @@
+"""One row's rover step, compiled: :meth:`..stepper.RoverSim.step` per rover, and the batch.
+
+Per row, as the numpy reference does it for that row alone (rows never read each other):
+
+1. the first evaluation on the cached placement (the one the last step left at this pose) or
+   a new one (:func:`.placement.place_row`);
+2. the sub-step plan of ``stepper._SubstepPlan``: ``ceil(v dt / L)`` coarse sub-steps (v the
+   fastest hub, L ``coarse_substep``, at most ``max_substeps``); near a DEM edge (a hub within
+   R + L of an edge node) and pressing on it (a loaded wheel saturated, or the fastest hub
+   ``edge_slowdown`` slower than at the row's previous evaluation, ``STATE_DTYPE.edge_speed``)
+   re-planned over the time left with ``edge_substep`` (at most ``edge_max_substeps`` in the
+   step), and back when that no longer holds;
+3. per sub-step: placement and evaluation (from the second on), the pose update by the
+   velocity of B ``V + Omega x (B - G)`` and the yaw rate, the coupled model's dig-in
+   relaxation (the exact exponential of :func:`..sinkage_state.relax`);
+4. the yaw wrapped to [-pi, pi), the time advanced, the placement at the new pose, the
+   StepInfo quantities (the last sub-step's evaluation, the immobilisation flag of
+   :func:`..motion.immobilised_row`, the sub-step and Newton counts).
+
+Only the EDRES evaluation is compiled here (:func:`.edres.evaluate_edres_row`); the coupled
+model's per-row evaluation lives in ``kernel/coupled.py`` (issue 13, kcoupled) and is not
+merged yet: :class:`.sim.CompiledStepper` refuses ``model="coupled"`` and the numpy stepper
+runs it (:attr:`..stepper.RoverSim.backend_note` says so).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from ..motion import IMMOBILISED_MIN_COMMAND, IMMOBILISED_SPEED_FRACTION, immobilised_row
+from .edres import EDRES_FLAGS, EDRES_WORK, evaluate_edres_row
+from .layout import MODEL_COUPLED
+from .placement import _near_edge, place_row
+
+__all__ = ["STEP_WORK", "STEP_FLAGS", "copy_placement", "step_row", "step_batch"]
+
+#: float64 scratch of :func:`step_row` (the evaluation's, then the lever arms).
+STEP_WORK = EDRES_WORK + 18
+#: uint8 scratch of :func:`step_row`.
+STEP_FLAGS = EDRES_FLAGS
+
+
+@nb.njit(cache=True)
+def copy_placement(src, dst):
+    """Copy one PLACEMENT_DTYPE record into another, field by field."""
+    for a in range(3):
+        dst.origin[a] = src.origin[a]
+        dst.com[a] = src.com[a]
+        for c in range(3):
+            dst.rotation[a, c] = src.rotation[a, c]
+    for w in range(6):
+        for a in range(3):
+            dst.hubs[w, a] = src.hubs[w, a]
+            dst.contacts[w, a] = src.contacts[w, a]
+            for c in range(3):
+                dst.frames[w, a, c] = src.frames[w, a, c]
+        dst.in_reach[w] = src.in_reach[w]
+        dst.suspension[w] = src.suspension[w]
+        dst.soil_index[w] = src.soil_index[w]
+    dst.inside = src.inside
+
+
+@nb.njit(cache=True)
+def _evaluate(rover, opts, soils, pl, omega, ev, work, flags):
+    if opts.model == MODEL_COUPLED:
+        raise NotImplementedError("kernel.step: the coupled model's compiled evaluation is not merged yet")
+    evaluate_edres_row(rover, opts, soils, pl, omega, ev, work, flags)
+
+
+@nb.njit(cache=True)
+def _max_hub_speed(ev):
+    v = 0.0
+    for w in range(6):
+        a = ev.hub_velocity[w, 0]
+        b = ev.hub_velocity[w, 1]
+        c = ev.hub_velocity[w, 2]
+        v = max(v, math.sqrt(a * a + b * b + c * c))
+    return v
+
+
+@nb.njit(cache=True)
+def _near_and_pressing(T, rover, opts, pl, ev, speed, edge_speed, coarse):
+    """The edge rule's trigger: a hub within R + coarse of an edge node, and a loaded wheel
+    saturated or the fastest hub slower than ``(1 - edge_slowdown)`` of the last one."""
+    if not opts.edge_on:
+        return False
+    if not _near_edge(T, rover.terrain, pl.hubs, rover.radius + coarse):
+        return False
+    sat = False
+    for w in range(6):
+        if ev.saturated[w] and ev.loaded[w]:
+            sat = True
+    slowed = speed < (1.0 - opts.edge_slowdown) * edge_speed
+    return sat or slowed
+
+
+@nb.njit(cache=True)
+def step_row(
+    T,
+    rover,
+    opts,
+    soils,
+    state,
+    omega,
+    dt,
+    cache_ok,
+    pl_cache,
+    out_state,
+    ev,
+    pl_new,
+    pl_work,
+    pscr,
+    work,
+    flags,
+):
+    """Advance one rover by ``dt`` [s] at ``omega`` (6,) rad/s.
+
+    ``T`` the :class:`.terrain.CompiledTerrain`; ``rover``, ``opts``, ``soils``: its
+    ROVER_DTYPE record, the OPTIONS_DTYPE record, the SOIL_DTYPE table; ``state``: the
+    STATE_DTYPE record in, ``out_state`` the record out (pose, time, dig-in, edge speed; the
+    warm-start fields copied); ``cache_ok``: ``pl_cache`` (PLACEMENT_DTYPE) is the placement at
+    ``state``'s pose and dig-in; ``ev`` (EVAL_DTYPE) out: the evaluation at the start of the
+    last sub-step; ``pl_new`` out: the placement at the new pose; ``pl_work``, ``pscr``
+    (placement scratch), ``work`` (STEP_WORK floats), ``flags`` (STEP_FLAGS uint8): scratch.
+    Returns ``(substeps, newton_iterations, immobilised)``."""
+    coupled = opts.model == MODEL_COUPLED
+    pose = out_state.pose
+    dig = out_state.dig_in
+    for a in range(3):
+        pose[a] = state.pose[a]
+    for w in range(6):
+        dig[w] = state.dig_in[w] if coupled else 0.0
+    for q in range(12):
+        out_state.warm_q[q] = state.warm_q[q]
+    out_state.warm_ok = state.warm_ok
+    for w in range(6):
+        out_state.warm_cmd[w] = state.warm_cmd[w]
+        out_state.warm_mlim[w] = state.warm_mlim[w]
+    ework = work[:EDRES_WORK]
+    lever = work[EDRES_WORK : EDRES_WORK + 18].reshape(6, 3)
+    if cache_ok:
+        copy_placement(pl_cache, pl_work)
+    else:
+        place_row(T, rover, opts, soils, pose, dig, pl_work, pscr)
+    _evaluate(rover, opts, soils, pl_work, omega, ev, ework, flags)
+    newton = ev.newton_iterations
+    # the sub-step plan (stepper._SubstepPlan), forced at the start of the step
+    coarse = rover.coarse_substep
+    edge_speed = state.edge_speed
+    remaining = dt
+    nsub = 0
+    speed = _max_hub_speed(ev)
+    near = _near_and_pressing(T, rover, opts, pl_work, ev, speed, edge_speed, coarse)
+    edge_speed = speed
+    L = opts.edge_substep if near else coarse
+    cap = (opts.edge_max_substeps if near else opts.max_substeps) - nsub
+    n = min(max(np.ceil(speed * remaining / L), 1.0), float(max(cap, 1)))
+    left = np.int64(n)
+    h = remaining / left
+    fine = near
+    first = True
+    while left > 0:
+        if not first:
+            place_row(T, rover, opts, soils, pose, dig, pl_work, pscr)
+            _evaluate(rover, opts, soils, pl_work, omega, ev, ework, flags)
+            newton += ev.newton_iterations
+            speed = _max_hub_speed(ev)
+            near = _near_and_pressing(T, rover, opts, pl_work, ev, speed, edge_speed, coarse)
+            edge_speed = speed
+            if near != fine:
+                L = opts.edge_substep if near else coarse
+                cap = (opts.edge_max_substeps if near else opts.max_substeps) - nsub
+                n = min(max(np.ceil(speed * remaining / L), 1.0), float(max(cap, 1)))
+                left = np.int64(n)
+                h = remaining / left
+                fine = near
+        first = False
+        V0, V1 = ev.twist[0], ev.twist[1]
+        O0, O1, O2 = ev.twist[3], ev.twist[4], ev.twist[5]
+        b0 = pl_work.origin[0] - pl_work.com[0]
+        b1 = pl_work.origin[1] - pl_work.com[1]
+        b2 = pl_work.origin[2] - pl_work.com[2]
+        vb0 = V0 + (O1 * b2 - O2 * b1)
+        vb1 = V1 + (O2 * b0 - O0 * b2)
+        pose[0] += vb0 * h
+        pose[1] += vb1 * h
+        pose[2] += O2 * h
+        if coupled:  # the exact exponential of the dig-in law over the sub-step
+            for w in range(6):
+                length = ev.dig_in_length[w]
+                x = ev.dig_in_speed[w] * h / length if length > 0 else np.inf
+                et = ev.dig_in_target[w]
+                dig[w] = et + (dig[w] - et) * math.exp(-x)
+        nsub += 1
+        left -= 1
+        remaining -= h
+    pose[2] = (pose[2] + math.pi) % (2 * math.pi) - math.pi
+    out_state.time = state.time + dt
+    out_state.edge_speed = edge_speed
+    for w in range(6):
+        for a in range(3):
+            lever[w, a] = pl_work.hubs[w, a] - pl_work.com[a]
+    immob = immobilised_row(
+        ev.twist,
+        lever,
+        omega,
+        rover.radius,
+        rover.max_wheel_rate,
+        IMMOBILISED_SPEED_FRACTION,
+        IMMOBILISED_MIN_COMMAND,
+    )
+    place_row(T, rover, opts, soils, pose, dig, pl_new, pscr)
+    return nsub, newton, immob
+
+
+@nb.njit(cache=True, parallel=True)
+def step_batch(
+    T,
+    rovers,
+    opts1,
+    soils,
+    states,
+    omega,
+    dt,
+    cache_ok,
+    pl_cache,
+    out_states,
+    evs,
+    pl_new,
+    pl_work,
+    pscr,
+    substeps,
+    newton,
+    immob,
+):
+    """:func:`step_row` for every row, rows in parallel (``nb.prange``; each row reads only its
+    own inputs and writes only its own outputs and scratch row: ``pl_work``, ``pscr`` have one
+    record per row). ``opts1``: (1,) OPTIONS_DTYPE; ``cache_ok`` (N,) bool; ``substeps``,
+    ``newton`` (N,) int64 and ``immob`` (N,) bool out."""
+    for r in nb.prange(states.shape[0]):
+        work = np.empty(STEP_WORK)
+        flags = np.empty(STEP_FLAGS, dtype=np.uint8)
+        ns, nt, im = step_row(
+            T,
+            rovers[r],
+            opts1[0],
+            soils,
+            states[r],
+            omega[r],
+            dt,
+            cache_ok[r],
+            pl_cache[r],
+            out_states[r],
+            evs[r],
+            pl_new[r],
+            pl_work[r],
+            pscr[r],
+            work,
+            flags,
+        )
+        substeps[r] = ns
+        newton[r] = nt
+        immob[r] = im
