@@ -80,7 +80,7 @@ class CompiledStepper:
             opts,
             pack_soils(sim.soils),
             np.zeros(N, PLACEMENT_DTYPE),
-            placement_scratch(N, opts),
+            placement_scratch(N),
         )
         return self._params
 

@@ -85,9 +85,12 @@ def _max_hub_speed(ev):
 def _near_and_pressing(T, rover, opts, pl, ev, speed, edge_speed, coarse):
     """The edge rule's trigger: a hub within R + coarse of an edge node, and a loaded wheel
     saturated or the fastest hub slower than ``(1 - edge_slowdown)`` of the last one."""
-    if not opts.edge_on:
+    k = rover.terrain
+    if not (opts.edge_on and T.edge_any[k]):
         return False
-    if not _near_edge(T, rover.terrain, pl.hubs, rover.radius + coarse):
+    ox, oy = T.origin[k, 0], T.origin[k, 1]
+    ny, nx = T.shape[k, 0], T.shape[k, 1]
+    if not _near_edge(T.edge_dist, k, T.cell[k], ox, oy, ny, nx, pl.hubs, rover.radius + coarse):
         return False
     sat = False
     for w in range(6):
