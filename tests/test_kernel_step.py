@@ -135,9 +135,10 @@ def test_evaluation_from_numpy_placements_equals_reference():
 try:
     from rover_slip_env.physics.kernel import placement as _placement  # noqa: F401
 except ImportError:  # kplace's compiled placement (issue 13) not merged into this branch yet
-    pytestmark_steps = pytest.mark.skip(reason="kernel/placement.py (the compiled placement) not merged")
+    HAVE_PLACEMENT = False
 else:
-    pytestmark_steps = pytest.mark.usefixtures()
+    HAVE_PLACEMENT = True
+pytestmark_steps = pytest.mark.skipif(not HAVE_PLACEMENT, reason="kernel/placement.py not merged")
 
 STEP_FIELDS = ["Fn", "Ft", "Fl", "slip", "lateral_slip", "sinkage", "R_r", "R_b", "twist", "hub_velocity"]
 FORCE_FIELDS = ("Fn", "Ft", "Fl", "R_r", "R_b")

@@ -12,11 +12,8 @@ Departures (rounding only):
   branch-point / series start (numpy: ``scipy.special.lambertw``); both are followed by the
   same two Newton steps on ``h(u) = r``, which bring either to full precision: the resultant
   slip agrees to ~1e-15 relative;
-* the Bekker shape factor uses ``math.lgamma`` (numpy: ``scipy.special.gammaln``), equal to
-  an ulp.
-
-:func:`sinkage` is also the nominal-load sinkage of the compiled placement (the depth band of
-the contact normal, ``z0 = z_s(M g / 6)``).
+* the sinkage is :func:`.soil_law.sinkage_soil` (shared with the compiled placement), whose
+  shape factor uses ``math.lgamma`` (numpy: ``scipy.special.gammaln``), equal to an ulp.
 """
 
 from __future__ import annotations
@@ -27,6 +24,11 @@ import numba as nb
 import numpy as np
 
 from ..kinematics import BRAKE_FLOOR
+from .soil_law import shape_factor, sinkage_soil
+
+#: The sinkage [m] of ``Fn`` [N] on a SOIL_DTYPE record (kplace's :func:`.soil_law.sinkage_soil`:
+#: the closed form for l_c >= b, the shared Newton iteration of :mod:`.._kernels` below).
+sinkage = sinkage_soil
 
 __all__ = [
     "shape_factor",
@@ -42,8 +44,6 @@ __all__ = [
     "wheel_response",
 ]
 
-_SQRT2 = math.sqrt(2.0)
-_SQRTPI = math.sqrt(math.pi)
 _H_SERIES_U = 0.1  # as wheel_soil._H_SERIES_U
 _INV_E = math.exp(-1.0)
 
@@ -56,55 +56,6 @@ def _sign(x):
     if x < 0.0:
         return -1.0
     return 0.0
-
-
-@nb.njit(cache=True)
-def shape_factor(n):
-    """``sqrt(pi) Gamma(n+1) / (sqrt(2) Gamma(n+3/2))`` (wheel_soil._shape_factor)."""
-    return _SQRTPI / _SQRT2 * math.exp(math.lgamma(n + 1.0) - math.lgamma(n + 1.5))
-
-
-@nb.njit(cache=True)
-def sinkage(Fn, soil, R, b):
-    """Sinkage [m] of a wheel of radius ``R`` and width ``b`` [m] under ``Fn`` [N]
-    (:func:`..wheel_soil.sinkage`: closed form for l_c >= b, monotone Newton in ln z below)."""
-    if not Fn > 0.0:
-        return 0.0
-    n = soil.n
-    kc = soil.k_c
-    kphi = soil.k_phi
-    C = shape_factor(n)
-    k_wide = kc / b + kphi
-    z_wide = (Fn / (C * b * math.sqrt(R) * k_wide)) ** (1.0 / (n + 0.5))
-    z_b = b**2 / (2.0 * R)
-    if z_wide >= z_b:
-        return z_wide
-    A = C * b * kc / _SQRT2
-    B = C * b * math.sqrt(R) * kphi
-    lnF = math.log(Fn)
-    yA = (lnF - math.log(A)) / n if A > 0 else np.inf
-    yB = (lnF - math.log(B)) / (n + 0.5) if B > 0 else np.inf
-    y = min(yA, yB)
-    if A > 0 and B > 0:
-        lnA = math.log(A)
-        lnB = math.log(B)
-        converged = False
-        for _ in range(200):
-            ta = lnA + n * y
-            tb = lnB + (n + 0.5) * y
-            m = max(ta, tb)
-            ea = math.exp(ta - m)
-            eb = math.exp(tb - m)
-            f = m + math.log(ea + eb) - lnF
-            df = (n * ea + (n + 0.5) * eb) / (ea + eb)
-            step = f / df
-            y -= step
-            if abs(step) <= 1e-12 * max(1.0, abs(y)):
-                converged = True
-                break
-        if not converged:
-            raise RuntimeError("sinkage: Newton iteration did not converge")
-    return math.exp(y)
 
 
 @nb.njit(cache=True)
