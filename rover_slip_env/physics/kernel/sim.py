@@ -17,6 +17,7 @@ reference does), so Wong-Reece soils need no fallback there.
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 
 from .layout import (
@@ -86,7 +87,7 @@ class CompiledStepper:
 
     def step(self, state, om: np.ndarray, dt: float):
         from ..stepper import Placement, RoverState, StepInfo
-        from .step import step_batch
+        from .step import PARALLEL_MIN_ROWS, step_batch, step_serial
 
         sim = self.sim
         N = sim.n
@@ -114,7 +115,8 @@ class CompiledStepper:
         newton = np.zeros(N, dtype=np.int64)
         immob = np.zeros(N, dtype=np.bool_)
         om = np.ascontiguousarray(om, dtype=float)
-        step_batch(
+        run = step_batch if (N >= PARALLEL_MIN_ROWS and nb.get_num_threads() > 1) else step_serial
+        run(
             self.terrain,
             rovers,
             opts,

@@ -35,12 +35,24 @@ from .edres import EDRES_FLAGS, EDRES_WORK, evaluate_edres_row
 from .layout import MODEL_COUPLED
 from .placement import _near_edge, place_row
 
-__all__ = ["STEP_WORK", "STEP_FLAGS", "copy_placement", "step_row", "step_batch"]
+__all__ = [
+    "STEP_WORK",
+    "STEP_FLAGS",
+    "PARALLEL_MIN_ROWS",
+    "copy_placement",
+    "step_row",
+    "step_batch",
+    "step_serial",
+]
 
 #: float64 scratch of :func:`step_row` (the evaluation's, then the lever arms).
 STEP_WORK = EDRES_WORK + 18
 #: uint8 scratch of :func:`step_row`.
 STEP_FLAGS = EDRES_FLAGS
+#: Fewest rows for which :class:`.sim.CompiledStepper` runs the threaded :func:`step_batch`
+#: (below, and on one numba thread, :func:`step_serial`): a thread-pool launch costs more than
+#: a few hundred rows gain on two cores (measured: benchmarks/stepper_speed.py).
+PARALLEL_MIN_ROWS = 256
 
 
 @nb.njit(cache=True)
@@ -246,6 +258,54 @@ def step_batch(
     for r in nb.prange(states.shape[0]):
         work = np.empty(STEP_WORK)
         flags = np.empty(STEP_FLAGS, dtype=np.uint8)
+        ns, nt, im = step_row(
+            T,
+            rovers[r],
+            opts1[0],
+            soils,
+            states[r],
+            omega[r],
+            dt,
+            cache_ok[r],
+            pl_cache[r],
+            out_states[r],
+            evs[r],
+            pl_new[r],
+            pl_work[r],
+            pscr[r],
+            work,
+            flags,
+        )
+        substeps[r] = ns
+        newton[r] = nt
+        immob[r] = im
+
+
+@nb.njit(cache=True)
+def step_serial(
+    T,
+    rovers,
+    opts1,
+    soils,
+    states,
+    omega,
+    dt,
+    cache_ok,
+    pl_cache,
+    out_states,
+    evs,
+    pl_new,
+    pl_work,
+    pscr,
+    substeps,
+    newton,
+    immob,
+):
+    """:func:`step_batch` on the calling thread, row after row (no thread-pool launch: the
+    faster one for small batches)."""
+    work = np.empty(STEP_WORK)
+    flags = np.empty(STEP_FLAGS, dtype=np.uint8)
+    for r in range(states.shape[0]):
         ns, nt, im = step_row(
             T,
             rovers[r],
