@@ -122,6 +122,35 @@ def test_loader_never_evaluates_strings(tr, tmp_path):
     assert hp["n_envs"] == 4
 
 
+def test_episode_metrics_against_a_hand_count(tr):
+    """Two envs; env 0 ends after 3 steps (3-4-5 path legs), env 1 never moves."""
+    acc = tr.EpisodeMetrics(2)
+    poses0 = [(0.0, 0.0, 0.0), (3.0, 4.0, 0.0), (3.0, 4.0, 1.0), (6.0, 8.0, 0.0)]
+    out = []
+    for k, p in enumerate(poses0):
+        infos = [
+            {
+                "pose": np.array(p),
+                "energy": 10.0 * (k + 1),
+                "mean_slip": 0.1 * k,
+                "max_sinkage": [0.01, 0.03, 0.02, 0.0][k],
+                "is_success": k == 3,
+            },
+            {"pose": np.zeros(3), "energy": 1.0, "mean_slip": 0.5, "max_sinkage": 0.0},
+        ]
+        out += acc.update(infos, [k == 3, False])
+    assert len(out) == 1
+    m = out[0]
+    assert m["path_length"] == pytest.approx(10.0)  # 5 + 0 + 5
+    assert m["energy_per_m"] == pytest.approx((10 + 20 + 30 + 40) / 10.0)
+    assert m["mean_slip"] == pytest.approx((0 + 0.1 + 0.2 + 0.3) / 4)
+    assert m["max_sinkage"] == 0.03 and m["is_success"] == 1.0
+    # after the end env 0 starts afresh: its first pose is not a path leg from the old episode
+    out = acc.update([{"pose": np.array([100.0, 0, 0])}, {"pose": np.zeros(3)}], [True, True])
+    assert out[0]["path_length"] == 0.0 and np.isnan(out[0]["energy_per_m"])
+    assert out[1]["path_length"] == 0.0 and out[1]["mean_slip"] == pytest.approx(0.5 * 4 / 5)
+
+
 # --- the gymnasium -> SB3 vector adapter ------------------------------------------------------
 def test_native_adapter_matches_dummy_vec_env():
     """Same-step autoreset, terminal_observation and TimeLimit.truncated as SB3's DummyVecEnv
@@ -177,7 +206,12 @@ def test_ppo_train_checkpoint_resume(tr, tmp_path, capsys):
     assert (run / "checkpoints" / "rl_model_512_steps.zip").exists()
     assert (run / "checkpoints" / "rl_model_vecnormalize_1024_steps.npz").exists()
     assert (run / "best" / "best_model.zip").exists() and (run / "best" / "vecnormalize.npz").exists()
-    assert list((run / "tb").glob("PPO_1/events.out.tfevents.*"))
+    events = list((run / "tb").glob("PPO_1/events.out.tfevents.*"))
+    assert events
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    tags = EventAccumulator(str(events[0])).Reload().Tags()["scalars"]
+    assert {"rover/energy_per_m", "rover/mean_slip", "rover/is_success"} <= set(tags), tags
     cfg = _cfg(run)
     assert cfg["algo"] == "ppo" and cfg["env_id"] == ENV_ID and cfg["seed"] == 3
     assert cfg["env_kwargs"] == {"obs_mode": "sensors", "max_episode_steps": 40}
@@ -350,3 +384,24 @@ def test_demo_with_the_shipped_policy_drives_its_own_task(tmp_path):
     assert (tmp_path / "p.png").stat().st_size > 10_000
     with pytest.raises(FileNotFoundError, match="does not exist"):
         run_demo(out=None, policy=tmp_path / "missing.zip")
+
+
+@pytest.mark.slow  # ~25 s: rl_zoo3's own start-up
+def test_rl_zoo3_trains_from_the_shipped_yaml_with_gym_packages(tmp_path):
+    """rl_zoo3 drives the envs with the same YAML (``--gym-packages rover_slip_env``): its
+    training runs, and the model it saves loads and was trained on the YAML's env_kwargs."""
+    pytest.importorskip("rl_zoo3")
+    from stable_baselines3 import PPO
+
+    cmd = [
+        sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", ENV_ID,
+        "--gym-packages", "rover_slip_env", "-conf", str(ROOT / "train" / "hyperparams" / "ppo.yml"),
+        "-n", "128", "--hyperparams", "n_envs:2", "n_steps:64", "batch_size:64", "n_epochs:1",
+        "--env-kwargs", "max_episode_steps:20", "obs_mode:'sensors'", "--eval-freq", "-1",
+        "-f", str(tmp_path / "logs"), "--seed", "1",
+    ]  # fmt: skip
+    out = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    run = tmp_path / "logs" / "ppo" / f"{ENV_ID.replace('/', '-')}_1"
+    model = PPO.load(run / f"{ENV_ID.replace('/', '-')}.zip")
+    assert model.num_timesteps == 128 and model.observation_space.shape == (15,)  # the sensors obs
