@@ -2,8 +2,8 @@
 
 Numba versions (``@nb.njit(cache=True, error_model="numpy")``, no fastmath) of the numpy reference:
 
-* the Bekker-Janosi first-order law: :func:`..wheel_soil.sinkage` (the same monotone Newton
-  in ``log z`` as :func:`.._kernels.sinkage_newton`), :func:`..wheel_soil.compaction_resistance`,
+* the Bekker-Janosi first-order law: the static sinkage is :func:`.soil_law.sinkage_soil`
+  (shared with the placement kernel), :func:`..wheel_soil.compaction_resistance`,
   :func:`..wheel_soil.bulldozing_resistance`, :func:`..wheel_soil.shear_force` at ``xi = 0``
   (the forward law's resultant-slip form), :func:`..wheel_forward.smooth_sign`;
 * the forward law :func:`..wheel_forward.wheel_forces` on a first-order soil with the dig-in
@@ -31,9 +31,8 @@ import numba as nb
 import numpy as np
 
 from .layout import LAW_WONG_REECE
+from .soil_law import sinkage_soil as sinkage  # the shared scalar sinkage (kplace)
 
-_SQRT2 = math.sqrt(2.0)
-_SQRTPI = math.sqrt(math.pi)
 _H_SERIES_U = 0.1  # wheel_soil._H_SERIES_U
 
 # indices of the per-wheel results of :func:`wheel_forces` (rows of the arrays the
@@ -44,48 +43,9 @@ NW_FORCES = 13
 
 
 @nb.njit(cache=True, error_model="numpy")
-def shape_factor(n):
-    """``sqrt(pi) Gamma(n+1) / (sqrt(2) Gamma(n+3/2))`` (:func:`..wheel_soil._shape_factor`)."""
-    return _SQRTPI / _SQRT2 * math.exp(math.lgamma(n + 1.0) - math.lgamma(n + 1.5))
-
-
-@nb.njit(cache=True, error_model="numpy")
 def contact_length(z, R):
     """``l_c = sqrt(2 R max(z, 0))`` [m]."""
     return math.sqrt(2.0 * R * max(z, 0.0))
-
-
-@nb.njit(cache=True, error_model="numpy")
-def sinkage(Fn, soil, R, b):
-    """Static sinkage ``z(Fn)`` [m] (:func:`..wheel_soil.sinkage`; 0 for ``Fn <= 0``)."""
-    if not Fn > 0.0:
-        return 0.0
-    n, kc, kphi = soil.n, soil.k_c, soil.k_phi
-    C = shape_factor(n)
-    k_wide = kc / b + kphi
-    z_wide = (Fn / (C * b * math.sqrt(R) * k_wide)) ** (1.0 / (n + 0.5))
-    if z_wide >= b * b / (2.0 * R):
-        return z_wide
-    A = C * b * kc / _SQRT2
-    B = C * b * math.sqrt(R) * kphi
-    lnF = math.log(Fn)
-    yA = (lnF - math.log(A)) / n if A > 0 else np.inf
-    yB = (lnF - math.log(B)) / (n + 0.5) if B > 0 else np.inf
-    y = min(yA, yB)
-    if A > 0 and B > 0:
-        lnA, lnB = math.log(A), math.log(B)
-        for _ in range(200):  # _kernels.sinkage_newton: monotone from the upper bound
-            ta = lnA + n * y
-            tb = lnB + (n + 0.5) * y
-            m = max(ta, tb)
-            ea, eb = math.exp(ta - m), math.exp(tb - m)
-            f = m + math.log(ea + eb) - lnF
-            df = (n * ea + (n + 0.5) * eb) / (ea + eb)
-            step = f / df
-            y -= step
-            if abs(step) <= 1e-12 * max(1.0, abs(y)):
-                break
-    return math.exp(y)
 
 
 @nb.njit(cache=True, error_model="numpy")
