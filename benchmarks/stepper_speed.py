@@ -5,7 +5,8 @@ layer), IARES at dt = 0.5 s (the envs' step) with random wheel rates, on flat gr
 (``terrain.flat()``, 20 m x 8 m) and on ``crater_field``; numpy and ``backend="numba"`` at
 ``--threads`` numba threads (``numba.set_num_threads``; numpy does not use them). Each figure
 is the median of ``--repeats`` timed blocks of at least ``--target-s`` seconds (numpy at large
-N: at least one step per block).
+N: at least one step per block), in wall time and per CPU-second of this process (all its
+threads: on a shared machine the CPU figure is the one that compares).
 
 ``--startup`` also measures, in fresh interpreters with an empty ``NUMBA_CACHE_DIR``: the first
 run's compile time (import + sim + first compiled step, minus the same with a warm cache) and
@@ -58,11 +59,12 @@ CYCLE = 32
 
 def _rate(sim, st0, acts, n, target_s, repeats):
     sim.step(st0, acts[0], 0.5)  # warm (compile, caches)
-    rates = []
+    rates, cpu = [], []
     for _ in range(repeats):
         k = 0
         st = st0
         t0 = time.perf_counter()
+        c0 = time.process_time()
         while True:
             if k % CYCLE == 0:
                 st = st0  # back to the start poses (the rovers stay on the map)
@@ -72,7 +74,8 @@ def _rate(sim, st0, acts, n, target_s, repeats):
             if el >= target_s:
                 break
         rates.append(n * k / el)
-    return statistics.median(rates), min(rates), max(rates)
+        cpu.append(n * k / max(time.process_time() - c0, 1e-9))
+    return statistics.median(rates), min(rates), max(rates), statistics.median(cpu)
 
 
 _STARTUP = """
@@ -118,8 +121,11 @@ def main(argv=None) -> None:
     import numba as nb
 
     threads = [int(t) for t in a.threads.split(",")]
-    print("| terrain | N | numpy rover-steps/s | numba threads | numba rover-steps/s (min..max) | speed-up |")
-    print("|---|---|---|---|---|---|")
+    print(
+        "| terrain | N | numpy rover-steps/s (per CPU-s) | numba threads | numba rover-steps/s (min..max)"
+        " | per CPU-s | speed-up (wall) |"
+    )
+    print("|---|---|---|---|---|---|---|")
     for tname in a.terrains.split(","):
         for n in (int(s) for s in a.sizes.split(",")):
             sims, acts = _sims(tname, n)
@@ -130,8 +136,8 @@ def main(argv=None) -> None:
                 sim, st = sims["numba"]
                 rk = _rate(sim, st, acts, n, a.target_s, a.repeats)
                 print(
-                    f"| {tname} | {n} | {rn[0]:,.0f} | {th} | {rk[0]:,.0f} ({rk[1]:,.0f}..{rk[2]:,.0f})"
-                    f" | {rk[0] / rn[0]:.1f}x |",
+                    f"| {tname} | {n} | {rn[0]:,.0f} ({rn[3]:,.0f}) | {th} | {rk[0]:,.0f}"
+                    f" ({rk[1]:,.0f}..{rk[2]:,.0f}) | {rk[3]:,.0f} | {rk[0] / rn[0]:.1f}x |",
                     flush=True,
                 )
     if a.startup:
