@@ -1,8 +1,10 @@
 """Per-row time of the coupled model's evaluation: numpy (RoverSim._evaluate_coupled at a given
 placement) against the compiled kernel (kernel.coupled.coupled_eval_rows), one thread.
 
-Each evaluation warm-starts from the solution of the other of two poses 2 cm apart (as a
-sub-step does), so the Newton work is that of a step, not of a repeated identical call.
+Each evaluation warm-starts from the solution of the other of two poses 5 cm and 0.05 rad
+apart (about one env step), so the Newton work is that of a step, not of a repeated identical
+call (on flat ground the two solutions are the same: the warm start is exact there, as in a
+real step).
 Cold evaluations (EDRES start) are timed separately. The first-compile time is measured in
 a subprocess with an empty numba cache.
 
@@ -53,7 +55,7 @@ def bench(name, ter, xy, n, repeat):
     y = xy[1] + rng.uniform(-0.3, 0.3, n)
     yaw = rng.uniform(-np.pi, np.pi, n)
     om = np.ascontiguousarray(rng.uniform(1.0, 3.0, (n, 6)))
-    sts = [sim.initial_state(x=x + d, y=y, yaw=yaw) for d in (0.0, 0.02)]
+    sts = [sim.initial_state(x=x + d, y=y, yaw=yaw + d) for d in (0.0, 0.05)]
     pls = [sim.place(s) for s in sts]
     idx = np.arange(n)
     # numpy, warm (alternating poses)

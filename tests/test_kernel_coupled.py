@@ -294,3 +294,39 @@ def test_scalar_wheel_functions_match_numpy():
         assert KW.relaxation_length(zt, 0.2, 1.3) == pytest.approx(
             float(relaxation_length(zt, 0.2, replace(P, relaxation_lengths=1.3))), rel=1e-14)
         assert KW.relax(0.01, zt, 0.3, zt) == pytest.approx(float(relax(0.01, zt, 0.3, zt)), rel=1e-14)
+
+
+@pytest.mark.slow
+def test_random_rows_every_rover_and_first_order_soil_cold_then_warm():
+    """A sweep: every shipped rover on every first-order soil, random poses on crater_field and
+    a 12 deg cross slope, random rates (some held, some reversed), cold then warm a step later."""
+    from rover_slip_env.physics.soil import available_soils
+
+    soils = [load_soil(s) for s in available_soils()]
+    soils = [s for s in soils if s.law != "wong_reece"]
+    ters = [load_terrain("crater_field"), T.slope(12.0, 90.0, **GRID)]
+    rng = np.random.default_rng(11)
+    rovers, tidx, sl, xs, ys, yaws = [], [], [], [], [], []
+    for r in (IARES, EXOMARS, EXOMADER, WEAK):
+        for s in soils:
+            k = int(rng.integers(2))
+            rovers.append(r)
+            tidx.append(k)
+            sl.append(s)
+            xs.append(rng.uniform(-7, 7) if k == 0 else rng.uniform(-1, 1))
+            ys.append(rng.uniform(-2, 2) if k == 0 else rng.uniform(-1, 1))
+            yaws.append(rng.uniform(-np.pi, np.pi))
+    sim = RoverSim(rovers, ters, terrain_index=tidx, soils=sl, model="coupled")
+    st = sim.initial_state(x=xs, y=ys, yaw=yaws)
+    om = rng.uniform(-1, 1, (sim.n, 6)) * sim.rover.max_wheel_rate[:, None]
+    om[rng.uniform(size=om.shape) < 0.1] = 0.0
+    for _ in range(2):
+        pl = sim.place(st)
+        recs = L.state_records(st, sim)
+        outs, codes, _ = _kernel(sim, st, om, recs, pl)
+        ev = sim.evaluate(st, om)
+        assert np.all(codes == OK)
+        slid = ev.contacts.residual > 1e-6 * sim.rover.mass * sim.g
+        _compare(sim, outs, ev, slid)
+        st, _ = sim.step(st, om, 0.5)
+        om = om * rng.uniform(0.8, 1.2, om.shape)
