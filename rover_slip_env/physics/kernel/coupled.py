@@ -33,7 +33,7 @@ import numba as nb
 import numpy as np
 
 from ..coupled import _FD_F, _FD_V, FB_EPS, LIMIT_TOL, MAX_ITER, NEWTON_TOL  # the reference's constants
-from ..statics import FN_TOL as _FN_TOL
+from .statics import STATICS_WORK, solve_contact_forces
 from .wheel_forward import (
     NW_FORCES,
     W_FL,
@@ -63,7 +63,6 @@ __all__ = [
     "ITER_DTYPE",
     "coupled_eval_row",
     "coupled_eval_rows",
-    "weight_statics",
     "fit_multipliers",
     "make_scratch",
 ]
@@ -154,77 +153,6 @@ def _solve(A, b, n, x):
         for j in range(i + 1, n):
             s -= A[i, j] * x[j]
         x[i] = s / A[i, i]
-
-
-@nb.njit(cache=True, error_model="numpy")
-def weight_statics(p, frames, mg, in_reach, forces, loaded):
-    """One row of :func:`..statics.solve_contact_forces` for the weight alone (wrench
-    ``(0, 0, M g, 0, 0, 0)``, no imposed components): the minimum-norm contact forces with
-    the lift-off active set, from the initial set ``in_reach`` (6,). Writes ``forces`` (6, 3)
-    [N] and ``loaded`` (6,) (bool); returns ``(stable, residual)``.
-
-    Private to the coupled kernel until ``kernel/statics.py`` (kedres) lands; the two are to
-    be merged into one."""
-    A = np.empty((6, 18))
-    for w in range(6):
-        for c in range(3):
-            e0, e1, e2 = frames[w, c, 0], frames[w, c, 1], frames[w, c, 2]
-            m0, m1, m2 = _cross(p[w, 0], p[w, 1], p[w, 2], e0, e1, e2)
-            j = 3 * w + c
-            A[0, j], A[1, j], A[2, j] = e0, e1, e2
-            A[3, j], A[4, j], A[5, j] = m0, m1, m2
-    wv = np.zeros(6)
-    wv[2] = mg
-    wn = abs(mg)
-    for w in range(6):
-        loaded[w] = in_reach[w] != 0
-    M = np.empty((6, 6))
-    rhs = np.empty(6)
-    lam = np.empty(6)
-    f = np.zeros(18)
-    for _ in range(7):
-        for i in range(6):
-            for j in range(6):
-                s = 0.0
-                for k in range(18):
-                    if loaded[k // 3]:
-                        s += A[i, k] * A[j, k]
-                M[i, j] = s
-        tr = 0.0
-        for i in range(6):
-            tr += M[i, i]
-        eps = 1e-13 * tr + 1e-300
-        for i in range(6):
-            M[i, i] += eps
-            rhs[i] = wv[i]
-        _solve(M, rhs, 6, lam)
-        for k in range(18):
-            s = 0.0
-            if loaded[k // 3]:
-                for i in range(6):
-                    s += A[i, k] * lam[i]
-            f[k] = s
-        worst, fmin = 0, np.inf
-        for w in range(6):
-            v = f[3 * w] if loaded[w] else np.inf
-            if v < fmin:
-                worst, fmin = w, v
-        if not fmin < -_FN_TOL * max(wn, 1.0):
-            break
-        loaded[worst] = False
-    nl = 0
-    for w in range(6):
-        for c in range(3):
-            forces[w, c] = f[3 * w + c] if loaded[w] else 0.0
-        nl += 1 if loaded[w] else 0
-    res2 = 0.0
-    for i in range(6):
-        s = -wv[i]
-        for k in range(18):
-            s += A[i, k] * forces[k // 3, k % 3]
-        res2 += s * s
-    res = math.sqrt(res2)
-    return (nl >= 3) and (res <= 1e-6 * max(wn, 1.0)), res
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -601,11 +529,17 @@ def coupled_eval_row(rover, opts, soils, pl, state, omega, ed, out, ctx, its):
     A = np.empty((12, 12))
     gv = np.empty(12)
     dx = np.empty(12)
-    # weight-only statics: the initial lift-off set and the rest start's loads
-    p = c.p
+    # weight-only statics (kernel.statics): the initial lift-off set and the rest start's loads
     cf0 = np.empty((6, 3))
     act0 = np.empty(6, np.bool_)
-    weight_statics(p, pl.frames, c.mg, pl.in_reach, cf0, act0)
+    for w in range(6):
+        act0[w] = pl.in_reach[w] != 0
+    wrench = np.zeros(6)
+    wrench[2] = c.mg
+    solve_contact_forces(
+        pl.contacts, pl.com, pl.frames, wrench, act0, np.zeros((6, 3), np.bool_), np.zeros((6, 3)), cf0,
+        np.empty(STATICS_WORK),
+    )
     Fn0 = np.empty(6)
     for w in range(6):
         Fn0[w] = cf0[w, 0]
