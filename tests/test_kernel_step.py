@@ -57,8 +57,8 @@ WHEEL_FIELDS = [
 ]
 
 
-def _clone(sim, backend="numba"):
-    """The same rovers, terrains and soils in a fresh sim of the given backend."""
+def _clone(sim, backend="numba", model=None):
+    """The same rovers, terrains and soils in a fresh sim of the given backend (and model)."""
     soils = [s if o else None for s, o in zip(sim._override_soils, sim._override, strict=True)]
     return RoverSim(
         list(sim.rover.rovers),
@@ -67,6 +67,7 @@ def _clone(sim, backend="numba"):
         soils=soils,
         g=sim.g.copy(),
         backend=backend,
+        model=sim.model if model is None else model,
     )
 
 
@@ -249,6 +250,45 @@ def test_trajectories_agree_until_a_first_discrete_divergence(which, capsys):
     assert live.sum() >= sim.n // 2
 
 
+COUPLED_SCENES = ["flat:iares", "slope15:exomars", "step:exomader", "terrain:crater_field", "cross20:iares"]
+
+
+@pytestmark_steps
+def test_coupled_model_steps_agree_with_numpy(capsys):
+    """The coupled model (``-v1``) through the compiled step: four steps of 0.25 s from the
+    same start (cold start from EDRES, then the warm starts the step leaves, the dig-in state
+    evolving), on flat ground, a slope, a step edge, crater ground and a cross slope: pose,
+    dig-in, loads, slips, rates to 1e-9 (loads relative to the weight: the LM solution's
+    tolerance) until a row's first discrete divergence or tip onto < 3 wheels (reported);
+    traction-limited rows (stalled, slid back) included: their motion is solved from rest."""
+    reports = {}
+    for name, sim, st, om in scenes(which=COUPLED_SCENES, seed=3, n=6):
+        a_sim, b_sim = _clone(sim, "numpy", "coupled"), _clone(sim, "numba", "coupled")
+        assert b_sim.backend_in_use == "numba"
+        a = b = a_sim.initial_state(*st.pose.T)
+        live = np.ones(sim.n, dtype=bool)
+        W = float(np.max(sim.rover.mass * sim.g))
+        for k in range(4):
+            a, ia = a_sim.step(a, om, 0.25)
+            b, ib = b_sim.step(b, om, 0.25)
+            live &= ~np.any(_discrete(ia) != _discrete(ib), axis=-1) & (ia.n_loaded >= 3)
+            if not live.any():
+                break
+            _close(b.pose[live, :2], a.pose[live, :2], 1e-9, f"{name} step {k} pose")
+            _close(b.dig_in[live], a.dig_in[live], 1e-9, f"{name} step {k} dig-in")
+            for f in ("Fn", "Ft", "Fl", "torque"):
+                _close(getattr(ib, f)[live], getattr(ia, f)[live], 1e-9, f"{name} step {k} {f}", scale=W)
+            for f in ("slip", "wheel_rate", "sinkage", "twist"):
+                _close(getattr(ib, f)[live], getattr(ia, f)[live], 1e-9, f"{name} step {k} {f}")
+            np.testing.assert_allclose(b_sim._warm_q[live], a_sim._warm_q[live], rtol=1e-7, atol=1e-9)
+            b = RoverState(np.where(live[:, None], b.pose, a.pose), a.time.copy(),
+                           np.where(live[:, None], b.dig_in, a.dig_in))  # fmt: skip
+        reports[name] = int((~live).sum())
+        assert live.sum() >= sim.n // 2, (name, reports)
+    with capsys.disabled():
+        print(f"\n[kernel coupled] 4 steps of 0.25 s; rows leaving the comparison per scene: {reports}")
+
+
 @pytestmark_steps
 def test_each_row_of_a_batch_equals_its_own_single_run():
     """Crater field, step edges, mixed soils: a batch row and its N = 1 run, bit for bit
@@ -304,9 +344,14 @@ def test_backend_option_validation_fallback_and_repacking():
     with pytest.raises(ValueError, match="sim_options.backend = 'fast'"):
         check_sim_options({"backend": "fast"})
     check_sim_options({"backend": "numba"})
-    # the coupled model is not compiled yet: numpy, with the reason
+    # the coupled model on the first-order law is compiled; a stress-law soil sends it to
+    # numpy (with the reason), and back when the override goes
     sim_c = RoverSim(rov, ter, model="coupled", backend="numba")
-    assert sim_c.backend_in_use == "numpy" and "coupled" in sim_c.backend_note
+    assert sim_c.backend_in_use == "numba" and sim_c.backend_note is None
+    sim_c.set_soils([load_soil("k10_sand_wong_reece")])
+    assert sim_c.backend_in_use == "numpy" and "stress-law" in sim_c.backend_note
+    sim_c.set_soils(None)
+    assert sim_c.backend_in_use == "numba" and sim_c.backend_note is None
     # set_gravity / set_soils between steps: the compiled step follows them (re-packed)
     a = RoverSim([rov] * 2, ter)
     b = RoverSim([rov] * 2, ter, backend="numba")

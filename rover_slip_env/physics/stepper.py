@@ -422,18 +422,14 @@ class RoverSim:
         self.set_soils(soils)
         self.backend = backend
         self.backend_note: str | None = None  # why backend="numba" runs on numpy (None: it does not)
-        if backend == "numba":
-            from .kernel.sim import CompiledStepper, unsupported_reason
-
-            self.backend_note = unsupported_reason(self)
-            if self.backend_note is None:
-                self._compiled = CompiledStepper(self)
+        self._use_compiled = False
+        self._repack()
 
     @property
     def backend_in_use(self) -> str:
         """The backend that :meth:`step` runs: ``backend``, or "numpy" where the compiled
         step does not cover this sim (:attr:`backend_note`)."""
-        return "numba" if self._compiled is not None else "numpy"
+        return "numba" if self._use_compiled else "numpy"
 
     # --- parameters -----------------------------------------------------------------------
     @property
@@ -492,8 +488,18 @@ class RoverSim:
         self._repack()
 
     def _repack(self) -> None:
-        """The compiled step re-packs its records (soils, gravity, terrain index) before its next step."""
-        if getattr(self, "_compiled", None) is not None:
+        """After a change of soils, gravity or terrain index: whether the compiled step covers
+        the sim now (a soil override may bring a stress-law soil to a coupled sim), and its
+        records re-packed before its next step."""
+        if getattr(self, "backend", "numpy") != "numba":
+            return
+        from .kernel.sim import CompiledStepper, unsupported_reason
+
+        self.backend_note = unsupported_reason(self)
+        self._use_compiled = self.backend_note is None
+        if self._use_compiled and self._compiled is None:
+            self._compiled = CompiledStepper(self)
+        elif self._compiled is not None:
             self._compiled.invalidate()
 
     def initial_state(self, x=0.0, y=0.0, yaw=0.0) -> RoverState:
@@ -909,7 +915,7 @@ class RoverSim:
             )
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt = {dt!r} must be a finite number > 0 s")
-        if self._compiled is not None:
+        if self._use_compiled:
             return self._compiled.step(state, om, float(dt))
         idx = np.arange(N)
         ev = self._evaluate(state, om, idx)

@@ -10,7 +10,8 @@ backends can be mixed on one sim (``sim.evaluate`` and ``sim.place`` stay numpy)
 
 What the kernel does not cover falls back to numpy for the whole sim, with the reason in
 :attr:`..stepper.RoverSim.backend_note` (:func:`unsupported_reason`): the coupled model
-(``model="coupled"``; its per-row evaluation, kernel/coupled.py, is not merged yet). The
+with a stress-law (Wong-Reece) soil in use (the compiled coupled evaluation covers the
+first-order law). The
 EDRES chain reads only the first-order fields of a soil whatever its ``law`` (as the numpy
 reference does), so Wong-Reece soils need no fallback there.
 """
@@ -40,10 +41,14 @@ def unsupported_reason(sim) -> str | None:
     except ImportError as e:
         return f"the compiled placement is not available ({e}): the step runs on numpy"
     if sim.model == "coupled":
-        return (
-            "model='coupled' runs on numpy: the coupled model's compiled evaluation "
-            "(kernel/coupled.py, issue 13) is not merged yet"
-        )
+        over = [s for s, o in zip(sim._override_soils, sim._override, strict=True) if o]
+        used = list(sim.world.soils) + over
+        stress = sorted({s.name for s in used if getattr(s, "law", "bekker_janosi") == "wong_reece"})
+        if stress:
+            return (
+                f"model='coupled' with stress-law soils {stress} runs on numpy: the compiled "
+                "coupled evaluation covers the first-order law only"
+            )
     return None
 
 
@@ -60,8 +65,12 @@ class CompiledStepper:
         reason = unsupported_reason(sim)
         if reason is not None:
             raise ValueError(reason)
+        from .coupled import CTX_DTYPE, ITER_DTYPE
+
         self.sim = sim
         self.terrain = CompiledTerrain.from_sim(sim)
+        T = self._threads = max(int(nb.config.NUMBA_NUM_THREADS), 1)  # scratch: one per thread
+        self._scratch = (np.zeros(T, EVAL_DTYPE), np.zeros(T, CTX_DTYPE), np.zeros((T, 4), ITER_DTYPE))
         self._params = None
         self._cache = None  # (the Placement handed to sim._place_cache, its records)
 
@@ -75,13 +84,12 @@ class CompiledStepper:
 
         sim = self.sim
         opts = pack_options(sim).reshape(1)
-        N = sim.n
         self._params = (
             pack_rovers(sim),
             opts,
             pack_soils(sim.soils),
-            np.zeros(N, PLACEMENT_DTYPE),
-            placement_scratch(N),
+            np.zeros(self._threads, PLACEMENT_DTYPE),  # scratch per thread (~130 kB each), not per row
+            placement_scratch(self._threads),
         )
         return self._params
 
@@ -106,11 +114,13 @@ class CompiledStepper:
             if coupled:
                 cache_ok &= np.all(c[2] == st["dig_in"], axis=-1)
         else:
-            pl_cache = pl_work
+            pl_cache = None
             cache_ok = np.zeros(N, dtype=bool)
         out = np.zeros(N, STATE_DTYPE)
         ev = np.zeros(N, EVAL_DTYPE)
         pl_new = np.zeros(N, PLACEMENT_DTYPE)
+        if pl_cache is None:
+            pl_cache = pl_new  # (read by no row: cache_ok is False everywhere)
         substeps = np.zeros(N, dtype=np.int64)
         newton = np.zeros(N, dtype=np.int64)
         immob = np.zeros(N, dtype=np.bool_)
@@ -134,8 +144,14 @@ class CompiledStepper:
             substeps,
             newton,
             immob,
+            *self._scratch,
         )
         sim._edge_speed[:] = out["edge_speed"]
+        if coupled:  # the warm start the numpy stepper would have left
+            sim._warm_q[:] = out["warm_q"]
+            sim._warm_ok[:] = out["warm_ok"]
+            sim._warm_cmd[:] = out["warm_cmd"]
+            sim._warm_mlim[:] = out["warm_mlim"].view(np.bool_)
         dig = out["dig_in"].copy() if coupled else None
         new = RoverState(pose=out["pose"].copy(), time=out["time"].copy(), dig_in=dig)
         kw = {name: pl_new[name] for name in PLACEMENT_DTYPE.names}

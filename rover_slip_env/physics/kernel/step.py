@@ -17,10 +17,11 @@ Per row, as the numpy reference does it for that row alone (rows never read each
    StepInfo quantities (the last sub-step's evaluation, the immobilisation flag of
    :func:`..motion.immobilised_row`, the sub-step and Newton counts).
 
-Only the EDRES evaluation is compiled here (:func:`.edres.evaluate_edres_row`); the coupled
-model's per-row evaluation lives in ``kernel/coupled.py`` (issue 13, kcoupled) and is not
-merged yet: :class:`.sim.CompiledStepper` refuses ``model="coupled"`` and the numpy stepper
-runs it (:attr:`..stepper.RoverSim.backend_note` says so).
+The evaluation is :func:`.edres.evaluate_edres_row` on EDRES and :func:`.coupled.coupled_eval_row`
+on the coupled model (cold-started from the EDRES evaluation at the same placement when the
+row has no warm start, as ``RoverSim._evaluate_coupled`` does; its warm start lives in the
+row's out-state record and is updated at every sub-step). A coupled sim with a stress-law
+(Wong-Reece) soil runs on numpy (:func:`.sim.unsupported_reason`).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ import numba as nb
 import numpy as np
 
 from ..motion import IMMOBILISED_MIN_COMMAND, IMMOBILISED_SPEED_FRACTION, immobilised_row
+from .coupled import OK, coupled_eval_row
 from .edres import EDRES_FLAGS, EDRES_WORK, evaluate_edres_row
 from .layout import MODEL_COUPLED
 from .placement import _near_edge, place_row
@@ -76,9 +78,15 @@ def copy_placement(src, dst):
 
 
 @nb.njit(cache=True)
-def _evaluate(rover, opts, soils, pl, omega, ev, work, flags):
+def _evaluate(rover, opts, soils, pl, omega, ev, work, flags, state, ed, ctx, its):
+    """One evaluation into ``ev``: EDRES, or the coupled model warm-started from ``state``'s
+    ``warm_*`` (which it updates), cold-started from the EDRES evaluation (into ``ed``)."""
     if opts.model == MODEL_COUPLED:
-        raise NotImplementedError("kernel.step: the coupled model's compiled evaluation is not merged yet")
+        if not state.warm_ok:
+            evaluate_edres_row(rover, opts, soils, pl, omega, ed, work, flags)
+        if coupled_eval_row(rover, opts, soils, pl, state, omega, ed, ev, ctx, its) != OK:
+            raise ValueError("kernel.step: a stress-law soil under a coupled row (runs on numpy)")
+        return
     evaluate_edres_row(rover, opts, soils, pl, omega, ev, work, flags)
 
 
@@ -130,6 +138,9 @@ def step_row(
     pscr,
     work,
     flags,
+    ed,
+    ctx,
+    its,
 ):
     """Advance one rover by ``dt`` [s] at ``omega`` (6,) rad/s.
 
@@ -139,7 +150,8 @@ def step_row(
     warm-start fields copied); ``cache_ok``: ``pl_cache`` (PLACEMENT_DTYPE) is the placement at
     ``state``'s pose and dig-in; ``ev`` (EVAL_DTYPE) out: the evaluation at the start of the
     last sub-step; ``pl_new`` out: the placement at the new pose; ``pl_work``, ``pscr``
-    (placement scratch), ``work`` (STEP_WORK floats), ``flags`` (STEP_FLAGS uint8): scratch.
+    (placement scratch), ``work`` (STEP_WORK floats), ``flags`` (STEP_FLAGS uint8), ``ed``
+    (EVAL_DTYPE record), ``ctx``, ``its`` (:func:`.coupled.make_scratch`): scratch.
     Returns ``(substeps, newton_iterations, immobilised)``."""
     coupled = opts.model == MODEL_COUPLED
     pose = out_state.pose
@@ -160,7 +172,7 @@ def step_row(
         copy_placement(pl_cache, pl_work)
     else:
         place_row(T, rover, opts, soils, pose, dig, pl_work, pscr)
-    _evaluate(rover, opts, soils, pl_work, omega, ev, ework, flags)
+    _evaluate(rover, opts, soils, pl_work, omega, ev, ework, flags, out_state, ed, ctx, its)
     newton = ev.newton_iterations
     # the sub-step plan (stepper._SubstepPlan), forced at the start of the step
     coarse = rover.coarse_substep
@@ -180,7 +192,7 @@ def step_row(
     while left > 0:
         if not first:
             place_row(T, rover, opts, soils, pose, dig, pl_work, pscr)
-            _evaluate(rover, opts, soils, pl_work, omega, ev, ework, flags)
+            _evaluate(rover, opts, soils, pl_work, omega, ev, ework, flags, out_state, ed, ctx, its)
             newton += ev.newton_iterations
             speed = _max_hub_speed(ev)
             near = _near_and_pressing(T, rover, opts, pl_work, ev, speed, edge_speed, coarse)
@@ -250,14 +262,20 @@ def step_batch(
     substeps,
     newton,
     immob,
+    eds,
+    ctxs,
+    itss,
 ):
     """:func:`step_row` for every row, rows in parallel (``nb.prange``; each row reads only its
-    own inputs and writes only its own outputs and scratch row: ``pl_work``, ``pscr`` have one
-    record per row). ``opts1``: (1,) OPTIONS_DTYPE; ``cache_ok`` (N,) bool; ``substeps``,
-    ``newton`` (N,) int64 and ``immob`` (N,) bool out."""
+    own inputs and writes only its own outputs; the scratch ``pl_work``, ``pscr`` holds one
+    record per thread, ``nb.get_thread_id()``). ``opts1``: (1,) OPTIONS_DTYPE; ``cache_ok``
+    (N,) bool; ``substeps``,
+    ``newton`` (N,) int64 and ``immob`` (N,) bool out; ``eds`` EVAL_DTYPE (T,), ``ctxs``
+    CTX_DTYPE (T,), ``itss`` ITER_DTYPE (T, 4): the coupled scratch of each of T threads."""
     for r in nb.prange(states.shape[0]):
         work = np.empty(STEP_WORK)
         flags = np.empty(STEP_FLAGS, dtype=np.uint8)
+        t = nb.get_thread_id()
         ns, nt, im = step_row(
             T,
             rovers[r],
@@ -271,10 +289,13 @@ def step_batch(
             out_states[r],
             evs[r],
             pl_new[r],
-            pl_work[r],
-            pscr[r],
+            pl_work[t],
+            pscr[t],
             work,
             flags,
+            eds[t],
+            ctxs[t : t + 1],
+            itss[t],
         )
         substeps[r] = ns
         newton[r] = nt
@@ -300,6 +321,9 @@ def step_serial(
     substeps,
     newton,
     immob,
+    eds,
+    ctxs,
+    itss,
 ):
     """:func:`step_batch` on the calling thread, row after row (no thread-pool launch: the
     faster one for small batches)."""
@@ -319,10 +343,13 @@ def step_serial(
             out_states[r],
             evs[r],
             pl_new[r],
-            pl_work[r],
-            pscr[r],
+            pl_work[0],
+            pscr[0],
             work,
             flags,
+            eds[0],
+            ctxs[0:1],
+            itss[0],
         )
         substeps[r] = ns
         newton[r] = nt
