@@ -292,8 +292,11 @@ def test_spec_kwargs_hold_every_resolved_default_and_rebuild_the_same_env():
         assert kw["task"] == task and kw["model"] == model
         assert EnvConfig.resolve(**kw) == EnvConfig.resolve(task, model=model), env_id
         common, own = _toml("common"), _toml(task)
+        assert "max_episode_steps" not in kw  # gymnasium's own field (TimeLimit)
         for k, v in {**common["env"], **own.get("env", {})}.items():
-            if k != "model":
+            if k == "max_episode_steps":
+                assert gym.spec(env_id).max_episode_steps == v, env_id
+            elif k != "model":
                 assert kw[k] == v, (env_id, k)
         for k, v in own.get("reward", {}).items():
             assert kw["reward_weights"][k] == v, (env_id, k)

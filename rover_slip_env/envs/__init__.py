@@ -6,9 +6,10 @@ registered as ``-v1`` (e.g. ``RoverSlip/FlatTraction-v1``): the same task with t
 kinematically coupled rover model and wheel motors (``model="coupled"``,
 ``docs/coupled-model.md``); the ``-v0`` ids keep the paper's EDRES chain. The env keyword
 ``model`` overrides either. ``gymnasium.spec(id).kwargs`` holds every resolved default of the
-id (common.toml -> the task's TOML), so ``gymnasium.pprint_registry`` and a saved spec show
-them; a keyword given to ``make`` replaces its default (a table replaces the table, which
-then merges key by key over the task's, as before).
+id (common.toml -> the task's TOML; the step limit is ``spec.max_episode_steps``), so
+``gymnasium.pprint_registry`` and a saved spec show them; a keyword given to ``make`` replaces
+its default (a table replaces the table, which then merges key by key over the task's, as
+before).
 
 ``gymnasium.make(id, **overrides)`` builds :class:`RoverSlipEnv` (one rover) and
 ``gymnasium.make_vec(id, num_envs=N, **overrides)`` the native :class:`RoverSlipVectorEnv`
@@ -73,6 +74,12 @@ ENV_MODELS = {env_id: VERSION_MODELS[env_id.rsplit("-", 1)[1]] for env_id in ENV
 ENV_IDS: tuple[str, ...] = tuple(ENV_TASKS)
 
 
+def _spec_defaults(task: str) -> dict:
+    d = resolved_defaults(task)
+    d.pop("max_episode_steps")
+    return d
+
+
 def register_envs() -> None:
     """Register every id (skipping those already in ``gymnasium.registry``)."""
     for env_id, task in ENV_TASKS.items():
@@ -83,8 +90,10 @@ def register_envs() -> None:
             entry_point="rover_slip_env.envs.base:RoverSlipEnv",
             vector_entry_point="rover_slip_env.envs.vector:RoverSlipVectorEnv",
             max_episode_steps=load_env_config(task)["env"]["max_episode_steps"],
-            # every default visible in gymnasium.spec(id).kwargs (the resolved TOML layers)
-            kwargs={**resolved_defaults(task), "task": task, "model": ENV_MODELS[env_id]},
+            # every default visible in gymnasium.spec(id).kwargs (the resolved TOML layers),
+            # but the step limit, which is gymnasium's spec.max_episode_steps (TimeLimit): an
+            # env given max_episode_steps applies it itself (docs/envs.md)
+            kwargs={**_spec_defaults(task), "task": task, "model": ENV_MODELS[env_id]},
         )
 
 
