@@ -185,3 +185,17 @@ def test_trajectory_ring_buffer_keeps_the_last_history_positions():
     venv = gym.make_vec("RoverSlip/FlatTraction-v0", num_envs=2, vectorization_mode="vector_entry_point")
     venv.reset(seed=0)
     assert venv.unwrapped.core.trajectory(1).shape == (0, 3)  # no render mode: none kept
+
+
+def test_the_stepper_leaves_its_input_state_unchanged():
+    """The core reads the pose before the step from the state it passed to RoverSim.step
+    (no copy), so the stepper must return a new state rather than step in place."""
+    env = RoverSlipEnv("flat_traction")
+    env.reset(seed=0)
+    core = env.core
+    state = core.state
+    before = state.pose.copy(), state.time.copy()
+    new, _ = core.sim.step(state, np.full((1, 6), core.w_max), core.dt)
+    np.testing.assert_array_equal(state.pose, before[0])
+    np.testing.assert_array_equal(state.time, before[1])
+    assert not np.array_equal(new.pose, before[0])

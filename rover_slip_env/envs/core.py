@@ -144,6 +144,9 @@ class RoverSlipCore:
         self._clip_warned = False
         # --- what the compiled step reads (fixed for the core's life) ---------------------------
         self._all_rows = np.arange(self.n, dtype=np.int64)
+        self._all_started = False
+        self._obs_buf = np.empty((self.n, len(self.obs_low)), dtype=np.float32)
+        self._res_buf = np.empty(self.n, RESULT_DTYPE)
         self._placement_fields = tuple(f.name for f in fields(self._ep.placement))
         self.terrain_names = np.array([t.name for t in self.terrains] + [""], dtype=object)[:-1]
         self.obs_code = layout_code(self.obs_mode, self.torque_sensing)
@@ -302,36 +305,38 @@ class RoverSlipCore:
         ``rngs``: one generator per row (all N; the sensors mode draws its noise from them).
         Returns (rows, obs, results) for the active rows: their observations and their
         (len(rows),) :data:`~.step_kernel.RESULT_DTYPE` results (``reward``, ``terminated``,
-        ``truncated``, the flags and info values).
+        ``truncated``, the flags and info values). With every row active both are buffers of
+        the core, overwritten by the next step: copy what must outlive it.
         """
         ep = self._ep
         om = self.wheel_rates(actions)
+        old_pose = self.state.pose  # the stepper returns a new state: this array stays as it was
         if active is None or active.all():
             rows = self._all_rows
-            if not ep.started.all():
+            if not (self._all_started or ep.started.all()):
                 raise RuntimeError("step() called before reset()")
-            old_xy = self.state.pose[:, :2].copy()
+            self._all_started = True
             new, info = self.sim.step(self.state, om, self.dt)
             self.state = new
+            obs, res = self._obs_buf, self._res_buf  # reused: the envs copy what they return
         else:
             active = np.asarray(active, dtype=bool)
             om[~active] = 0.0
             if not ep.started[active].all():
                 raise RuntimeError("step() called before reset()")
             rows = np.flatnonzero(active)
-            old_xy = self.state.pose[rows, :2]
             new, info = self.sim.step(self.state, om, self.dt)
             self.state = RoverState.where(active, new, self.state)
+            obs = np.empty((len(rows), len(self.obs_low)), dtype=np.float32)
+            res = np.empty(len(rows), RESULT_DTYPE)
         pl = info.placement
         lever, rule = pl.hubs - pl.com[:, None], (self.R, self.w_max, self.imm_frac, self.imm_cmd)
         imm = immobilised(info.twist, lever, om, *rule)
         roll, pitch = pl.roll, pl.pitch
         if len(rows) != self.n:
             roll, pitch = roll[rows], pitch[rows]
-        obs = np.empty((len(rows), len(self.obs_low)), dtype=np.float32)
-        res = np.empty(len(rows), RESULT_DTYPE)
         post_step(
-            rows, self._params, om, old_xy, self.state.pose, roll, pitch, imm,
+            rows, self._params, om, old_pose, self.state.pose, roll, pitch, imm,
             info.twist, pl.origin, pl.com, pl.rotation, pl.in_reach, pl.inside,
             info.Fn, info.Ft, info.Fl, info.slip, info.lateral_slip, info.sinkage, info.loaded, info.torque,
             info.motor_power, self.sim.g, self.draw_noise([rngs[r] for r in rows]),

@@ -139,7 +139,7 @@ def info_values_rows(rows, pose, waypoints, waypoint, sinkage, loaded, sinkage_l
 
 @nb.njit(cache=True)
 def post_step(
-    rows, params, om, old_xy, pose, roll, pitch, immobilised,
+    rows, params, om, old_pose, pose, roll, pitch, immobilised,
     twist, origin, com, rotation, in_reach, inside,
     Fn, Ft, Fl, slip, lateral_slip, sinkage, loaded, torque, motor_power, g, noise, low, high,
     steps, stall, waypoints, n_waypoints, waypoint, segment_start, odometry, wheel_rates, v_body,
@@ -149,19 +149,19 @@ def post_step(
     """One env step of rows ``rows`` after the stepper (see the module docstring).
 
     Arrays with a leading axis N (all rows of the core): the commanded wheel rates ``om``
-    (N, 6) rad/s, the new ``pose`` (N, 3), the stepper's StepInfo fields (``twist`` ... ``motor_power``,
-    placement fields ``origin``, ``com``, ``rotation``, ``in_reach``, ``inside``), the
-    physics' ``immobilised`` flags (N,), gravity ``g`` (N,) and the episode arrays (``steps``
-    ... ``ep_torque``, updated in place). By position in ``rows``: ``old_xy`` (M, 2) m (the
-    positions before the step), ``roll``/``pitch`` (M,) rad of the new placement, ``noise``
-    (M, 3) (sensors mode) and the outputs ``obs`` (M, D) float32 and ``res`` (M,)
+    (N, 6) rad/s, the poses before (``old_pose``) and after (``pose``) the step (N, 3), the
+    stepper's StepInfo fields (``twist`` ... ``motor_power``; placement fields ``origin``,
+    ``com``, ``rotation``, ``in_reach``, ``inside``), the physics' ``immobilised`` flags
+    (N,), gravity ``g`` (N,) and the episode arrays (``steps`` ... ``ep_torque``, updated in
+    place). By position in ``rows``: ``roll``/``pitch`` (M,) rad of the new placement,
+    ``noise`` (M, 3) (sensors mode) and the outputs ``obs`` (M, D) float32 and ``res`` (M,)
     :data:`RESULT_DTYPE`. ``params``: (1,) :data:`PARAMS_DTYPE`.
     """
     p = params[0]
     dt = p.dt
     raw = np.empty(N_TERMS)
     terms = np.empty(N_TERMS)
-    new_xy = np.empty(2)
+    old_xy, new_xy = np.empty(2), np.empty(2)
     for j in range(rows.shape[0]):
         r = rows[j]
         # the step's wheel-soil diagnostics (zero on unloaded wheels)
@@ -189,8 +189,9 @@ def post_step(
         # stall timer, progress and waypoint advance
         stall[r] = stall_time_row(stall[r], immobilised[r], dt)
         steps[r] += 1
+        old_xy[0], old_xy[1] = old_pose[r, 0], old_pose[r, 1]
         new_xy[0], new_xy[1] = pose[r, 0], pose[r, 1]
-        prog = progress_row(p.progress_code, old_xy[j], new_xy, waypoints[r, waypoint[r]], segment_start[r])
+        prog = progress_row(p.progress_code, old_xy, new_xy, waypoints[r, waypoint[r]], segment_start[r])
         waypoint[r], success = advance_waypoints_row(
             waypoints[r], n_waypoints[r], waypoint[r], segment_start[r], pose[r, 0], pose[r, 1], p.goal_radius
         )
