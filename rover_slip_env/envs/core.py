@@ -3,7 +3,7 @@
 :class:`RoverSlipCore` composes a rover, terrains, soils and a task (panda-gym / HighwayEnv
 style) over ONE :class:`~rover_slip_env.physics.RoverSim` with N rovers. A step maps actions
 to wheel rates (:mod:`.actions`), steps the sim, then calls the named pieces: the physics'
-immobilisation rule (:func:`~rover_slip_env.physics.motion.immobilised`), the task's progress
+immobilisation rule (:func:`~rover_slip_env.physics.motion.immobilised_row`), the task's progress
 and waypoint advance (:class:`~.tasks.Task`), the failure flags, termination and reward terms
 (:mod:`.rewards`) and the observation layouts (:mod:`.observations`). Nothing here copies
 physics: every force, slip, sinkage and velocity comes from the stepper.
@@ -25,7 +25,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ..physics import SLIDE_SPEED, RoverSim, RoverState, load_rover
-from ..physics.motion import immobilised, max_hub_speed
+from ..physics.motion import max_hub_speed
 from ..physics.stepper import SINKAGE_VALIDITY, take_rows
 from . import observations as O
 from .actions import ACTION_CLIP_TOL, check_actions, wheel_rates_rows
@@ -159,6 +159,8 @@ class RoverSlipCore:
             tip_roll=self.tip_roll,
             tip_pitch=self.tip_pitch,
             immobilised_time=self.immobilised_time,
+            immobilised_speed_fraction=self.imm_frac,
+            immobilised_min_command=self.imm_cmd,
             vo_std=self.vo_std,
             vo_rel=self.vo_rel,
             vo_yaw_std=self.vo_yaw_std,
@@ -330,14 +332,12 @@ class RoverSlipCore:
             obs = np.empty((len(rows), len(self.obs_low)), dtype=np.float32)
             res = np.empty(len(rows), RESULT_DTYPE)
         pl = info.placement
-        lever, rule = pl.hubs - pl.com[:, None], (self.R, self.w_max, self.imm_frac, self.imm_cmd)
-        imm = immobilised(info.twist, lever, om, *rule)
         roll, pitch = pl.roll, pl.pitch
         if len(rows) != self.n:
             roll, pitch = roll[rows], pitch[rows]
         post_step(
-            rows, self._params, om, old_pose, self.state.pose, roll, pitch, imm,
-            info.twist, pl.origin, pl.com, pl.rotation, pl.in_reach, pl.inside,
+            rows, self._params, om, old_pose, self.state.pose, roll, pitch,
+            info.twist, pl.origin, pl.com, pl.rotation, pl.hubs, pl.in_reach, pl.inside,
             info.Fn, info.Ft, info.Fl, info.slip, info.lateral_slip, info.sinkage, info.loaded, info.torque,
             info.motor_power, self.sim.g, self.draw_noise([rngs[r] for r in rows]),
             self.obs_low, self.obs_high,

@@ -3,7 +3,8 @@
 :func:`post_step` runs, per stepped row, the env's named rules in the order the core has
 always applied them: store the stepper's wheel-soil diagnostics, the body velocity of the
 reference point and the wheel odometry (:func:`body_velocity_row`); the stall timer
-(:func:`~.rewards.stall_time_row`, from the physics' immobilisation flags computed outside);
+(:func:`~.rewards.stall_time_row`, from the physics' immobilisation rule
+:func:`~rover_slip_env.physics.motion.immobilised_row` with the env's thresholds);
 the task's progress and waypoint advance (:func:`~.tasks.progress_row`,
 :func:`~.tasks.advance_waypoints_row`); the failure flags and termination
 (:mod:`.rewards`); the raw and weighted reward terms; the info values
@@ -22,6 +23,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from ..physics.motion import immobilised_row
 from .observations import observe_rows
 from .rewards import (
     N_TERMS,
@@ -56,6 +58,8 @@ PARAMS_DTYPE = np.dtype(
         ("tip_roll", "f8"),  # rad
         ("tip_pitch", "f8"),  # rad
         ("immobilised_time", "f8"),  # s
+        ("immobilised_speed_fraction", "f8"),  # - (physics.motion.immobilised_row)
+        ("immobilised_min_command", "f8"),  # -
         ("vo_std", "f8"),  # m/s
         ("vo_rel", "f8"),  # -
         ("vo_yaw_std", "f8"),  # rad/s
@@ -139,8 +143,8 @@ def info_values_rows(rows, pose, waypoints, waypoint, sinkage, loaded, sinkage_l
 
 @nb.njit(cache=True)
 def post_step(
-    rows, params, om, old_pose, pose, roll, pitch, immobilised,
-    twist, origin, com, rotation, in_reach, inside,
+    rows, params, om, old_pose, pose, roll, pitch,
+    twist, origin, com, rotation, hubs, in_reach, inside,
     Fn, Ft, Fl, slip, lateral_slip, sinkage, loaded, torque, motor_power, g, noise, low, high,
     steps, stall, waypoints, n_waypoints, waypoint, segment_start, odometry, wheel_rates, v_body,
     ep_slip, ep_lateral_slip, ep_sinkage, ep_normal_load, ep_forces, ep_loaded, ep_torque,
@@ -151,8 +155,8 @@ def post_step(
     Arrays with a leading axis N (all rows of the core): the commanded wheel rates ``om``
     (N, 6) rad/s, the poses before (``old_pose``) and after (``pose``) the step (N, 3), the
     stepper's StepInfo fields (``twist`` ... ``motor_power``; placement fields ``origin``,
-    ``com``, ``rotation``, ``in_reach``, ``inside``), the physics' ``immobilised`` flags
-    (N,), gravity ``g`` (N,) and the episode arrays (``steps`` ... ``ep_torque``, updated in
+    ``com``, ``rotation``, ``hubs``, ``in_reach``, ``inside``), gravity ``g`` (N,) and the
+    episode arrays (``steps`` ... ``ep_torque``, updated in
     place). By position in ``rows``: ``roll``/``pitch`` (M,) rad of the new placement,
     ``noise`` (M, 3) (sensors mode) and the outputs ``obs`` (M, D) float32 and ``res`` (M,)
     :data:`RESULT_DTYPE`. ``params``: (1,) :data:`PARAMS_DTYPE`.
@@ -162,6 +166,7 @@ def post_step(
     raw = np.empty(N_TERMS)
     terms = np.empty(N_TERMS)
     old_xy, new_xy = np.empty(2), np.empty(2)
+    lever = np.empty((6, 3))
     for j in range(rows.shape[0]):
         r = rows[j]
         # the step's wheel-soil diagnostics (zero on unloaded wheels)
@@ -187,7 +192,13 @@ def post_step(
         odometry[r, 0] += (v_odo * dt) * np.cos(yaw)
         odometry[r, 1] += (v_odo * dt) * np.sin(yaw)
         # stall timer, progress and waypoint advance
-        stall[r] = stall_time_row(stall[r], immobilised[r], dt)
+        for w in range(6):
+            for k in range(3):
+                lever[w, k] = hubs[r, w, k] - com[r, k]
+        imm = immobilised_row(
+            twist[r], lever, om[r], p.radius, p.w_max, p.immobilised_speed_fraction, p.immobilised_min_command
+        )
+        stall[r] = stall_time_row(stall[r], imm, dt)
         steps[r] += 1
         old_xy[0], old_xy[1] = old_pose[r, 0], old_pose[r, 1]
         new_xy[0], new_xy[1] = pose[r, 0], pose[r, 1]
