@@ -516,8 +516,9 @@ def build_parser(prog: str = "rover-slip bench") -> argparse.ArgumentParser:
     p.add_argument(
         "--backend",
         choices=BACKENDS,
-        default=None,
-        help="RoverSim's stepper for every measurement (its backend option; default: RoverSim's default)",
+        default="numba",
+        help="RoverSim's stepper for every measurement (its backend option): numba (default, the "
+        "envs' default: the compiled stepper) or numpy (the reference, the speed before issue 13)",
     )
     p.add_argument(
         "--no-compile-time",
