@@ -24,6 +24,7 @@ import numba as nb
 import numpy as np
 
 from ..kinematics import BRAKE_FLOOR
+from ..wheel_soil import _H_SERIES_U  # the series/closed-form switch of h(u)
 from .soil_law import shape_factor, sinkage_soil
 
 #: The sinkage [m] of ``Fn`` [N] on a SOIL_DTYPE record (kplace's :func:`.soil_law.sinkage_soil`:
@@ -44,7 +45,6 @@ __all__ = [
     "wheel_response",
 ]
 
-_H_SERIES_U = 0.1  # as wheel_soil._H_SERIES_U
 _INV_E = math.exp(-1.0)
 
 

@@ -32,8 +32,7 @@ import numpy as np
 
 from .layout import LAW_WONG_REECE
 from .soil_law import sinkage_soil as sinkage  # the shared scalar sinkage (kplace)
-
-_H_SERIES_U = 0.1  # wheel_soil._H_SERIES_U
+from .wheel import shear_ratio  # Janosi-Hanamoto h(u), one compiled copy (EDRES and coupled)
 
 # indices of the per-wheel results of :func:`wheel_forces` (rows of the arrays the
 # coupled solver keeps per iterate)
@@ -65,22 +64,6 @@ def bulldozing_resistance(z, soil, R, g):
     lc = contact_length(z, R)
     Kp = soil.K_p
     return lc * (soil.rho * g * (z * z) * (Kp * Kp) / 2.0 + 2.0 * soil.c * z * Kp)
-
-
-@nb.njit(cache=True, error_model="numpy")
-def shear_ratio(u):
-    """Janosi-Hanamoto ``h(u) = 1 - (1 - e^-u) / u`` (:func:`..wheel_soil.shear_ratio`)."""
-    u = max(u, 0.0)
-    if u < _H_SERIES_U:
-        term = u / 2.0
-        acc = term
-        for k in range(2, 13):
-            term = -term * u / (k + 1)
-            acc = acc + term
-        return acc
-    if np.isinf(u):
-        return 1.0
-    return (u + math.expm1(-u)) / u
 
 
 @nb.njit(cache=True, error_model="numpy")
