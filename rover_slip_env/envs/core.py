@@ -18,13 +18,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import fields
+from dataclasses import fields, replace
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 
 from ..physics import SLIDE_SPEED, RoverSim, RoverState, load_rover
+from ..physics.kernel.dispatch import BoundCall
+from ..physics.kernel.layout import placement_to_records, placement_views
+from ..physics.kernel.sim import InPlaceStepper
 from ..physics.motion import max_hub_speed
 from ..physics.stepper import SINKAGE_VALIDITY, take_rows
 from . import observations as O
@@ -34,7 +37,7 @@ from .episode import EpisodeState, put_rows
 from .infos import info_arrays, reset_results, row_dict
 from .observations import Bounds, bounds_arrays, groups, layout_code
 from .render_data import RenderData, render_data
-from .step_kernel import RESULT_DTYPE, pack_params, post_step
+from .step_kernel import RESULT_DTYPE, pack_params, post_step, trajectory_append
 from .tasks import PROGRESS_MODES, Episode, Task, make_task
 
 __all__ = ["DEFAULT", "RoverSlipCore", "RenderData"]
@@ -136,8 +139,13 @@ class RoverSlipCore:
         self.single_action_space = spaces.Box(-1.0, 1.0, (adim,), dtype=np.float32)
 
         # --- per-row episode state (one dataclass, read-only outside: core.episode) ------------
-        self.state = self.sim.initial_state()
-        self._ep = EpisodeState.zeros(self.n, self.task.max_waypoints, self.sim.place(self.state))
+        self._state = self.sim.initial_state()  # the state while the sim runs on numpy
+        # the placement records the compiled step writes in place, held by the episode state
+        self._pl_rec = placement_to_records(self.sim.place(self._state))
+        pl_views = placement_views(self._pl_rec)
+        self._ep = EpisodeState.zeros(self.n, self.task.max_waypoints, pl_views, copy=False)
+        self._inplace: InPlaceStepper | None = None  # the compiled step's records (the state in them)
+        self._post_call = None  # (records, post_step bound to their argument types)
         self._traj = np.zeros((self.n, self.history, 3)) if trajectory and self.history > 0 else None
         self._traj_count = np.zeros(self.n, dtype=np.int64)
         self.action_clipped = np.zeros(self.n, dtype=np.int64)
@@ -148,6 +156,8 @@ class RoverSlipCore:
         self._obs_buf = np.empty((self.n, len(self.obs_low)), dtype=np.float32)
         self._res_buf = np.empty(self.n, RESULT_DTYPE)
         self._placement_fields = tuple(f.name for f in fields(self._ep.placement))
+        self._old_pose = np.empty((self.n, 3))
+        self._zero_noise = np.zeros((self.n, 3))
         self.terrain_names = np.array([t.name for t in self.terrains] + [""], dtype=object)[:-1]
         self.obs_code = layout_code(self.obs_mode, self.torque_sensing)
         self._params = pack_params(
@@ -177,6 +187,9 @@ class RoverSlipCore:
     # the sim is rebuilt from its inputs and its per-rover settings restored.
     def __getstate__(self):
         d = self.__dict__.copy()
+        d["_state"] = self.state  # the records' state (the compiled step's records are rebuilt)
+        d["_inplace"] = None
+        d["_post_call"] = None
         sim = d.pop("sim")
         d["_sim_state"] = dict(
             terrain_index=sim.terrain_index.copy(),
@@ -196,6 +209,9 @@ class RoverSlipCore:
             g=st["g"],
             **self._sim_options,
         )
+        # the episode's placement views the records again (pickling copied them apart)
+        self._pl_rec = placement_to_records(self._ep.placement)
+        self._ep = replace(self._ep, placement=placement_views(self._pl_rec))
 
     # ------------------------------------------------------------------------------------
     def _validate_extent(self):
@@ -211,6 +227,49 @@ class RoverSlipCore:
     def time_limit(self, steps: int | None) -> None:
         self._time_limit = steps
         self._params[0]["time_limit"] = int(steps or 0)
+
+    # --- state: in the compiled step's records while the sim runs on numba ----------------
+    def _records(self) -> InPlaceStepper | None:
+        """The compiled step's records when the sim runs compiled (bound from the numpy
+        state on first use), else None (the numpy state, with the sim's memory written back)."""
+        ip = self._inplace
+        if self.sim._use_compiled:
+            if ip is None or ip.compiled is not self.sim._compiled:
+                ip = self._inplace = InPlaceStepper(self.sim._compiled, self._state, self._pl_rec)
+            return ip
+        if ip is not None:  # left the compiled path (a soil it does not cover): hand the state over
+            self._state = ip.state()
+            ip.sync_sim()
+            self._inplace = None
+        return None
+
+    @property
+    def state(self) -> RoverState:
+        """The rovers' :class:`~rover_slip_env.physics.RoverState` (pose, time, dig-in): a copy
+        while the sim runs compiled (the state lives in its records), else the core's own."""
+        if self._inplace is not None:
+            return self._inplace.state()
+        return self._state
+
+    def pose_time(self, r: int) -> tuple[np.ndarray, float]:
+        """Row ``r``'s pose (3,) (x [m], y [m], yaw [rad]; a copy) and simulated time [s]."""
+        src = self._inplace if self._inplace is not None else self._state
+        return src.pose[r].copy(), float(src.time[r])
+
+    def _set_state_rows(self, rows, pose, time, dig) -> None:
+        ip = self._records()
+        if ip is not None:
+            ip.set_rows(rows, pose, time, dig)
+            return
+        self.sim.forget(rows)
+        st = self._state
+        p, t = st.pose.copy(), st.time.copy()
+        p[rows], t[rows] = pose, time
+        d = None
+        if st.dig_in is not None:
+            d = st.dig_in.copy()
+            d[rows] = 0.0 if dig is None else dig
+        self._state = RoverState(p, t, d)
 
     @property
     def episode(self) -> EpisodeState:
@@ -258,47 +317,55 @@ class RoverSlipCore:
         eps: list[Episode] = [self.task.sample(rng, self.soil, dict(options or {})) for rng in rngs]
         self.sim.set_terrain_index(rows, [e.terrain_index for e in eps])
         self.sim.set_soils([e.soil for e in eps], rows)
-        pose, time = self.state.pose.copy(), self.state.time.copy()
-        for r, e in zip(rows, eps, strict=True):
-            pose[r], time[r] = e.start, 0.0
+        pose = np.empty((len(rows), 3))
+        for j, (r, e) in enumerate(zip(rows, eps, strict=True)):
+            pose[j] = e.start
             ep.set_waypoints(r, e.waypoints)
             terrain = self.terrains[e.terrain_index]
             soil_g = e.soil.g if e.soil is not None else terrain.soils[0].g
             self.sim.set_gravity(soil_g if self.g_fixed is None else self.g_fixed, r)
             ep.soil_names[r] = e.soil.name if e.soil is not None else "+".join(s.name for s in terrain.soils)
-        dig = None if self.state.dig_in is None else self.state.dig_in.copy()
-        if dig is not None:
-            dig[rows] = 0.0  # a new episode starts at static sinkage
-        self.state = RoverState(pose, time, dig)
+        # a new episode starts at static sinkage (no dig-in)
+        self._set_state_rows(rows, pose, np.zeros(len(rows)), None)
         ep.put(rows, steps=0, stall=0.0, waypoint=0, wheel_rates=0.0, v_body=0.0, validity_warned=False)
-        ep.put(rows, segment_start=pose[rows, :2], odometry=pose[rows, :2], started=True)
+        ep.put(rows, segment_start=pose[:, :2], odometry=pose[:, :2], started=True)
         # the rover standing still: placement, statics and wheel-soil response at zero rates
-        ev = self.sim.evaluate(self.state[rows], np.zeros((len(rows), 6)), rows)
-        pl, cf, wr = ev.placement, ev.contacts, ev.wheels
-        self._store(rows, pl, cf.forces, cf.loaded, wr, ev.drive.torque)
+        zero = np.zeros((len(rows), 6))
+        ip = self._records()
+        if ip is not None:  # compiled: the placement lands in the episode's records in place
+            ip.evaluate(rows, zero)
+            self._store(rows, None, ip.forces[rows], ip.loaded[rows], ip.slip[rows], ip.lateral_slip[rows],
+                        ip.sinkage[rows], ip.torque[rows])  # fmt: skip
+            origin = self._ep.placement.origin[rows]
+        else:
+            ev = self.sim.evaluate(self._state[rows], zero, rows)
+            pl, cf, wr = ev.placement, ev.contacts, ev.wheels
+            self._store(rows, pl, cf.forces, cf.loaded, wr.slip, wr.lateral_slip, wr.sinkage, ev.drive.torque)
+            origin = pl.origin
         if self._traj is not None:
             self._traj_count[rows] = 0
-            self._trajectory_append(rows, pl.origin)
+            self._trajectory_append(rows, origin)
         obs, clipped = self.observe(rows, rngs)
         res = reset_results(self, rows)
         res["obs_clipped"] = clipped
         return obs, res
 
-    def _store(self, rows, pl, forces, loaded, w, torque):
-        """The rows' last wheel-soil diagnostics (zero on unloaded wheels; ``w``: slips and
-        sinkage of a WheelResponse) and placement (at a reset; a step stores them in
+    def _store(self, rows, pl, forces, loaded, slip, lateral_slip, sinkage, torque):
+        """The rows' last wheel-soil diagnostics (zero on unloaded wheels) and placement ``pl``
+        (at a reset; None: already in the episode's records; a step stores them in
         :func:`~.step_kernel.post_step`)."""
-        self._ep.put(
-            rows,
-            slip=w.slip,
-            lateral_slip=w.lateral_slip,
-            sinkage=np.where(loaded, w.sinkage, 0.0),
+        values = dict(
+            slip=slip,
+            lateral_slip=lateral_slip,
+            sinkage=np.where(loaded, sinkage, 0.0),
             normal_load=np.where(loaded, forces[..., 0], 0.0),
             forces=np.where(loaded[..., None], forces, 0.0),
             loaded=loaded,
             torque=torque,
-            placement=pl,
         )
+        if pl is not None:
+            values["placement"] = pl
+        self._ep.put(rows, **values)
 
     # --- step ----------------------------------------------------------------------------
     def step_rows(self, actions, rngs: Sequence[np.random.Generator], active: np.ndarray | None = None):
@@ -312,14 +379,12 @@ class RoverSlipCore:
         """
         ep = self._ep
         om = self.wheel_rates(actions)
-        old_pose = self.state.pose  # the stepper returns a new state: this array stays as it was
-        if active is None or active.all():
+        all_rows = active is None or active.all()
+        if all_rows:
             rows = self._all_rows
             if not (self._all_started or ep.started.all()):
                 raise RuntimeError("step() called before reset()")
             self._all_started = True
-            new, info = self.sim.step(self.state, om, self.dt)
-            self.state = new
             obs, res = self._obs_buf, self._res_buf  # reused: the envs copy what they return
         else:
             active = np.asarray(active, dtype=bool)
@@ -327,31 +392,45 @@ class RoverSlipCore:
             if not ep.started[active].all():
                 raise RuntimeError("step() called before reset()")
             rows = np.flatnonzero(active)
-            new, info = self.sim.step(self.state, om, self.dt)
-            self.state = RoverState.where(active, new, self.state)
             obs = np.empty((len(rows), len(self.obs_low)), dtype=np.float32)
             res = np.empty(len(rows), RESULT_DTYPE)
-        pl = info.placement
-        roll, pitch = pl.roll, pl.pitch
-        if len(rows) != self.n:
-            roll, pitch = roll[rows], pitch[rows]
-        post_step(
-            rows, self._params, om, old_pose, self.state.pose, roll, pitch,
+        old_pose = self._old_pose
+        ip = self._records()
+        if ip is not None:  # compiled, in place: state, placement and evaluation in its records
+            np.copyto(old_pose, ip.pose)
+            ip.step(om, self.dt, None if all_rows else active)
+            info, pose = ip, ip.pose
+        else:
+            np.copyto(old_pose, self._state.pose)
+            new, info = self.sim.step(self._state, om, self.dt)
+            self._state = new if all_rows else RoverState.where(active, new, self._state)
+            pose = self._state.pose
+            pl = info.placement
+            if all_rows:
+                for name in self._placement_fields:
+                    np.copyto(getattr(ep.placement, name), getattr(pl, name))
+            else:
+                put_rows(ep.placement, take_rows(pl, rows), rows)
+        pl = ep.placement
+        args = (
+            rows, self._params, om, old_pose, pose,
             info.twist, pl.origin, pl.com, pl.rotation, pl.hubs, pl.in_reach, pl.inside,
             info.Fn, info.Ft, info.Fl, info.slip, info.lateral_slip, info.sinkage, info.loaded, info.torque,
-            info.motor_power, self.sim.g, self.draw_noise([rngs[r] for r in rows]),
+            info.motor_power, self.sim._g, self._noise(rngs, rows),
             self.obs_low, self.obs_high,
             ep.steps, ep.stall, ep.waypoints, ep.n_waypoints, ep.waypoint, ep.segment_start, ep.odometry,
             ep.wheel_rates, ep.v_body, ep.slip, ep.lateral_slip, ep.sinkage, ep.normal_load, ep.forces,
             ep.loaded, ep.torque, obs, res,
         )  # fmt: skip
-        if len(rows) == self.n:
-            for name in self._placement_fields:
-                np.copyto(getattr(ep.placement, name), getattr(pl, name))
+        if ip is None:
+            post_step(*args)
+        elif self._post_call is None or self._post_call[0] is not ip:
+            # the in-place records keep their arrays (and types): resolve the overload once
+            self._post_call = (ip, BoundCall(post_step, args, check=(0, 2, 22, 41, 42)))
         else:
-            put_rows(ep.placement, take_rows(pl, rows), rows)
+            self._post_call[1](*args)
         if self._traj is not None:
-            self._trajectory_append(rows, pl.origin if len(rows) == self.n else pl.origin[rows])
+            self._trajectory_append(rows, pl.origin if all_rows else pl.origin[rows])
         return rows, self.split_obs(obs), res
 
     # --- infos ---------------------------------------------------------------------------
@@ -365,9 +444,7 @@ class RoverSlipCore:
 
     # --- trajectory (rendering) ----------------------------------------------------------
     def _trajectory_append(self, rows, origin):
-        k = self._traj_count[rows]
-        self._traj[rows, k % self._traj.shape[1]] = origin
-        self._traj_count[rows] = k + 1
+        trajectory_append(self._traj, self._traj_count, np.asarray(rows, dtype=np.int64), origin)
 
     def trajectory(self, r: int) -> np.ndarray:
         """(M, 3) m: row ``r``'s last ``history`` positions of B, oldest first (empty when
@@ -390,6 +467,12 @@ class RoverSlipCore:
         if self.obs_code == 0:
             return np.zeros((len(rngs), 3))
         return np.array([rng.standard_normal(3) for rng in rngs]).reshape(len(rngs), 3)
+
+    def _noise(self, rngs, rows) -> np.ndarray:
+        if self.obs_code == 0:  # no draw: a fixed zero buffer
+            z = self._zero_noise
+            return z if len(z) == len(rows) else np.zeros((len(rows), 3))
+        return self.draw_noise([rngs[r] for r in rows])
 
     def split_obs(self, x):
         """The flat float32 rows ``x``, split into the Dict space's groups in ``"dict"`` mode."""

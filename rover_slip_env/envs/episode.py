@@ -77,9 +77,10 @@ class EpisodeState:
     validity_warned: np.ndarray  # (N,) bool, the sinkage-validity warning was given this episode
 
     @classmethod
-    def zeros(cls, n: int, max_waypoints: int, placement: Any) -> EpisodeState:
+    def zeros(cls, n: int, max_waypoints: int, placement: Any, copy: bool = True) -> EpisodeState:
         """A fresh state of ``n`` rows with room for ``max_waypoints`` waypoints; ``placement``
-        (the stepper's placement of the initial poses) is copied."""
+        (the stepper's placement of the initial poses) is copied, or held as it is with
+        ``copy=False`` (the core's placement records, which the compiled step writes in place)."""
         z = np.zeros
         return cls(
             steps=z(n, dtype=np.int64),
@@ -98,7 +99,7 @@ class EpisodeState:
             forces=z((n, 6, 3)),
             loaded=z((n, 6), dtype=bool),
             torque=z((n, 6)),
-            placement=_copy(placement),
+            placement=_copy(placement) if copy else placement,
             soil_names=np.full(n, "", dtype=object),
             started=z(n, dtype=bool),
             validity_warned=z(n, dtype=bool),

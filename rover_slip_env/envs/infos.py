@@ -91,31 +91,37 @@ def info_arrays(core, rows, res, clipped, stepped: bool) -> dict[str, Any]:
     }
 
 
+_RESULT_NAMES = RESULT_DTYPE.names
+
+
 def row_dict(core, r: int, res, clipped: bool, stepped: bool) -> dict[str, Any]:
     """The info dict of row ``r`` (its :data:`RESULT_DTYPE` record ``res``) with Python
     scalars (what gymnasium's ``_add_info`` batches into :func:`info_arrays`' dtypes)."""
-    ep, st = core._ep, core.state
-    t = res["terms"]
-    invalid = sinkage_validity(core, [r], res["wheel_invalid"][None].astype(bool))[0]
+    ep = core._ep
+    v = dict(zip(_RESULT_NAMES, res.item(), strict=True))  # one conversion to Python values
+    invalid = v["wheel_invalid"].astype(bool)
+    if invalid.any():
+        invalid = sinkage_validity(core, [r], invalid[None])[0]
+    pose, time = core.pose_time(r)
     return {
-        "reward_terms": dict(zip(TERM_NAMES, t.tolist(), strict=True)),
-        "is_success": bool(res["success"]),
-        "blocked": bool(res["blocked"]),
-        "tipped": bool(res["tipped"]),
-        "out_of_map": bool(res["out_of_map"]),
-        "termination": REASONS[res["reason"]],
-        "distance_to_goal": float(res["distance_to_goal"]),
+        "reward_terms": dict(zip(TERM_NAMES, v["terms"].tolist(), strict=True)),
+        "is_success": v["success"],
+        "blocked": v["blocked"],
+        "tipped": v["tipped"],
+        "out_of_map": v["out_of_map"],
+        "termination": REASONS[v["reason"]],
+        "distance_to_goal": v["distance_to_goal"],
         "waypoint": int(ep.waypoint[r]),
-        "progress": float(res["progress"]),
-        "energy": float(res["energy"]),
-        "mean_slip": float(res["mean_slip"]),
-        "max_sinkage": float(res["max_sinkage"]),
+        "progress": v["progress"],
+        "energy": v["energy"],
+        "mean_slip": v["mean_slip"],
+        "max_sinkage": v["max_sinkage"],
         "stall_time": float(ep.stall[r]),
-        "pose": st.pose[r].copy(),
-        "sim_time": float(st.time[r]),
+        "pose": pose,
+        "sim_time": time,
         "soil": str(ep.soil_names[r]),
         "terrain": core.terrain_names[core.sim.terrain_index[r]],
-        "g": float(core.sim.g[r]),
+        "g": float(core.sim._g[r]),
         "obs_clipped": bool(clipped),
         "action_clipped": int(core.action_clipped[r]) if stepped else 0,
         "wheel_invalid": invalid,

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from ..physics.motion import immobilised_row
+from ..physics.motion import immobilised_row, pitch_row, roll_row
 from .observations import observe_rows
 from .rewards import (
     N_TERMS,
@@ -45,6 +45,7 @@ __all__ = [
     "info_values_rows",
     "pack_params",
     "post_step",
+    "trajectory_append",
 ]
 
 #: The env's settings as the compiled step reads them (one record per core), SI units.
@@ -143,7 +144,7 @@ def info_values_rows(rows, pose, waypoints, waypoint, sinkage, loaded, sinkage_l
 
 @nb.njit(cache=True)
 def post_step(
-    rows, params, om, old_pose, pose, roll, pitch,
+    rows, params, om, old_pose, pose,
     twist, origin, com, rotation, hubs, in_reach, inside,
     Fn, Ft, Fl, slip, lateral_slip, sinkage, loaded, torque, motor_power, g, noise, low, high,
     steps, stall, waypoints, n_waypoints, waypoint, segment_start, odometry, wheel_rates, v_body,
@@ -157,7 +158,7 @@ def post_step(
     stepper's StepInfo fields (``twist`` ... ``motor_power``; placement fields ``origin``,
     ``com``, ``rotation``, ``hubs``, ``in_reach``, ``inside``), gravity ``g`` (N,) and the
     episode arrays (``steps`` ... ``ep_torque``, updated in
-    place). By position in ``rows``: ``roll``/``pitch`` (M,) rad of the new placement,
+    place; the attitude is read from the new placement's ``rotation``). By position in ``rows``:
     ``noise`` (M, 3) (sensors mode) and the outputs ``obs`` (M, D) float32 and ``res`` (M,)
     :data:`RESULT_DTYPE`. ``params``: (1,) :data:`PARAMS_DTYPE`.
     """
@@ -167,8 +168,10 @@ def post_step(
     terms = np.empty(N_TERMS)
     old_xy, new_xy = np.empty(2), np.empty(2)
     lever = np.empty((6, 3))
+    roll, pitch = np.empty(rows.shape[0]), np.empty(rows.shape[0])
     for j in range(rows.shape[0]):
         r = rows[j]
+        roll[j], pitch[j] = roll_row(rotation[r]), pitch_row(rotation[r])
         # the step's wheel-soil diagnostics (zero on unloaded wheels)
         for w in range(6):
             ld = loaded[r, w]
@@ -234,3 +237,16 @@ def post_step(
     )  # fmt: skip
     for j in range(rows.shape[0]):
         res[j].obs_clipped = clipped[j]
+
+
+@nb.njit(cache=True)
+def trajectory_append(traj, count, rows, origin):
+    """Append ``origin`` (len(rows), 3) m to the ring buffers ``traj`` (N, H, 3) of rows
+    ``rows`` (``count`` (N,): positions appended so far, updated)."""
+    h = traj.shape[1]
+    for j in range(rows.shape[0]):
+        r = rows[j]
+        k = count[r] % h
+        for a in range(3):
+            traj[r, k, a] = origin[j, a]
+        count[r] += 1

@@ -8,6 +8,9 @@
   twist is below ``speed_fraction`` of the mean rim speed. The stepper reports it
   (``StepInfo.immobilised``, default thresholds) and the envs time it (their configured
   thresholds, ``immobilised_speed_fraction`` / ``immobilised_min_command``).
+* :func:`roll_row` / :func:`pitch_row`: the attitude of body axes (roll positive with the left
+  side up, pitch positive nose up), one compiled definition that ``Placement.roll`` /
+  ``Placement.pitch`` run over the rows (:func:`attitude`) and the envs' compiled step calls.
 * :func:`max_hub_speed`: the fastest longitudinal hub speed the slip kinematics allows,
   ``R w_max / BRAKE_FLOOR + a`` (:mod:`.kinematics`), which sizes the envs' velocity bounds.
 
@@ -26,6 +29,9 @@ import numpy as np
 from .kinematics import BRAKE_FLOOR, SLIDE_SPEED
 
 __all__ = [
+    "attitude",
+    "pitch_row",
+    "roll_row",
     "IMMOBILISED_MIN_COMMAND",
     "IMMOBILISED_SPEED_FRACTION",
     "immobilised",
@@ -121,3 +127,32 @@ def max_hub_speed(radius, max_wheel_rate, slide_speed=SLIDE_SPEED):
     ``s = -1`` (:func:`.kinematics.hub_speed`). The lateral hub speed (up to the same again)
     is not included; the envs' velocity bounds take a factor 3 over this."""
     return radius * max_wheel_rate / BRAKE_FLOOR + slide_speed
+
+
+@nb.njit(cache=True)
+def roll_row(rotation):
+    """Roll [rad] of the body axes ``rotation`` (3, 3) (columns x fwd, y left, z up, world
+    frame), positive with the left side up."""
+    return math.atan2(rotation[2, 1], rotation[2, 2])
+
+
+@nb.njit(cache=True)
+def pitch_row(rotation):
+    """Pitch [rad] of the body axes ``rotation`` (3, 3), positive nose up (a rover climbing a
+    slope theta has pitch theta)."""
+    return math.asin(min(max(rotation[2, 0], -1.0), 1.0))
+
+
+@nb.njit(cache=True)
+def _attitude(rotation, roll, pitch):
+    for r in range(rotation.shape[0]):
+        roll[r] = roll_row(rotation[r])
+        pitch[r] = pitch_row(rotation[r])
+
+
+def attitude(rotation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(roll, pitch) (N,) rad of (N, 3, 3) body axes (:func:`roll_row`, :func:`pitch_row`)."""
+    rot = np.asarray(rotation, dtype=float)
+    roll, pitch = np.empty(len(rot)), np.empty(len(rot))
+    _attitude(rot, roll, pitch)
+    return roll, pitch

@@ -45,7 +45,7 @@ from ._kernels import contact_search, cross
 from .coupled import MotorLimits, _Ctx, _where_rows, fit_multipliers, solve_coupled
 from .edges import EDGE_KINK, EdgeStack
 from .kinematics import SLIDE_SPEED
-from .motion import immobilised
+from .motion import attitude, immobilised
 from .rover import Rover, RoverBatch
 from .sinkage_state import DEFAULT_DIG_IN, DigInParams, dig_in_target, relax, relaxation_length
 from .soil import Soil, SoilBatch
@@ -125,13 +125,14 @@ class Placement:
 
     @property
     def roll(self) -> np.ndarray:
-        """(N,) rad, positive with the left side up."""
-        return np.arctan2(self.rotation[:, 2, 1], self.rotation[:, 2, 2])
+        """(N,) rad, positive with the left side up (:func:`.motion.roll_row`)."""
+        return attitude(self.rotation)[0]
 
     @property
     def pitch(self) -> np.ndarray:
-        """(N,) rad, positive nose up (a rover climbing a slope theta has pitch theta)."""
-        return np.arcsin(np.clip(self.rotation[:, 2, 0], -1.0, 1.0))
+        """(N,) rad, positive nose up (a rover climbing a slope theta has pitch theta;
+        :func:`.motion.pitch_row`)."""
+        return attitude(self.rotation)[1]
 
 
 @dataclass(frozen=True)
@@ -430,6 +431,15 @@ class RoverSim:
         """The backend that :meth:`step` runs: ``backend``, or "numpy" where the compiled
         step does not cover this sim (:attr:`backend_note`)."""
         return "numba" if self._use_compiled else "numpy"
+
+    def forget(self, rovers) -> None:
+        """Clear the per-rover memory of ``rovers`` (indices): the coupled model's warm start
+        and the edge rule's last hub speed, as a new sim has them. A rover that starts over
+        (an env's reset) then steps exactly as in a fresh sim, whatever it did before."""
+        idx = np.atleast_1d(np.asarray(rovers, dtype=np.int64))
+        self._warm_ok[idx] = False
+        self._edge_speed[idx] = 0.0
+        self._place_cache = None
 
     # --- parameters -----------------------------------------------------------------------
     @property

@@ -316,8 +316,9 @@ def compile_seconds(env_id: str, backend: str | None = None) -> dict:
 
 
 def env_layer_seconds(env_id: str, n_envs: int, steps: int, repeats: int = 3) -> float:
-    """Median seconds per step of the env layer alone: ``RoverSim.step`` replaced by a replay
-    of one real step's result (so the rovers stand still; no episode ends:
+    """Median seconds per step of the env layer alone: the stepper's step skipped (the
+    compiled records keep one real step's results; on numpy ``RoverSim.step`` replays one
+    real step's result), so the rovers stand still (no episode ends:
     ``immobilised_time`` and the step limit are lifted). ``n_envs = 0``: the single env through
     ``gymnasium.make``; else the vector env of ``n_envs``."""
     import gymnasium as gym
@@ -331,10 +332,15 @@ def env_layer_seconds(env_id: str, n_envs: int, steps: int, repeats: int = 3) ->
         env = gym.make(env_id, **kw)
     env.reset(seed=0)
     core = env.unwrapped.core
-    sim = core.sim
-    result = sim.step(core.state, np.full((core.n, 6), 0.5 * core.w_max), core.dt)
-    sim.step = lambda state, rates, dt: result
     a = np.full(env.action_space.shape, 0.5, np.float32)
+    env.step(a)  # one real step: its results stay in the records / are replayed
+    ip = core._records()
+    if ip is not None:  # the compiled step on the core's records: skip it, they keep that step
+        ip.step = lambda om, dt, active=None: None
+    else:
+        sim = core.sim
+        result = sim.step(core.state, np.full((core.n, 6), 0.5 * core.w_max), core.dt)
+        sim.step = lambda state, rates, dt: result
     times = []
     for _ in range(steps + 3):
         t = time.perf_counter()

@@ -64,6 +64,7 @@ OPTIONS_DTYPE = np.dtype(
         ("edge_substep", "f8"),  # m
         ("edge_max_substeps", "i8"),
         ("edge_slowdown", "f8"),  # -, stepper.EDGE_SLOWDOWN
+        ("substep_reuse", "?"),  # EDRES on one horizontal plane: sub-steps reuse the first evaluation
         # the dig-in law (sinkage_state.DigInParams)
         ("drive_coeff", "f8"),
         ("drive_exponent", "f8"),
@@ -192,6 +193,7 @@ def pack_options(sim) -> np.ndarray:
     o["edge_substep"] = sim.edge_substep
     o["edge_max_substeps"] = sim.edge_max_substeps
     o["edge_slowdown"] = EDGE_SLOWDOWN
+    o["substep_reuse"] = getattr(sim, "_substep_reuse", True)
     d = sim.dig_in
     for f in (
         "drive_coeff", "drive_exponent", "brake_coeff", "brake_exponent", "brake_cap",
@@ -231,6 +233,16 @@ def placement_from_records(rec: np.ndarray):
 
     kw = {name: np.array(rec[name]) for name in PLACEMENT_DTYPE.names}
     kw["in_reach"] = kw["in_reach"].astype(bool)
+    return Placement(**kw)
+
+
+def placement_views(rec: np.ndarray):
+    """A numpy :class:`..stepper.Placement` whose arrays are views of the PLACEMENT_DTYPE
+    records ``rec`` (no copy: it follows what is written into them; ``in_reach`` as bool)."""
+    from ..stepper import Placement
+
+    kw = {name: rec[name] for name in PLACEMENT_DTYPE.names}
+    kw["in_reach"] = kw["in_reach"].view(np.bool_)
     return Placement(**kw)
 
 

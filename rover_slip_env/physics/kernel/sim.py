@@ -21,6 +21,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from .dispatch import BoundCall
 from .layout import (
     EVAL_DTYPE,
     PLACEMENT_DTYPE,
@@ -31,7 +32,7 @@ from .layout import (
     state_records,
 )
 
-__all__ = ["CompiledStepper", "unsupported_reason"]
+__all__ = ["CompiledStepper", "InPlaceStepper", "unsupported_reason"]
 
 
 def unsupported_reason(sim) -> str | None:
@@ -73,6 +74,16 @@ class CompiledStepper:
         self._scratch = (np.zeros(T, EVAL_DTYPE), np.zeros(T, CTX_DTYPE), np.zeros((T, 4), ITER_DTYPE))
         self._params = None
         self._cache = None  # (the Placement handed to sim._place_cache, its records)
+
+    def _all_active(self, n: int) -> np.ndarray:
+        a = getattr(self, "_active_all", None)
+        if a is None or len(a) != n:
+            a = self._active_all = np.ones(n, dtype=bool)
+        return a
+
+    def params(self):
+        """(rovers, options, soils, placement work, placement scratch), packed if stale."""
+        return self._params if self._params is not None else self._pack()
 
     def invalidate(self) -> None:
         """Re-pack the rovers, options and soils at the next step (after set_soils,
@@ -133,6 +144,7 @@ class CompiledStepper:
             soils,
             st,
             om,
+            self._all_active(N),
             float(dt),
             cache_ok,
             pl_cache,
@@ -188,3 +200,115 @@ class CompiledStepper:
             dig_in_capped=_bool_view(ev["dig_in_capped"]),
         )
         return new, info
+
+
+class InPlaceStepper:
+    """The compiled step on persistent per-row records, stepped in place: the envs' hot path.
+
+    :meth:`CompiledStepper.step` returns a fresh ``RoverState`` and ``StepInfo`` per call (the
+    ``RoverSim.step`` contract: what it returns is never written again), which costs about ten
+    allocations of structured arrays (~10 us each) and as many views per step. This class keeps
+    one set of records for the life of its owner (``states`` STATE_DTYPE, the placement
+    ``pl`` PLACEMENT_DTYPE, the last evaluation ``ev`` EVAL_DTYPE, all (N,)) and steps them in
+    place with the same compiled :func:`.step.step_serial` / :func:`.step.step_batch` (a row
+    reads its input before writing its output), so a step allocates nothing. The views below
+    (``pose``, ``Fn``, ``twist``, ...) are fixed arrays over those records: they always hold the
+    current values, and are overwritten by the next step.
+
+    The state, the coupled model's warm start and the edge rule's memory live in ``states``,
+    not in the sim's own arrays (``sim._warm_*``, ``sim._edge_speed``); :meth:`sync_sim` writes
+    them back when the owner leaves this path (a later ``sim.step`` on numpy then continues
+    exactly). ``placement_records``: (N,) PLACEMENT_DTYPE records to step in (the owner's own,
+    e.g. the env's episode placement); the rows must be placed again (``cache_ok`` False) until
+    :meth:`evaluate` or :meth:`step` has run on them.
+    """
+
+    def __init__(self, compiled: CompiledStepper, state, placement_records: np.ndarray):
+        sim = compiled.sim
+        N = sim.n
+        if placement_records.dtype != PLACEMENT_DTYPE or placement_records.shape != (N,):
+            raise ValueError(f"placement_records must be ({N},) PLACEMENT_DTYPE records")
+        self.compiled = compiled
+        self.coupled = sim.model == "coupled"
+        self.states = state_records(state, sim)
+        self.pl = placement_records
+        self.cache_ok = np.zeros(N, dtype=bool)
+        self.ev = np.zeros(N, EVAL_DTYPE)
+        self.substeps = np.zeros(N, dtype=np.int64)
+        self.newton = np.zeros(N, dtype=np.int64)
+        self.immobilised = np.zeros(N, dtype=np.bool_)
+        self.all_rows = np.ones(N, dtype=bool)
+        self._calls: dict[bool, BoundCall] = {}  # the step's compiled call, serial / threaded
+        st, ev = self.states, self.ev
+        self.pose, self.time, self.dig_in = st["pose"], st["time"], st["dig_in"]
+        forces = ev["forces"]
+        self.Fn, self.Ft, self.Fl = forces[..., 0], forces[..., 1], forces[..., 2]
+        self.forces, self.twist = forces, ev["twist"]
+        self.torque, self.motor_power = ev["torque"], ev["power"]
+        self.slip, self.lateral_slip, self.sinkage = ev["slip"], ev["lateral_slip"], ev["sinkage"]
+        self.loaded = _bool_view(ev["loaded"])
+
+    def state(self):
+        """The current :class:`..stepper.RoverState` (copies)."""
+        from ..stepper import RoverState
+
+        return RoverState(self.pose.copy(), self.time.copy(), self.dig_in.copy() if self.coupled else None)
+
+    def set_rows(self, rows, pose, time, dig_in=None) -> None:
+        """Rows ``rows`` start over at ``pose`` (M, 3), ``time`` (M,) and ``dig_in`` (M, 6) m
+        (None: 0), their memory cleared as ``RoverSim.forget`` clears it (no warm start, no edge
+        speed); their placement is recomputed at the next evaluation or step."""
+        st = self.states
+        st["warm_ok"][rows] = False
+        st["edge_speed"][rows] = 0.0
+        self.pose[rows] = pose
+        self.time[rows] = time
+        self.dig_in[rows] = 0.0 if dig_in is None or not self.coupled else dig_in
+        self.cache_ok[rows] = False
+
+    def sync_sim(self) -> None:
+        """Write the warm start and the edge memory back into the sim (and drop its placement
+        cache), for a caller that steps on with ``RoverSim.step`` from :meth:`state`."""
+        sim, st = self.compiled.sim, self.states
+        sim._edge_speed[:] = st["edge_speed"]
+        sim._warm_q[:] = st["warm_q"]
+        sim._warm_ok[:] = st["warm_ok"]
+        sim._warm_cmd[:] = st["warm_cmd"]
+        sim._warm_mlim[:] = st["warm_mlim"].view(np.bool_)
+        sim._place_cache = None
+
+    def step(self, om: np.ndarray, dt: float, active: np.ndarray | None = None) -> None:
+        """Advance the ``active`` rows (default all) by ``dt`` [s] at ``om`` (N, 6) rad/s, in place."""
+        from .step import PARALLEL_MIN_ROWS, step_batch, step_serial
+
+        c = self.compiled
+        rovers, opts, soils, pl_work, pscr = c.params()
+        N = len(self.cache_ok)
+        st, pl = self.states, self.pl
+        args = (
+            c.terrain, rovers, opts, soils, st, om, self.all_rows if active is None else active, float(dt),
+            self.cache_ok, pl, st, self.ev, pl, pl_work, pscr, self.substeps, self.newton, self.immobilised,
+            *c._scratch,
+        )  # fmt: skip
+        parallel = N >= PARALLEL_MIN_ROWS and nb.get_num_threads() > 1
+        call = self._calls.get(parallel)
+        if call is None:  # the first call resolves the overload (BoundCall: no per-call dispatch after)
+            self._calls[parallel] = BoundCall(step_batch if parallel else step_serial, args, check=(5, 6))
+        else:
+            call(*args)
+        if active is None:
+            self.cache_ok[:] = True
+        else:
+            self.cache_ok[active] = True
+
+    def evaluate(self, rows: np.ndarray, om: np.ndarray) -> None:
+        """Place and evaluate rows ``rows`` at ``om`` (len(rows), 6) rad/s without moving
+        (``RoverSim.evaluate``): results in ``pl[rows]`` and ``ev[rows]``."""
+        from .step import evaluate_rows
+
+        c = self.compiled
+        rovers, opts, soils, _, pscr = c.params()
+        evaluate_rows(
+            c.terrain, rovers, opts, soils, self.states, rows, om, self.pl, self.ev, self.cache_ok, pscr,
+            *c._scratch,
+        )  # fmt: skip

@@ -12,7 +12,15 @@ Per row, as the numpy reference does it for that row alone (rows never read each
    step), and back when that no longer holds;
 3. per sub-step: placement and evaluation (from the second on), the pose update by the
    velocity of B ``V + Omega x (B - G)`` and the yaw rate, the coupled model's dig-in
-   relaxation (the exact exponential of :func:`..sinkage_state.relax`);
+   relaxation (the exact exponential of :func:`..sinkage_state.relax`). On EDRES, while all
+   six contacts lie on one horizontal plane of one soil (:func:`_on_one_horizontal_plane`, at
+   the first placement and at each later one), a later sub-step does not evaluate again: it
+   reuses the first evaluation with its world-frame vectors (twist, hub velocities) turned by
+   the yaw gained since (:func:`_turn_evaluation`). EDRES forces come from the weight and the
+   contact geometry alone, both invariant under a horizontal translation and a turn about the
+   vertical on such a plane, so this is the same evaluation up to rounding (the numpy
+   reference evaluates every sub-step; tests/test_kernel_step.py compares them). The coupled
+   model's dig-in evolves within the step, so it always evaluates;
 4. the yaw wrapped to [-pi, pi), the time advanced, the placement at the new pose, the
    StepInfo quantities (the last sub-step's evaluation, the immobilisation flag of
    :func:`..motion.immobilised_row`, the sub-step and Newton counts).
@@ -35,7 +43,7 @@ from ..motion import IMMOBILISED_MIN_COMMAND, IMMOBILISED_SPEED_FRACTION, immobi
 from .coupled import OK, coupled_eval_row
 from .edres import EDRES_FLAGS, EDRES_WORK, evaluate_edres_row
 from .layout import MODEL_COUPLED
-from .placement import _near_edge, place_row
+from .placement import _near_edge, _planar_at, place_row
 
 __all__ = [
     "STEP_WORK",
@@ -45,10 +53,15 @@ __all__ = [
     "step_row",
     "step_batch",
     "step_serial",
+    "evaluate_rows",
 ]
 
-#: float64 scratch of :func:`step_row` (the evaluation's, then the lever arms).
-STEP_WORK = EDRES_WORK + 18
+#: float64 scratch of :func:`step_row` (the evaluation's, the lever arms, the first
+#: evaluation's twist and hub velocities for the sub-step reuse).
+STEP_WORK = EDRES_WORK + 18 + 24
+#: Tolerance of "horizontal" and "one plane" of :func:`_on_one_horizontal_plane` (the placement's
+#: regularised plane fit leaves a tilt of ~1e-13 on a level plane).
+PLANE_TOL = 1e-10
 #: uint8 scratch of :func:`step_row`.
 STEP_FLAGS = EDRES_FLAGS
 #: Fewest rows for which :class:`.sim.CompiledStepper` runs the threaded :func:`step_batch`
@@ -88,6 +101,50 @@ def _evaluate(rover, opts, soils, pl, omega, ev, work, flags, state, ed, ctx, it
             raise ValueError("kernel.step: a stress-law soil under a coupled row (runs on numpy)")
         return
     evaluate_edres_row(rover, opts, soils, pl, omega, ev, work, flags)
+
+
+@nb.njit(cache=True)
+def _on_one_horizontal_plane(T, rover, pl):
+    """All six wheels in reach, their contacts on one horizontal plane (contact normals and
+    body z vertical, equal contact heights, within :data:`PLANE_TOL`) inside the terrain's
+    planar patches (the planarity map around every hub), on one soil."""
+    if not pl.inside:
+        return False
+    rot = pl.rotation
+    if abs(rot[2, 0]) > PLANE_TOL or abs(rot[2, 1]) > PLANE_TOL:
+        return False
+    k = rover.terrain
+    c = T.cell[k]
+    ox, oy = T.origin[k, 0], T.origin[k, 1]
+    ny, nx = T.shape[k, 0], T.shape[k, 1]
+    r_need = math.ceil(rover.radius / c) + 1
+    z0 = pl.contacts[0, 2]
+    s0 = pl.soil_index[0]
+    for w in range(6):
+        if not pl.in_reach[w] or pl.soil_index[w] != s0:
+            return False
+        if abs(pl.contacts[w, 2] - z0) > PLANE_TOL * (1.0 + abs(z0)) or pl.frames[w, 0, 2] < 1.0 - PLANE_TOL:
+            return False
+        if not _planar_at(T.planar_reach, k, c, ox, oy, ny, nx, r_need, pl.hubs[w, 0], pl.hubs[w, 1]):
+            return False
+    return True
+
+
+@nb.njit(cache=True)
+def _turn_evaluation(ev, first, dyaw):
+    """``ev``'s world-frame vectors set to those of the first evaluation ``first`` (24,: twist,
+    then the six hub velocities) turned by ``dyaw`` [rad] about the vertical."""
+    ca, sa = math.cos(dyaw), math.sin(dyaw)
+    for a in (0, 3):
+        x, y = first[a], first[a + 1]
+        ev.twist[a] = ca * x - sa * y
+        ev.twist[a + 1] = sa * x + ca * y
+        ev.twist[a + 2] = first[a + 2]
+    for w in range(6):
+        x, y = first[6 + 3 * w], first[7 + 3 * w]
+        ev.hub_velocity[w, 0] = ca * x - sa * y
+        ev.hub_velocity[w, 1] = sa * x + ca * y
+        ev.hub_velocity[w, 2] = first[8 + 3 * w]
 
 
 @nb.njit(cache=True)
@@ -168,12 +225,22 @@ def step_row(
         out_state.warm_mlim[w] = state.warm_mlim[w]
     ework = work[:EDRES_WORK]
     lever = work[EDRES_WORK : EDRES_WORK + 18].reshape(6, 3)
+    first_ev = work[EDRES_WORK + 18 : EDRES_WORK + 42]
     if cache_ok:
         copy_placement(pl_cache, pl_work)
     else:
         place_row(T, rover, opts, soils, pose, dig, pl_work, pscr)
     _evaluate(rover, opts, soils, pl_work, omega, ev, ework, flags, out_state, ed, ctx, its)
     newton = ev.newton_iterations
+    # EDRES on one horizontal plane: later sub-steps reuse this evaluation, turned
+    reuse = opts.substep_reuse and not coupled and _on_one_horizontal_plane(T, rover, pl_work)
+    if reuse:
+        yaw0, z0, s0 = pose[2], pl_work.contacts[0, 2], pl_work.soil_index[0]
+        for a in range(6):
+            first_ev[a] = ev.twist[a]
+        for w in range(6):
+            for a in range(3):
+                first_ev[6 + 3 * w + a] = ev.hub_velocity[w, a]
     # the sub-step plan (stepper._SubstepPlan), forced at the start of the step
     coarse = rover.coarse_substep
     edge_speed = state.edge_speed
@@ -192,7 +259,16 @@ def step_row(
     while left > 0:
         if not first:
             place_row(T, rover, opts, soils, pose, dig, pl_work, pscr)
-            _evaluate(rover, opts, soils, pl_work, omega, ev, ework, flags, out_state, ed, ctx, its)
+            if (
+                reuse
+                and _on_one_horizontal_plane(T, rover, pl_work)
+                and pl_work.soil_index[0] == s0
+                and abs(pl_work.contacts[0, 2] - z0) <= PLANE_TOL * (1.0 + abs(z0))
+            ):
+                _turn_evaluation(ev, first_ev, pose[2] - yaw0)
+            else:
+                reuse = False
+                _evaluate(rover, opts, soils, pl_work, omega, ev, ework, flags, out_state, ed, ctx, its)
             newton += ev.newton_iterations
             speed = _max_hub_speed(ev)
             near = _near_and_pressing(T, rover, opts, pl_work, ev, speed, edge_speed, coarse)
@@ -251,6 +327,7 @@ def step_batch(
     soils,
     states,
     omega,
+    active,
     dt,
     cache_ok,
     pl_cache,
@@ -268,11 +345,16 @@ def step_batch(
 ):
     """:func:`step_row` for every row, rows in parallel (``nb.prange``; each row reads only its
     own inputs and writes only its own outputs; the scratch ``pl_work``, ``pscr`` holds one
-    record per thread, ``nb.get_thread_id()``). ``opts1``: (1,) OPTIONS_DTYPE; ``cache_ok``
+    record per thread, ``nb.get_thread_id()``). Rows not ``active`` (N,) bool are skipped
+    (their outputs left as they are). ``states`` and ``out_states`` may be the same array, and
+    so may ``pl_cache`` and ``pl_new`` (a row reads its input before it writes its output:
+    :class:`.sim.InPlaceStepper` steps in place). ``opts1``: (1,) OPTIONS_DTYPE; ``cache_ok``
     (N,) bool; ``substeps``,
     ``newton`` (N,) int64 and ``immob`` (N,) bool out; ``eds`` EVAL_DTYPE (T,), ``ctxs``
     CTX_DTYPE (T,), ``itss`` ITER_DTYPE (T, 4): the coupled scratch of each of T threads."""
     for r in nb.prange(states.shape[0]):
+        if not active[r]:
+            continue
         work = np.empty(STEP_WORK)
         flags = np.empty(STEP_FLAGS, dtype=np.uint8)
         t = nb.get_thread_id()
@@ -310,6 +392,7 @@ def step_serial(
     soils,
     states,
     omega,
+    active,
     dt,
     cache_ok,
     pl_cache,
@@ -330,6 +413,8 @@ def step_serial(
     work = np.empty(STEP_WORK)
     flags = np.empty(STEP_FLAGS, dtype=np.uint8)
     for r in range(states.shape[0]):
+        if not active[r]:
+            continue
         ns, nt, im = step_row(
             T,
             rovers[r],
@@ -354,3 +439,22 @@ def step_serial(
         substeps[r] = ns
         newton[r] = nt
         immob[r] = im
+
+
+@nb.njit(cache=True)
+def evaluate_rows(T, rovers, opts1, soils, states, rows, omega, pl, evs, cache_ok, pscr, eds, ctxs, itss):
+    """One evaluation without moving (:meth:`..stepper.RoverSim.evaluate`) of rows ``rows``:
+    each row placed at its ``states`` pose and dig-in into ``pl[r]`` (then ``cache_ok[r]``)
+    and evaluated at ``omega[j]`` (len(rows), 6) rad/s into ``evs[r]``; the coupled model's warm
+    start is read from and written to ``states[r]`` (as the numpy ``evaluate`` updates the
+    sim's). Scratch as :func:`step_serial`'s (thread 0)."""
+    work = np.empty(STEP_WORK)
+    flags = np.empty(STEP_FLAGS, dtype=np.uint8)
+    opts = opts1[0]
+    for j in range(rows.shape[0]):
+        r = rows[j]
+        st = states[r]
+        place_row(T, rovers[r], opts, soils, st.pose, st.dig_in, pl[r], pscr[0])
+        cache_ok[r] = True
+        _evaluate(rovers[r], opts, soils, pl[r], omega[j], evs[r], work[:EDRES_WORK], flags, st, eds[0],
+                  ctxs[0:1], itss[0])  # fmt: skip
