@@ -132,10 +132,11 @@ def vector_info(n: int, parts) -> dict[str, Any]:
     """The vector env's info from ``parts``: (rows, :func:`info_arrays`) pairs covering all
     ``n`` sub-envs once: each key's (n, ...) array followed by its ``_key`` mask (all True:
     every sub-env reports every key), as ``VectorEnv._add_info`` lays them out."""
+    whole = len(parts) == 1 and len(parts[0][0]) == n and _is_identity(parts[0][0])  # (once, not per key)
 
     def merge(arrays_by_part):
         first = arrays_by_part[0][1]
-        if len(arrays_by_part) == 1 and len(arrays_by_part[0][0]) == n and _is_identity(arrays_by_part[0][0]):
+        if whole:
             return first
         out = np.empty((n, *first.shape[1:]), dtype=first.dtype)
         for rows, a in arrays_by_part:

@@ -29,21 +29,25 @@ __all__ = ["GymVecToSB3", "make_vec_env", "split_infos"]
 
 
 def split_infos(info: Mapping[str, Any], n: int) -> list[dict[str, Any]]:
-    """gymnasium's batched info dict (``key`` + mask ``_key``) -> one dict per sub-env."""
+    """gymnasium's batched info dict (``key`` + mask ``_key``) -> one dict per sub-env
+    (numpy scalars as Python scalars; rows of 2-d arrays as views)."""
     out: list[dict[str, Any]] = [{} for _ in range(n)]
     for k, v in info.items():
         if k.startswith("_"):
             continue
-        mask = info.get(f"_{k}")
         if isinstance(v, Mapping):
-            sub = split_infos(v, n)
-            for i in range(n):
-                if mask is None or mask[i]:
-                    out[i][k] = sub[i]
-            continue
-        for i in range(n):
-            if mask is None or mask[i]:
-                x = v[i]
+            vals = split_infos(v, n)
+        elif isinstance(v, np.ndarray) and v.ndim == 1 and v.dtype != object:
+            vals = v.tolist()  # Python scalars in one call
+        else:
+            vals = v
+        mask = info.get(f"_{k}")
+        if mask is None or np.all(mask):
+            for o, x in zip(out, vals, strict=True):
+                o[k] = x.item() if isinstance(x, np.generic) else x
+        else:
+            for i in np.flatnonzero(mask):
+                x = vals[i]
                 out[i][k] = x.item() if isinstance(x, np.generic) else x
     return out
 
