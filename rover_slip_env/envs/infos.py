@@ -145,16 +145,17 @@ def vector_info(n: int, parts) -> dict[str, Any]:
 
     info: dict[str, Any] = {}
     keys = parts[0][1].keys()
+    true = np.ones(n, dtype=bool)  # every mask a copy of it (one array per key, as _add_info makes)
     for k in keys:
         if k == "reward_terms":
             sub: dict[str, Any] = {}
             for t in TERM_NAMES:
                 sub[t] = merge([(rows, a[k][t]) for rows, a in parts])
-                sub["_" + t] = np.ones(n, dtype=bool)
+                sub["_" + t] = true.copy()
             info[k] = sub
         else:
             info[k] = merge([(rows, a[k]) for rows, a in parts])
-        info["_" + k] = np.ones(n, dtype=bool)
+        info["_" + k] = true.copy()
     return info
 
 
