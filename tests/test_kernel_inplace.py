@@ -19,7 +19,7 @@ from rover_slip_env.physics import RoverSim, load_rover, load_soil
 from rover_slip_env.physics import terrain as T
 from rover_slip_env.physics.kernel.layout import placement_to_records
 from rover_slip_env.physics.kernel.sim import InPlaceStepper
-from rover_slip_env.physics.kernel.step import _on_one_horizontal_plane
+from rover_slip_env.physics.kernel.step import _moved_on_plane, _on_one_horizontal_plane
 
 IARES = load_rover("iares")
 
@@ -71,6 +71,11 @@ def test_substep_reuse_on_level_ground_equals_evaluating_every_substep():
         np.testing.assert_allclose(ir.hub_velocity, i_f.hub_velocity, rtol=0, atol=1e-12)
         np.testing.assert_allclose(ir.Fn / W, i_f.Fn / W, rtol=0, atol=1e-12)
         np.testing.assert_allclose(ir.slip, i_f.slip, rtol=0, atol=1e-12)
+        for f in ("origin", "com", "rotation", "hubs", "contacts", "frames"):  # moved, not placed
+            a, b = getattr(ir.placement, f), getattr(i_f.placement, f)
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12, err_msg=f)
+        assert np.array_equal(ir.placement.soil_index, i_f.placement.soil_index)
+        assert np.array_equal(ir.placement.inside, i_f.placement.inside)
         np.testing.assert_allclose(sr.pose, sn.pose, rtol=0, atol=1e-9)
         np.testing.assert_allclose(ir.Fn / W, i_n.Fn / W, rtol=0, atol=1e-9)
     # the rovers turned (so the reuse turned its vectors) and moved
@@ -172,3 +177,36 @@ def test_env_core_hands_the_state_over_to_numpy_and_back():
     core.step_rows(np.ones((1, 6)), [rng])
     assert core._inplace is not None
     assert core.state.time[0] == pytest.approx(before.time[0] + 2 * core.dt)
+
+
+def test_placement_moved_on_the_plane_equals_placing_and_stops_where_the_plane_ends():
+    """The rigid move of a level-plane placement: equal to place_row at the new pose (1e-12)
+    while the rover stays on the plane; False onto a step, onto another soil, off the map."""
+    from rover_slip_env.physics.kernel.terrain import CompiledTerrain
+
+    cases = [
+        ("flat", T.flat(size=(20.0, 20.0)), (10.0, 0.0, 0.3), (10.4, 0.2, 0.5), True),
+        ("onto the step", T.step(0.05, 10.0, size=(20.0, 6.0), origin=(0.0, -3.0)), (8.0, 0.0, 0.0),
+         (9.6, 0.0, 0.0), False),
+        ("off the map", T.flat(size=(20.0, 20.0)), (1.0, 0.0, 0.0), (0.2, 0.0, 0.0), False),
+    ]  # fmt: skip
+    ter = T.flat(size=(20.0, 20.0))
+    xs = np.arange(ter.heights.shape[1]) * ter.cell_size + ter.origin[0]
+    labels = np.broadcast_to((xs >= 10.0).astype(np.int64)[None, :], ter.heights.shape).copy()
+    two = T.flat(size=(20.0, 20.0), soils=["dry_sand", "wong_snow_us"], soil_labels=labels)
+    cases.append(("onto another soil", two, (8.0, 0.0, 0.0), (9.5, 0.0, 0.0), False))
+    for name, ter, frm, to, want in cases:
+        sim = RoverSim(IARES, ter, backend="numba")
+        ct = CompiledTerrain.from_sim(sim)
+        rover = sim._compiled.params()[0][0]
+        src = _placement_record(sim, *frm)
+        assert _on_one_horizontal_plane(ct, rover, src), name
+        dst = src.copy()
+        z0, s0 = src["contacts"][0, 2], src["soil_index"][0]
+        got = _moved_on_plane(ct, rover, src, np.array(frm), np.array(to), z0, s0, dst)
+        assert got == want, name
+        if want:
+            ref = _placement_record(sim, *to)
+            for f in ("origin", "com", "rotation", "hubs", "contacts", "frames", "suspension"):
+                np.testing.assert_allclose(dst[f], ref[f], rtol=0, atol=1e-12, err_msg=f"{name} {f}")
+            assert np.array_equal(dst["soil_index"], ref["soil_index"]) and dst["inside"] == ref["inside"]

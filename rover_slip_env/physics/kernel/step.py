@@ -39,11 +39,12 @@ import math
 import numba as nb
 import numpy as np
 
+from .._kernels import _bilinear
 from ..motion import IMMOBILISED_MIN_COMMAND, IMMOBILISED_SPEED_FRACTION, immobilised_row
 from .coupled import OK, coupled_eval_row
 from .edres import EDRES_FLAGS, EDRES_WORK, evaluate_edres_row
 from .layout import MODEL_COUPLED
-from .placement import _near_edge, _planar_at, place_row
+from .placement import _near_edge, _planar_at, _soil_label, place_row
 
 __all__ = [
     "STEP_WORK",
@@ -57,8 +58,8 @@ __all__ = [
 ]
 
 #: float64 scratch of :func:`step_row` (the evaluation's, the lever arms, the first
-#: evaluation's twist and hub velocities for the sub-step reuse).
-STEP_WORK = EDRES_WORK + 18 + 24
+#: evaluation's twist and hub velocities for the sub-step reuse, the pose of the placement).
+STEP_WORK = EDRES_WORK + 18 + 24 + 3
 #: Tolerance of "horizontal" and "one plane" of :func:`_on_one_horizontal_plane` (the placement's
 #: regularised plane fit leaves a tilt of ~1e-13 on a level plane).
 PLANE_TOL = 1e-10
@@ -128,6 +129,70 @@ def _on_one_horizontal_plane(T, rover, pl):
         if not _planar_at(T.planar_reach, k, c, ox, oy, ny, nx, r_need, pl.hubs[w, 0], pl.hubs[w, 1]):
             return False
     return True
+
+
+@nb.njit(cache=True)
+def _moved_on_plane(T, rover, src, frm, to, z0, s0, dst):
+    """``dst`` = the placement ``src`` at pose ``frm`` (3,) moved rigidly to pose ``to`` (a
+    horizontal translation and a turn about the vertical; ``dst`` may be ``src``). True when the
+    moved rover is still on the level plane at contact height ``z0`` of soil ``s0``: every hub
+    inside the terrain's planar patches, the terrain under every contact at ``z0`` and level
+    (within :data:`PLANE_TOL`), soil ``s0`` under every hub and contact, every contact on the
+    map; then ``dst`` is what :func:`.placement.place_row` gives there, up to rounding (on such
+    a plane the placement depends on the pose only through that rigid motion). False: ``dst``
+    is not a placement; place the rover."""
+    dyaw = to[2] - frm[2]
+    ca, sa = math.cos(dyaw), math.sin(dyaw)
+    fx, fy, tx, ty = frm[0], frm[1], to[0], to[1]
+    for a in range(3):  # body axes (columns)
+        x, y = src.rotation[0, a], src.rotation[1, a]
+        dst.rotation[0, a] = ca * x - sa * y
+        dst.rotation[1, a] = sa * x + ca * y
+        dst.rotation[2, a] = src.rotation[2, a]
+    x, y = src.origin[0] - fx, src.origin[1] - fy
+    dst.origin[0], dst.origin[1], dst.origin[2] = ca * x - sa * y + tx, sa * x + ca * y + ty, src.origin[2]
+    x, y = src.com[0] - fx, src.com[1] - fy
+    dst.com[0], dst.com[1], dst.com[2] = ca * x - sa * y + tx, sa * x + ca * y + ty, src.com[2]
+    k = rover.terrain
+    c = T.cell[k]
+    ox, oy = T.origin[k, 0], T.origin[k, 1]
+    ny, nx = T.shape[k, 0], T.shape[k, 1]
+    x1, y1 = ox + (nx - 1) * c, oy + (ny - 1) * c
+    r_need = math.ceil(rover.radius / c) + 1
+    so = rover.soil_override
+    ok = True
+    for w in range(6):
+        x, y = src.hubs[w, 0] - fx, src.hubs[w, 1] - fy
+        hx, hy = ca * x - sa * y + tx, sa * x + ca * y + ty
+        dst.hubs[w, 0], dst.hubs[w, 1], dst.hubs[w, 2] = hx, hy, src.hubs[w, 2]
+        x, y = src.contacts[w, 0] - fx, src.contacts[w, 1] - fy
+        cx, cy = ca * x - sa * y + tx, sa * x + ca * y + ty
+        dst.contacts[w, 0], dst.contacts[w, 1], dst.contacts[w, 2] = cx, cy, src.contacts[w, 2]
+        for r in range(3):  # frame rows n, t, l
+            x, y = src.frames[w, r, 0], src.frames[w, r, 1]
+            dst.frames[w, r, 0] = ca * x - sa * y
+            dst.frames[w, r, 1] = sa * x + ca * y
+            dst.frames[w, r, 2] = src.frames[w, r, 2]
+        dst.in_reach[w] = src.in_reach[w]
+        dst.suspension[w] = src.suspension[w]
+        dst.soil_index[w] = src.soil_index[w]
+        if not ok:
+            continue
+        if not (cx >= ox and cx <= x1 and cy >= oy and cy <= y1):
+            ok = False
+        elif not _planar_at(T.planar_reach, k, c, ox, oy, ny, nx, r_need, hx, hy):
+            ok = False
+        elif so < 0 and (
+            _soil_label(T.labels, k, c, ox, oy, ny, nx, hx, hy) != s0
+            or _soil_label(T.labels, k, c, ox, oy, ny, nx, cx, cy) != s0
+        ):
+            ok = False
+        else:
+            h, gx, gy = _bilinear(T.heights, c, ox, oy, ny, nx, k, cx, cy)
+            if abs(h - z0) > PLANE_TOL * (1.0 + abs(z0)) or abs(gx) > PLANE_TOL or abs(gy) > PLANE_TOL:
+                ok = False
+    dst.inside = ok  # (all contacts on the map when ok; else place the rover)
+    return ok
 
 
 @nb.njit(cache=True)
@@ -226,6 +291,7 @@ def step_row(
     ework = work[:EDRES_WORK]
     lever = work[EDRES_WORK : EDRES_WORK + 18].reshape(6, 3)
     first_ev = work[EDRES_WORK + 18 : EDRES_WORK + 42]
+    at = work[EDRES_WORK + 42 : EDRES_WORK + 45]
     if cache_ok:
         copy_placement(pl_cache, pl_work)
     else:
@@ -234,8 +300,8 @@ def step_row(
     newton = ev.newton_iterations
     # EDRES on one horizontal plane: later sub-steps reuse this evaluation, turned
     reuse = opts.substep_reuse and not coupled and _on_one_horizontal_plane(T, rover, pl_work)
+    yaw0, z0, s0 = pose[2], pl_work.contacts[0, 2], pl_work.soil_index[0]
     if reuse:
-        yaw0, z0, s0 = pose[2], pl_work.contacts[0, 2], pl_work.soil_index[0]
         for a in range(6):
             first_ev[a] = ev.twist[a]
         for w in range(6):
@@ -258,16 +324,11 @@ def step_row(
     first = True
     while left > 0:
         if not first:
-            place_row(T, rover, opts, soils, pose, dig, pl_work, pscr)
-            if (
-                reuse
-                and _on_one_horizontal_plane(T, rover, pl_work)
-                and pl_work.soil_index[0] == s0
-                and abs(pl_work.contacts[0, 2] - z0) <= PLANE_TOL * (1.0 + abs(z0))
-            ):
+            if reuse and _moved_on_plane(T, rover, pl_work, at, pose, z0, s0, pl_work):
                 _turn_evaluation(ev, first_ev, pose[2] - yaw0)
             else:
                 reuse = False
+                place_row(T, rover, opts, soils, pose, dig, pl_work, pscr)
                 _evaluate(rover, opts, soils, pl_work, omega, ev, ework, flags, out_state, ed, ctx, its)
             newton += ev.newton_iterations
             speed = _max_hub_speed(ev)
@@ -281,6 +342,8 @@ def step_row(
                 h = remaining / left
                 fine = near
         first = False
+        for a in range(3):  # the pose pl_work was placed at
+            at[a] = pose[a]
         V0, V1 = ev.twist[0], ev.twist[1]
         O0, O1, O2 = ev.twist[3], ev.twist[4], ev.twist[5]
         b0 = pl_work.origin[0] - pl_work.com[0]
@@ -315,7 +378,8 @@ def step_row(
         IMMOBILISED_SPEED_FRACTION,
         IMMOBILISED_MIN_COMMAND,
     )
-    place_row(T, rover, opts, soils, pose, dig, pl_new, pscr)
+    if not (reuse and _moved_on_plane(T, rover, pl_work, at, pose, z0, s0, pl_new)):
+        place_row(T, rover, opts, soils, pose, dig, pl_new, pscr)
     return nsub, newton, immob
 
 
