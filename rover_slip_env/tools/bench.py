@@ -221,7 +221,8 @@ def _rss_bytes() -> int:
 
 def row_buffer_bytes(core) -> int:
     """Bytes of every per-row array of a core: arrays with a leading axis of ``core.n`` rows
-    reachable from the core, its episode state, rover state and stepper (each buffer once)."""
+    reachable from the core, its episode state, rover state, stepper and the compiled step's
+    in-place records (each buffer once)."""
     from dataclasses import fields, is_dataclass
 
     n, seen, total = core.n, set(), 0
@@ -242,9 +243,11 @@ def row_buffer_bytes(core) -> int:
             for v in x:
                 visit(v, depth + 1)
 
-    for obj in (core, core.sim):
-        for v in vars(obj).values():
-            visit(v)
+    # the core, its sim and the compiled step's records the envs step in place (InPlaceStepper)
+    for obj in (core, core.sim, getattr(core, "_inplace", None)):
+        if obj is not None:
+            for v in vars(obj).values():
+                visit(v)
     return total
 
 
