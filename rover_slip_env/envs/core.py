@@ -188,7 +188,10 @@ class RoverSlipCore:
     def __getstate__(self):
         d = self.__dict__.copy()
         d["_state"] = self.state  # the records' state (the compiled step's records are rebuilt)
+        ip = d.pop("_inplace")
         d["_inplace"] = None
+        # ... and refilled from these, so the copy steps on exactly as the original would
+        d["_saved_records"] = None if ip is None else ip.saved()
         d["_post_call"] = None
         sim = d.pop("sim")
         d["_sim_state"] = dict(
@@ -236,6 +239,9 @@ class RoverSlipCore:
         if self.sim._use_compiled:
             if ip is None or ip.compiled is not self.sim._compiled:
                 ip = self._inplace = InPlaceStepper(self.sim._compiled, self._state, self._pl_rec)
+                saved = self.__dict__.pop("_saved_records", None)  # (an unpickled core)
+                if saved is not None:
+                    ip.restore(saved)
             return ip
         if ip is not None:  # left the compiled path (a soil it does not cover): hand the state over
             self._state = ip.state()

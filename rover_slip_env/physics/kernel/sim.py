@@ -266,6 +266,19 @@ class InPlaceStepper:
         self.dig_in[rows] = 0.0 if dig_in is None or not self.coupled else dig_in
         self.cache_ok[rows] = False
 
+    def saved(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Copies of the records a new stepper needs to continue exactly as this one (the
+        state with its warm start and edge memory, which rows' placements are current, the last
+        evaluation); :meth:`restore` takes them. The placement records are the owner's."""
+        return self.states.copy(), self.cache_ok.copy(), self.ev.copy()
+
+    def restore(self, saved) -> None:
+        """Refill the records from :meth:`saved` (same N)."""
+        states, cache_ok, ev = saved
+        np.copyto(self.states, states)
+        np.copyto(self.cache_ok, cache_ok)
+        np.copyto(self.ev, ev)
+
     def sync_sim(self) -> None:
         """Write the warm start and the edge memory back into the sim (and drop its placement
         cache), for a caller that steps on with ``RoverSim.step`` from :meth:`state`."""
