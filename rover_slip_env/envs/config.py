@@ -62,10 +62,13 @@ __all__ = [
     "Table",
     "UnknownKeyError",
     "VERSION_MODELS",
+    "VERSIONS",
     "env_config_dir",
     "env_fields",
     "read_env_file",
+    "layer_stems",
     "load_env_config",
+    "task_levels",
     "merge",
     "override_keys",
     "resolved_defaults",
@@ -74,15 +77,25 @@ __all__ = [
 #: The named reward terms, in the order of ``info["reward_terms"]``.
 REWARD_TERMS = ("progress", "energy", "slip", "sinkage", "terminal")
 #: ``action_mode`` values: six wheel rates, or (v, yaw rate) skid steering
-#: version suffix of an env id -> rover model of that id
-VERSION_MODELS = {"v0": "edres", "v1": "coupled"}
+#: the versions of the env ids (``RoverSlip/<Name>-<version>``). ``v0`` is the released 0.1.0
+#: behaviour: the base files ``configs/envs/common.toml`` and ``<task>.toml``. A later version
+#: adds a layer, the directory ``configs/envs/<version>/`` with a ``common.toml`` and optional
+#: ``<task>.toml`` files, applied over the base files (Gymnasium's versioning: a change of
+#: behaviour gets a new version, the old id keeps its defaults).
+VERSIONS = ("v0", "v1")
 #: task key (the stem of ``configs/envs/<key>.toml``) -> the id's name (``RoverSlip/<name>-v0``),
 #: derived from the one task registry :data:`~rover_slip_env.envs.tasks.TASKS`
 TASK_NAMES: dict[str, str] = {key: cls.__name__ for key, cls in TASKS.items()}
 #: the task keys (kept for callers of the former constant)
 TASK_FILES: tuple[str, ...] = tuple(TASKS)
+#: ``penalty_basis`` values: slip and sinkage penalties per second, or per metre of wheel travel
+PENALTY_BASES = ("time", "travel")
+#: ``immobilised_rule`` values (docs/envs.md, "Episode end")
+IMMOBILISED_RULES = ("command", "motion")
 #: the tables a config file may hold -> the override keyword that merges into it
-TABLES = {"env": None, "reward": "reward_weights", "task": "task_options", "sim": "sim_options"}
+TABLES = {
+    "env": None, "reward": "reward_weights", "task": "task_options", "sim": "sim_options", "levels": None,
+}
 #: deprecated keywords -> what to pass instead
 DEPRECATED_KEYS = {"config": "its keys as keyword overrides (config={'goal_radius': 0.4} -> goal_radius=0.4)"}
 
@@ -149,7 +162,7 @@ class Table(Mapping):
 # --- field specifications --------------------------------------------------------------------
 @dataclass(frozen=True)
 class _Spec:
-    kind: str  # "float", "int", "choice", "rover", "soil", "terrain"
+    kind: str  # "float", "int", "choice", "rover", "soil", "terrain", "level"
     unit: str
     meaning: str
     low: float | None = None
@@ -161,6 +174,8 @@ class _Spec:
     def allowed(self) -> str:
         if self.kind == "choice":
             return str(list(self.choices))
+        if self.kind == "level":
+            return "the name of a level in [levels] of configs/envs/<task>.toml"
         if self.kind in ("float", "int"):
             lo = "-inf" if self.low is None else f"{self.low:g}"
             hi = "inf" if self.high is None else f"{self.high:g}"
@@ -226,6 +241,13 @@ def _check_value(name: str, v: Any, spec: _Spec, where: str, task: str) -> Any:
         if isinstance(v, (str, os.PathLike, cls)):
             return v
         raise bad()
+    if k == "level":
+        levels = task_levels(task) if task in TASKS else {}
+        if not isinstance(v, str) or v not in levels:
+            raise ConfigError(
+                f"{where}: {name} = {v!r} is not a level of task {task!r}; allowed: {sorted(levels)}"
+            )
+        return v
     if k == "terrain":
         if isinstance(v, (list, tuple)) and not isinstance(v, str):
             if not v or not all(isinstance(x, (str, os.PathLike, Terrain)) for x in v):
@@ -278,6 +300,7 @@ class EnvConfig:
     """
 
     task: str = field(metadata={"spec": None})
+    version: str = field(metadata={"spec": None})
     rover: Any = _f("rover", "", "the rover")
     soil: Any = _f("soil", "", "a soil for the whole rover", optional="the terrain's soil map")
     terrain: Any = _f("terrain", "", "the terrain(s)", optional="the task's generated terrains")
@@ -315,12 +338,32 @@ class EnvConfig:
     model: str = _f(
         "choice", "", "rover model: 'edres' (the -v0 ids) or 'coupled' (the -v1 ids)", choices=MODELS
     )
+    penalty_basis: str = _f(
+        "choice",
+        "",
+        "what the slip and sinkage penalties are charged per: 'time' (per s, the -v0 ids) or 'travel'"
+        " (per m of wheel rim travel R mean|w| dt, the -v1 ids)",
+        choices=PENALTY_BASES,
+    )
+    immobilised_rule: str = _f(
+        "choice",
+        "",
+        "'command' (the -v0 ids: commanding at least immobilised_min_command and the mean hub speed below"
+        " immobilised_speed_fraction of the mean rim speed) or 'motion' (the -v1 ids: the mean hub speed"
+        " below immobilised_speed_fraction of the max rim speed R w_max, whatever the command)",
+        choices=IMMOBILISED_RULES,
+    )
+    difficulty: str | None = _f(
+        "level", "", "a named level of the task's [levels] table, merged over its [task] table",
+        optional="the task's [task] table as it is",
+    )
     reward_weights: RewardWeights = field(metadata={"spec": None})
     task_options: Table = field(metadata={"spec": None})
     sim_options: Table = field(metadata={"spec": None})
 
     def __post_init__(self):
         _check_task(self.task)
+        _check_version(self.version)
         for name, spec in _env_specs().items():
             object.__setattr__(
                 self, name, _check_value(name, getattr(self, name), spec, "EnvConfig", self.task)
@@ -336,11 +379,14 @@ class EnvConfig:
 
     # --- building --------------------------------------------------------------------------
     @classmethod
-    def resolve(cls, task: str = "flat_traction", **overrides: Any) -> EnvConfig:
-        """common.toml -> ``<task>.toml`` -> ``overrides``, checked key by key (see the module)."""
+    def resolve(cls, task: str = "flat_traction", version: str = "v0", **overrides: Any) -> EnvConfig:
+        """common.toml -> ``<task>.toml`` -> the ``version``'s layer (``<version>/common.toml`` ->
+        ``<version>/<task>.toml``, where they exist) -> the ``difficulty`` level's task options
+        -> ``overrides``, checked key by key (see the module)."""
         _check_task(task)
-        given = _normalise_overrides(overrides, task)
-        layers = [(_where(stem), _read(stem)) for stem in ("common", task)]
+        _check_version(version)
+        given = _normalise_overrides(overrides, task, version)
+        layers = [(_where(stem), _read(stem)) for stem in layer_stems(task, version)]
         env: dict[str, Any] = {}
         where_of: dict[str, str] = {}
         tables: dict[str, dict[str, Any]] = {"reward": {}, "task": {}, "sim": {}}
@@ -357,6 +403,15 @@ class EnvConfig:
             if name not in env and not spec.optional:
                 raise ConfigError(f"{_where('common')} [env]: missing key {name!r} ({spec.meaning})")
             values[name] = _check_value(name, env.get(name), spec, where_of.get(name, "default"), task)
+        level = values["difficulty"]
+        if level is not None:
+            tables["task"] = merge(tables["task"], task_levels(task)[level])
+            over = given.get("task_options")
+            registered = resolved_defaults(task, version)["task_options"]
+            if isinstance(over, Mapping) and _same(_thaw(over), registered):
+                # gymnasium.make passes the id's registered task_options (spec.kwargs) along
+                # with a difficulty given to it: that table is the default's, not the user's
+                given.pop("task_options")
         for t, kw in (("reward", "reward_weights"), ("task", "task_options"), ("sim", "sim_options")):
             if kw in given:
                 over = given[kw]
@@ -371,6 +426,7 @@ class EnvConfig:
             values["model"] = _check_value("model", m, _env_specs()["model"], "override: sim_options", task)
         return cls(
             task=task,
+            version=version,
             **values,
             reward_weights=_reward_weights(tables["reward"], "override: reward_weights"),
             task_options=_task_options(task, tables["task"], "override: task_options"),
@@ -380,7 +436,10 @@ class EnvConfig:
     def replace(self, **overrides: Any) -> EnvConfig:
         """A new config with ``overrides`` applied over this one (tables merge key by key)."""
         d = self.to_dict(plain=False)
-        return EnvConfig.resolve(**_apply(d, _normalise_overrides(overrides, self.task)))
+        over = dict(overrides)
+        version = over.pop("version", self.version)
+        d["version"] = version
+        return EnvConfig.resolve(**_apply(d, _normalise_overrides(over, self.task, version)))
 
     # --- reading ---------------------------------------------------------------------------
     def to_dict(self, plain: bool = True) -> dict[str, Any]:
@@ -391,7 +450,7 @@ class EnvConfig:
         object); a Terrain object by its name (its grid is not written: a shipped terrain
         reloads from the name, an in-memory one does not). ``plain=False`` keeps the objects.
         """
-        out: dict[str, Any] = {"task": self.task}
+        out: dict[str, Any] = {"task": self.task, "version": self.version}
         for name in _env_specs():
             out[name] = _plain(getattr(self, name)) if plain else getattr(self, name)
         out["reward_weights"] = self.reward_weights.as_dict()
@@ -444,12 +503,17 @@ ENV_KEYS: dict[str, str] = _env_keys()
 
 def override_keys() -> tuple[str, ...]:
     """Every keyword override the envs accept (the ``[env]`` keys, then the three tables)."""
-    return (*_env_specs(), "reward_weights", "task_options", "sim_options")
+    return ("version", *_env_specs(), "reward_weights", "task_options", "sim_options")
 
 
 def _check_task(task: Any) -> None:
     if not isinstance(task, str) or task not in TASKS:
         raise ConfigError(f"unknown task {task!r}; available tasks: {', '.join(TASKS)}")
+
+
+def _check_version(version: Any) -> None:
+    if not isinstance(version, str) or version not in VERSIONS:
+        raise ConfigError(f"version = {version!r} is not allowed; allowed: {list(VERSIONS)}")
 
 
 def _user_level() -> int:
@@ -466,14 +530,16 @@ def _user_level() -> int:
     return level
 
 
-def _normalise_overrides(overrides: Mapping[str, Any], task: str | None = None) -> dict[str, Any]:
+def _normalise_overrides(
+    overrides: Mapping[str, Any], task: str | None = None, version: str = "v0"
+) -> dict[str, Any]:
     """Unknown keys refused; ``None`` dropped (keep the default) except for ``soil``; the
     deprecated ``config=`` mapped (with a warning) to keyword overrides, which it does not beat,
     except a keyword equal to ``task``'s registered default: ``gymnasium.make`` passes every
     default of ``spec.kwargs`` as a keyword, which must not hide the table."""
     from .core import DEFAULT  # the "not given" sentinel of the former keyword signature
 
-    allowed = override_keys()
+    allowed = override_keys()[1:]  # "version" is resolve's own argument
     bad = sorted(k for k in overrides if k not in allowed and k not in DEPRECATED_KEYS)
     if bad:
         raise UnknownKeyError(
@@ -496,7 +562,7 @@ def _normalise_overrides(overrides: Mapping[str, Any], task: str | None = None) 
             if k not in env_keys:
                 raise UnknownKeyError(f"config: unknown key {k!r}; allowed: {sorted(env_keys)}")
             out[k] = v
-        registered = resolved_defaults(task) if task in TASKS else {}
+        registered = resolved_defaults(task, version) if task in TASKS else {}
     for k, v in overrides.items():
         if k == "config" or v is DEFAULT or (v is None and k != "soil"):
             continue
@@ -580,7 +646,12 @@ def _read(stem: str) -> Table:
     bad = [k for k in data if k not in TABLES]
     if bad:
         raise UnknownKeyError(f"{path}: unknown table [{bad[0]}]; allowed: {', '.join(TABLES)}")
-    task = stem if stem in TASKS else None
+    base = stem.rsplit("/", 1)[-1]
+    task = base if base in TASKS else None
+    if "/" in stem and "levels" in data:
+        raise ConfigError(f"{path}: [levels] belongs in the task's base file (configs/envs/{base}.toml)")
+    if "/" in stem and "model" not in data.get("env", {}) and base == "common":
+        raise ConfigError(f"{path} [env]: a version layer states its rover model (model = ...)")
     for k, v in data.get("env", {}).items():
         spec = _env_specs().get(k)
         if spec is None:
@@ -598,13 +669,24 @@ def _read(stem: str) -> Table:
     elif data.get("task"):
         raise ConfigError(f"{path}: a [task] table belongs in a task's own file (configs/envs/<task>.toml)")
     _sim_options(data.get("sim", {}), f"{path} [sim]")
+    levels = data.get("levels", {})
+    if levels and task is None:
+        raise ConfigError(f"{path}: a [levels] table belongs in a task's own file (configs/envs/<task>.toml)")
+    for name, opts in levels.items():
+        if not isinstance(opts, Mapping):
+            raise ConfigError(f"{path} [levels]: {name} = {opts!r} must be a table of task options")
+        _task_options(task, merge(data.get("task", {}), opts), f"{path} [levels.{name}]")
     return Table(data)
 
 
 def read_env_file(stem: str) -> dict[str, Any]:
-    """One checked file of ``configs/envs/`` (``"common"`` or a task key) as plain tables."""
-    if stem != "common":
-        _check_task(stem)
+    """One checked file of ``configs/envs/`` (``"common"``, a task key, or a version layer's
+    ``"<version>/common"`` / ``"<version>/<task>"``) as plain tables."""
+    version, _, base = stem.rpartition("/")
+    if version:
+        _check_version(version)
+    if base != "common":
+        _check_task(base)
     return _read(stem).to_dict()
 
 
@@ -614,12 +696,46 @@ def env_fields() -> dict[str, Any]:
     return dict(_env_specs())
 
 
-def load_env_config(task: str) -> dict[str, Any]:
-    """The merged default tables of ``task`` (a fresh plain dict: callers may modify it)."""
+def layer_stems(task: str, version: str = "v0") -> tuple[str, ...]:
+    """The files (stems under ``configs/envs/``) that hold the defaults of ``task`` in
+    ``version``, in the order they apply: ``common``, ``<task>``, then the version's layer
+    ``<version>/common`` and ``<version>/<task>`` where they exist (``v0`` has none: it is
+    the released 0.1.0 behaviour)."""
     _check_task(task)
-    return merge(_read("common"), _read(task))
+    _check_version(version)
+    stems = ["common", task]
+    for stem in (f"{version}/common", f"{version}/{task}"):
+        if (env_config_dir() / f"{stem}.toml").is_file():
+            stems.append(stem)
+    return tuple(stems)
 
 
-def resolved_defaults(task: str) -> dict[str, Any]:
-    """The resolved defaults of ``task`` as keyword overrides (e.g. for ``spec.kwargs``)."""
-    return EnvConfig.resolve(task).to_dict()
+def load_env_config(task: str, version: str = "v0") -> dict[str, Any]:
+    """The merged default tables of ``task`` in ``version`` (a fresh plain dict: callers may
+    modify it; ``levels`` are the base task file's)."""
+    out: dict[str, Any] = {}
+    for stem in layer_stems(task, version):
+        out = merge(out, _read(stem))
+    return out
+
+
+def task_levels(task: str) -> dict[str, dict[str, Any]]:
+    """The difficulty levels of ``task`` (``[levels]`` of ``configs/envs/<task>.toml``): level
+    name -> the task options it merges over the ``[task]`` table."""
+    _check_task(task)
+    return _read(task).to_dict().get("levels", {})
+
+
+@cache
+def _resolved_defaults(task: str, version: str) -> Table:
+    return Table(EnvConfig.resolve(task, version).to_dict())
+
+
+def resolved_defaults(task: str, version: str = "v0") -> dict[str, Any]:
+    """The resolved defaults of ``task`` in ``version`` as keyword overrides (e.g. for
+    ``spec.kwargs``; a fresh plain dict)."""
+    return _resolved_defaults(task, version).to_dict()
+
+
+#: version of an env id -> rover model of that id (the ``model`` its layers give)
+VERSION_MODELS: dict[str, str] = {v: load_env_config(TASK_FILES[0], v)["env"]["model"] for v in VERSIONS}

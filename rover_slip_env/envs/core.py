@@ -29,11 +29,12 @@ from ..physics.motion import max_hub_speed
 from ..physics.stepper import SINKAGE_VALIDITY, take_rows
 from . import observations as O
 from .actions import ACTION_CLIP_TOL, check_actions, wheel_rates_rows
-from .config import REWARD_TERMS, EnvConfig
+from .config import IMMOBILISED_RULES, REWARD_TERMS, EnvConfig
 from .episode import EpisodeState, put_rows
 from .infos import info_arrays, reset_results, row_dict
 from .observations import Bounds, bounds_arrays, groups, layout_code
 from .render_data import RenderData, render_data
+from .rewards import PENALTY_BASIS_CODES
 from .step_kernel import RESULT_DTYPE, pack_params, post_step
 from .tasks import PROGRESS_MODES, Episode, Task, make_task
 
@@ -161,6 +162,8 @@ class RoverSlipCore:
             immobilised_time=self.immobilised_time,
             immobilised_speed_fraction=self.imm_frac,
             immobilised_min_command=self.imm_cmd,
+            immobilised_rule=IMMOBILISED_RULES.index(c.immobilised_rule),
+            penalty_basis=PENALTY_BASIS_CODES[c.penalty_basis],
             vo_std=self.vo_std,
             vo_rel=self.vo_rel,
             vo_yaw_std=self.vo_yaw_std,

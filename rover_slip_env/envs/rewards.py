@@ -15,8 +15,14 @@ Reward (each raw term below times its weight from ``[reward]``, ``configs/envs/*
 * ``energy`` [m]: minus the motor work of the step over the weight, ``-E / (M g)`` ("equivalent
   lift"); ``E = sum |tau_i omega_i| dt`` at the actual wheel rates, no regeneration. For
   EDRES the axle torque is ``R F_t^s`` (the raw traction), so ``E = sum |F_t^s R omega| dt``;
-* ``slip`` [s]: minus the mean |slip| of the loaded wheels times dt;
-* ``sinkage`` [s]: minus the mean sinkage of the loaded wheels over R times dt;
+* ``slip`` [s or m]: minus the mean |slip| of the loaded wheels times the step's exposure;
+* ``sinkage`` [s or m]: minus the mean sinkage of the loaded wheels over R times the exposure.
+
+The exposure (:func:`penalty_exposure_row`) is set by ``penalty_basis``: ``"time"`` (the -v0
+ids, 0.1.0): ``dt`` [s], so the two penalties also act as a time penalty (a rover standing
+still pays its last step's slip every second); ``"travel"`` (the -v1 ids): the wheel rim
+travel ``R mean_i |omega_i| dt`` [m], so the slip term is the wheel travel lost to slip and a
+rover pays per metre its wheels turn, not per second it exists.
 * ``terminal`` [-]: +1 on success, -1 on a failure (tipped, left the map, blocked).
 
 Terminations (:func:`termination`), one reason per row (``info["termination"]``), checked in
@@ -35,7 +41,7 @@ from collections.abc import Mapping
 import numba as nb
 import numpy as np
 
-from .config import REWARD_TERMS
+from .config import PENALTY_BASES, REWARD_TERMS
 
 __all__ = [
     "REASONS",
@@ -48,6 +54,8 @@ __all__ = [
     "loaded_means_row",
     "motor_energy",
     "motor_energy_row",
+    "PENALTY_BASIS_CODES",
+    "penalty_exposure_row",
     "reward_terms",
     "reward_terms_array",
     "reward_terms_row",
@@ -100,12 +108,30 @@ def loaded_means_row(slip, sinkage, loaded):
     return a / n, z / n
 
 
+#: ``penalty_basis`` -> the code :func:`penalty_exposure_row` takes
+PENALTY_BASIS_CODES = {b: i for i, b in enumerate(PENALTY_BASES)}  # "time": 0, "travel": 1
+
+
+@nb.njit(cache=True)
+def penalty_exposure_row(basis, dt, radius, wheel_rates):
+    """What one step's slip and sinkage penalties are charged per (module docstring): with
+    ``basis`` 0 (``"time"``) ``dt`` [s]; with 1 (``"travel"``) the wheel rim travel
+    ``radius x mean |wheel_rates| x dt`` [m] (``wheel_rates`` (6,) rad/s, the commanded rates)."""
+    if basis == 0:
+        return dt
+    s = 0.0
+    for w in range(wheel_rates.shape[0]):
+        s += abs(wheel_rates[w])
+    return radius * (s / wheel_rates.shape[0]) * dt
+
+
 @nb.njit(cache=True)
 def reward_terms_row(progress, energy, weight, mean_slip, mean_sinkage, radius, dt, success, failure, out):
     """The raw (unweighted) reward terms of one row, written into ``out`` (5,) in the order
     of :data:`TERM_NAMES`: see the module docstring. ``progress`` m, ``energy`` J, ``weight``
-    N, ``mean_slip`` -, ``mean_sinkage`` m, ``radius`` m (wheel), ``dt`` s,
-    ``success``/``failure`` bool."""
+    N, ``mean_slip`` -, ``mean_sinkage`` m, ``radius`` m (wheel), ``dt`` the step's penalty
+    exposure (:func:`penalty_exposure_row`: s, or m of wheel travel), ``success``/``failure``
+    bool."""
     out[0] = progress
     out[1] = -energy / weight
     out[2] = -mean_slip * dt

@@ -23,13 +23,14 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from ..physics.motion import immobilised_row
+from ..physics.motion import immobilised_row, not_moving_row
 from .observations import observe_rows
 from .rewards import (
     N_TERMS,
     blocked_row,
     loaded_means_row,
     motor_energy_row,
+    penalty_exposure_row,
     reward_terms_row,
     stall_time_row,
     termination_row,
@@ -60,6 +61,8 @@ PARAMS_DTYPE = np.dtype(
         ("immobilised_time", "f8"),  # s
         ("immobilised_speed_fraction", "f8"),  # - (physics.motion.immobilised_row)
         ("immobilised_min_command", "f8"),  # -
+        ("immobilised_rule", "i8"),  # 0 "command" (motion.immobilised_row), 1 "motion" (not_moving_row)
+        ("penalty_basis", "i8"),  # rewards.PENALTY_BASIS_CODES
         ("vo_std", "f8"),  # m/s
         ("vo_rel", "f8"),  # -
         ("vo_yaw_std", "f8"),  # rad/s
@@ -195,9 +198,13 @@ def post_step(
         for w in range(6):
             for k in range(3):
                 lever[w, k] = hubs[r, w, k] - com[r, k]
-        imm = immobilised_row(
-            twist[r], lever, om[r], p.radius, p.w_max, p.immobilised_speed_fraction, p.immobilised_min_command
-        )
+        if p.immobilised_rule == 0:
+            imm = immobilised_row(
+                twist[r], lever, om[r], p.radius, p.w_max, p.immobilised_speed_fraction,
+                p.immobilised_min_command,
+            )  # fmt: skip
+        else:
+            imm = not_moving_row(twist[r], lever, p.radius, p.w_max, p.immobilised_speed_fraction)
         stall[r] = stall_time_row(stall[r], imm, dt)
         steps[r] += 1
         old_xy[0], old_xy[1] = old_pose[r, 0], old_pose[r, 1]
@@ -216,7 +223,10 @@ def post_step(
         mean_slip, mean_sink = loaded_means_row(slip[r], sinkage[r], loaded[r])
         failure = term and not success
         weight = p.mass * g[r]
-        reward_terms_row(prog, energy, weight, mean_slip, mean_sink, p.radius, dt, success, failure, raw)
+        exposure = penalty_exposure_row(p.penalty_basis, dt, p.radius, om[r])
+        reward_terms_row(
+            prog, energy, weight, mean_slip, mean_sink, p.radius, exposure, success, failure, raw
+        )  # fmt: skip
         q = res[j]
         q.reward = weigh_row(raw, p.weights, terms)
         for k in range(N_TERMS):

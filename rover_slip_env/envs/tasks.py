@@ -376,6 +376,50 @@ class Task:
         return np.array([[x0, y0]] + [[x0 + d, y0 + lat] for d in (dlo, dhi) for lat in (llo, lhi)])
 
 
+    # --- the largest return without success (reward_threshold) ------------------------------
+    @classmethod
+    def progress_bound(cls, options: Mapping[str, Any], goal_radius: float, extents=None) -> float:
+        """m: the most progress (the sum of the ``progress`` term) an episode of this task with
+        ``options`` can collect WITHOUT succeeding, with waypoints reached within
+        ``goal_radius`` [m]. ``extents``: the terrains' (x0, x1, y0, y1) [m] (only the
+        ``"path"`` progress needs them; default: the generated terrains', x 0..size[0] and
+        y -size[1]/2..size[1]/2).
+
+        Derivation. ``"distance"`` progress telescopes: over an episode it sums to d0 - d_end
+        (start and final distance to the goal). Without success the rover never ends a step
+        within ``goal_radius`` r of the goal, so d_end >= r and the sum is at most
+        max d0 - r, d0 the start-goal distance, largest at a corner of the goal draw box.
+        ``"path"`` progress (CrossSlope) telescopes to a_end - |e_end| (advance along the
+        start-goal line minus the final cross-track error; both 0 at the start); a_end is at
+        most the farthest terrain point along the line (the rover that overshoots beside the
+        goal disc keeps its along-track advance), so the sum is at most
+        max(max d0 - r, a_max). Waypoints (Traverse, :meth:`Traverse.progress_bound`) add
+        the legs. The other reward terms are never positive (penalties, and the terminal term
+        is -1 or 0 without success), so with non-negative weights the return of an episode
+        without success is at most ``progress weight x progress_bound``; a success adds the
+        terminal weight.
+        """
+        opts = dict(options)
+        x0, y0 = (float(v) for v in opts.get("start", (1.5, 0.0)))
+        dlo, dhi = _pair(opts, "goal_distance")
+        llo, lhi = _pair(opts, "goal_lateral")
+        goals = [(d, lat) for d in (dlo, dhi) for lat in (llo, lhi)]
+        d0 = max(math.hypot(d, lat) for d, lat in goals)
+        bound = d0 - goal_radius
+        if str(opts.get("progress", cls.progress_mode)) == "path":
+            if extents is None:
+                sx, sy = (float(v) for v in opts["size"])
+                extents = [(0.0, sx, -sy / 2, sy / 2)]
+            corners = [(cx, cy) for ex0, ex1, ey0, ey1 in extents for cx in (ex0, ex1) for cy in (ey0, ey1)]
+            if llo == lhi == 0.0 and (dlo > 0 or dhi < 0):  # one fixed direction, +x or -x
+                ux = 1.0 if dlo > 0 else -1.0
+                a_max = max((cx - x0) * ux for cx, _ in corners)
+            else:  # the direction varies with the draw: the farthest terrain corner bounds it
+                a_max = max(math.hypot(cx - x0, cy - y0) for cx, cy in corners)
+            bound = max(bound, a_max)
+        return float(bound)
+
+
 class FlatTraction(Task):
     """Drive a distance on flat loose soil with little slip and energy."""
 
@@ -488,8 +532,12 @@ class Traverse(Task):
         return not np.isin(terrain.soil_label(px, py), list(bad)).any()
 
     def _boxes(self):
+        return self._boxes_of(self.options)
+
+    @staticmethod
+    def _boxes_of(options):
         boxes = []
-        for k, w in enumerate(self.options["waypoints"]):
+        for k, w in enumerate(options["waypoints"]):
             try:
                 (xa, xb), (ya, yb) = w
             except (TypeError, ValueError):
@@ -511,6 +559,24 @@ class Traverse(Task):
                     break
             out.append([x, y])
         return np.array(out)
+
+    @classmethod
+    def progress_bound(cls, options, goal_radius, extents=None):
+        """m: the most progress without success (see :meth:`Task.progress_bound`) over the
+        waypoints: leg k's progress telescopes to its start distance minus its end distance;
+        a leg after the first starts within r = ``goal_radius`` of the previous waypoint
+        (adding at most r to the leg's length L_k, the largest distance between the two
+        draw boxes) and a reached leg ends at >= 0, the unfinished last one at >= r. The most
+        is with every leg but the last reached: sum_k L_k + (K - 1) r - r."""
+        x0, y0 = (float(v) for v in options.get("start", (1.5, 0.0)))
+        boxes = cls._boxes_of(options)
+        prev = [(x0, y0)]
+        total = 0.0
+        for xa, xb, ya, yb in boxes:
+            corners = [(x, y) for x in (xa, xb) for y in (ya, yb)]
+            total += max(math.hypot(cx - px, cy - py) for cx, cy in corners for px, py in prev)
+            prev = corners
+        return float(total + (len(boxes) - 2) * goal_radius)
 
     def goal_extent(self):
         x0, y0 = (float(v) for v in self.options.get("start", (1.5, 0.0)))

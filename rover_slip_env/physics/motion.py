@@ -8,6 +8,8 @@
   twist is below ``speed_fraction`` of the mean rim speed. The stepper reports it
   (``StepInfo.immobilised``, default thresholds) and the envs time it (their configured
   thresholds, ``immobilised_speed_fraction`` / ``immobilised_min_command``).
+* :func:`not_moving_row`: the envs' motion rule (``immobilised_rule = "motion"``): the mean
+  hub speed below a fraction of the maximum rim speed, whatever the command.
 * :func:`max_hub_speed`: the fastest longitudinal hub speed the slip kinematics allows,
   ``R w_max / BRAKE_FLOOR + a`` (:mod:`.kinematics`), which sizes the envs' velocity bounds.
 
@@ -32,6 +34,8 @@ __all__ = [
     "immobilised_row",
     "max_hub_speed",
     "mean_hub_speed",
+    "mean_hub_speed_row",
+    "not_moving_row",
     "raw_traction",
 ]
 
@@ -91,6 +95,14 @@ def immobilised_row(twist, lever, wheel_rates, radius, max_wheel_rate, speed_fra
         rate += abs(wheel_rates[i])
     rate = rate / 6.0
     commanding = rate >= min_command * max_wheel_rate
+    still = mean_hub_speed_row(twist, lever) < speed_fraction * (rate * radius)
+    return commanding and still
+
+
+@nb.njit(cache=True)
+def mean_hub_speed_row(twist, lever):
+    """m/s, :func:`mean_hub_speed` of one rover: ``twist`` (6,), ``lever`` (6, 3) m (the sum
+    over the six hubs in wheel order divided by 6)."""
     V0, V1, V2, O0, O1, O2 = twist[0], twist[1], twist[2], twist[3], twist[4], twist[5]
     hs = 0.0
     for i in range(6):
@@ -99,9 +111,19 @@ def immobilised_row(twist, lever, wheel_rates, radius, max_wheel_rate, speed_fra
         v1 = V1 + (O2 * r0 - O0 * r2)
         v2 = V2 + (O0 * r1 - O1 * r0)
         hs += math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-    hs = hs / 6.0
-    still = hs < speed_fraction * (rate * radius)
-    return commanding and still
+    return hs / 6.0
+
+
+@nb.njit(cache=True)
+def not_moving_row(twist, lever, radius, max_wheel_rate, speed_fraction):
+    """The motion rule of immobilisation (the envs' ``immobilised_rule = "motion"``, the -v1
+    ids): the mean hub speed of the rigid ``twist`` (6,) (``lever`` (6, 3) m) is below
+    ``speed_fraction`` x the maximum rim speed ``radius`` x ``max_wheel_rate`` [m/s], whatever
+    the wheels are commanded. At full wheel rate it is :func:`immobilised_row`'s test; unlike
+    that rule a small (or zero) command does not count as "not trying", so a rover that
+    stands still, creeps, or is held by an obstacle while commanding little is immobilised
+    too (the 0.1.0 rule let a policy commanding under ``min_command`` dodge it)."""
+    return mean_hub_speed_row(twist, lever) < speed_fraction * (radius * max_wheel_rate)
 
 
 @nb.njit(cache=True)
