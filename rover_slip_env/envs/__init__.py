@@ -10,10 +10,11 @@ and the released 0.1.0 behaviour. A version's defaults are a TOML layer,
 ``configs/envs/<version>/`` (``v0`` has none), resolved by ``EnvConfig.resolve(task,
 version)``; the env keywords override either. ``reward_threshold`` (the largest return
 without success, :func:`reward_threshold`) is set on every id.
-``gymnasium.spec(id).kwargs`` holds every resolved default of the id (common.toml -> the task's TOML; the step limit is ``spec.max_episode_steps``), so
-``gymnasium.pprint_registry`` and a saved spec show them; a keyword given to ``make`` replaces
-its default (a table replaces the table, which then merges key by key over the task's, as
-before).
+``gymnasium.spec(id).kwargs`` holds every resolved default of the id (common.toml -> the
+task's TOML -> the version's layer, and ``version`` itself; the step limit is
+``spec.max_episode_steps``), so ``gymnasium.pprint_registry`` and a saved spec show them;
+a keyword given to ``make`` replaces its default (a table replaces the table, which then
+merges key by key over the task's, as before).
 
 ``gymnasium.make(id, **overrides)`` builds :class:`RoverSlipEnv` (one rover) and
 ``gymnasium.make_vec(id, num_envs=N, **overrides)`` the native :class:`RoverSlipVectorEnv`
