@@ -1,0 +1,239 @@
+"""Issue 18: the version layers of configs/envs/, the -v1 reward with 0.1.0's loopholes closed
+(penalties per metre of wheel travel, immobilisation judged on motion), ``reward_threshold``
+and the difficulty levels.
+
+The -v0 ids are the released 0.1.0 behaviour: their defaults are checked against the two base
+files read here, and the loopholes are shown still open under them; the -v1 ids (unreleased)
+take the fixed reward, and the loopholes are shown closed there.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import tomllib
+
+import rover_slip_env  # noqa: F401  (registers the ids)
+from rover_slip_env.controllers import make_controller
+from rover_slip_env.envs import (
+    ENV_TASKS,
+    ENV_VERSIONS,
+    TASKS,
+    EnvConfig,
+    RoverSlipEnv,
+    reward_threshold,
+    task_levels,
+)
+from rover_slip_env.envs import rewards as rw
+from rover_slip_env.envs.config import ConfigError, load_env_config, merge
+from rover_slip_env.envs.tasks import make_task
+from rover_slip_env.physics.motion import immobilised_row, mean_hub_speed, not_moving_row
+
+ENVS = Path(__file__).resolve().parents[1] / "configs" / "envs"
+
+
+def _toml(stem: str) -> dict:
+    p = ENVS / f"{stem}.toml"
+    return tomllib.loads(p.read_text()) if p.is_file() else {}
+
+
+# --- version layers -------------------------------------------------------------------------
+def test_v0_is_the_base_files_and_v1_is_its_layer_over_them():
+    for env_id, task in ENV_TASKS.items():
+        v = ENV_VERSIONS[env_id]
+        kw = gym.spec(env_id).kwargs
+        base = merge(_toml("common"), _toml(task))
+        layer = merge(_toml(f"{v}/common"), _toml(f"{v}/{task}")) if v != "v0" else {}
+        want = merge(base, layer)
+        want["env"].pop("max_episode_steps")
+        for k, val in want["env"].items():
+            assert kw[k] == val, (env_id, k)
+        for k, val in want["reward"].items():
+            assert kw["reward_weights"][k] == val, (env_id, k)
+        assert kw["version"] == v and kw["difficulty"] is None
+        assert EnvConfig.resolve(**kw) == EnvConfig.resolve(task, v)
+    # -v0: the 0.1.0 rules; -v1: the fixed ones
+    assert gym.spec("RoverSlip/SlopeClimb-v0").kwargs["penalty_basis"] == "time"
+    assert gym.spec("RoverSlip/SlopeClimb-v0").kwargs["immobilised_rule"] == "command"
+    assert gym.spec("RoverSlip/SlopeClimb-v1").kwargs["penalty_basis"] == "travel"
+    assert gym.spec("RoverSlip/SlopeClimb-v1").kwargs["immobilised_rule"] == "motion"
+    # a keyword still overrides a version's default; an unknown version is refused
+    c = EnvConfig.resolve("flat_traction", "v1", penalty_basis="time", model="edres")
+    assert (c.penalty_basis, c.model, c.immobilised_rule) == ("time", "edres", "motion")
+    with pytest.raises(ConfigError, match=r"version = 'v7'.*\['v0', 'v1'\]"):
+        EnvConfig.resolve("flat_traction", "v7")
+    with pytest.raises(ConfigError, match=r"penalty_basis = 'per_second'.*\['time', 'travel'\]"):
+        EnvConfig.resolve("flat_traction", penalty_basis="per_second")
+
+
+# --- the compiled rules ---------------------------------------------------------------------
+def test_penalty_exposure_and_motion_rule_against_numpy(rng):
+    for _ in range(30):
+        om = rng.uniform(-3.5, 3.5, 6)
+        for f in (rw.penalty_exposure_row, rw.penalty_exposure_row.py_func):
+            assert f(0, 0.5, 0.1, om) == 0.5
+            assert math.isclose(f(1, 0.5, 0.1, om), 0.1 * np.mean(np.abs(om)) * 0.5, rel_tol=1e-13)
+        twist, lever = rng.normal(size=6) * 0.05, rng.normal(size=(6, 3)) * 0.4
+        hub = float(mean_hub_speed(twist[None], lever[None])[0])
+        for frac in (0.05, 0.5, 5.0):
+            assert not_moving_row(twist, lever, 0.1, 3.5, frac) == (hub < frac * 0.35)
+            # at full command the 0.1.0 rule gives the same answer
+            assert immobilised_row(twist, lever, np.full(6, 3.5), 0.1, 3.5, frac, 0.1) == (hub < frac * 0.35)
+
+
+# --- the loopholes: open under -v0's rules, closed under -v1's ----------------------------------
+def _stand_still(env_id, n, **kw):
+    env = gym.make(env_id, **kw)
+    env.reset(seed=3)
+    for k in range(1, n + 1):
+        _, r, term, trunc, info = env.step(np.zeros(6, np.float32))
+        if term or trunc:
+            return k, info
+    return n, info
+
+
+def test_standing_still_dodges_blocked_under_v0_but_not_under_v1():
+    """A rover commanding nothing never "commands motion", so the 0.1.0 rule never blocks it
+    (the episode runs to its time limit at no cost); the motion rule blocks it after
+    immobilised_time (5 s = 10 steps of 0.5 s) on the -v1 id and on -v0 with the rule."""
+    k, info = _stand_still("RoverSlip/FlatTraction-v0", 14)
+    assert k == 14 and not info["blocked"] and info["stall_time"] == 0.0
+    for env_id, kw in (
+        ("RoverSlip/FlatTraction-v1", {}),
+        ("RoverSlip/FlatTraction-v0", {"immobilised_rule": "motion"}),
+    ):
+        k, info = _stand_still(env_id, 14, **kw)
+        assert k == 10 and info["blocked"] and info["termination"] == "blocked", env_id
+        assert info["reward_terms"]["terminal"] == -10.0
+
+
+def _at_the_step(**kw):
+    """ObstacleCrossing's blocking 0.06 m step: full wheel rate until the rover stalls at the
+    step, then 0.09 of the max rate (under 0.1.0's immobilised_min_command)."""
+    env = gym.make("RoverSlip/ObstacleCrossing-v0", **kw)
+    env.reset(seed=0)
+    a = np.ones(6, np.float32)
+    stalled_at = None
+    for k in range(1, 80):
+        _, _, term, trunc, info = env.step(a)
+        if stalled_at is None and info["stall_time"] > 0:
+            stalled_at, a = k, np.full(6, 0.09, np.float32)
+        if term or trunc:
+            break
+    return stalled_at, k, info
+
+
+def test_a_small_command_at_a_blocking_step_dodges_blocked_under_v0_only():
+    s0, k0, i0 = _at_the_step()
+    assert s0 is not None and 3.4 < i0["pose"][0] < 4.0  # stalled in front of the step edge at 4 m
+    assert not i0["blocked"] and k0 == 79 and i0["stall_time"] == 0.0  # 0.1.0: never blocked
+    s1, k1, i1 = _at_the_step(immobilised_rule="motion")
+    assert s1 == s0 and i1["blocked"] and k1 <= s1 + 10  # blocked 5 s after the stall began
+
+
+def test_travel_basis_charges_slip_per_metre_of_wheel_travel_not_per_second():
+    env = RoverSlipEnv("flat_traction", penalty_basis="travel")
+    env0 = RoverSlipEnv("flat_traction")
+    R, w_max, dt = env.core.R, env.core.w_max, env.core.dt
+    for e in (env, env0):
+        e.reset(seed=5)
+    w = env.config.reward_weights
+    for frac in (1.0, 0.5, 0.0, 0.0):
+        a = np.full(6, frac, np.float32)
+        _, _, _, _, info = env.step(a)
+        _, _, _, _, info0 = env0.step(a)
+        travel = R * frac * w_max * dt
+        assert math.isclose(info["reward_terms"]["slip"], -w.slip * info["mean_slip"] * travel, abs_tol=1e-15)
+        assert math.isclose(info0["reward_terms"]["slip"], -w.slip * info0["mean_slip"] * dt, abs_tol=1e-15)
+        z = info["reward_terms"]["sinkage"]
+        assert (z == 0.0) if frac == 0.0 else (z < 0.0)
+    # standing still: -v0 still charges the last slip every second (the time penalty), -v1 not
+    assert info0["reward_terms"]["sinkage"] < 0 and info["reward_terms"]["sinkage"] == 0.0
+
+
+# --- reward_threshold -------------------------------------------------------------------------
+def test_progress_bound_against_independent_draws(rng):
+    """The bound is the largest progress without success; here the progress of the goal draws
+    computed independently (start-goal distance minus r; Traverse: the legs) never exceeds it
+    and the extreme draw reaches it."""
+    r = 0.3
+    flat = load_env_config("flat_traction")["task"]
+    assert math.isclose(TASKS["flat_traction"].progress_bound(flat, r), math.hypot(10.0, 0.5) - r)
+    assert math.isclose(
+        TASKS["slope_climb"].progress_bound(load_env_config("slope_climb")["task"], r), 6.0 - r
+    )
+    cross = load_env_config("cross_slope")["task"]
+    task = make_task("cross_slope", cross)
+    x1 = task.terrains[0].extent[1]
+    # the along-track advance to the map's far edge, beside the goal disc (path progress)
+    assert math.isclose(TASKS["cross_slope"].progress_bound(cross, r), x1 - cross["start"][0])
+    trav = load_env_config("traverse")
+    opts, rr = trav["task"], trav["env"]["goal_radius"]
+    bound = TASKS["traverse"].progress_bound(opts, rr)
+    best = 0.0
+    for _ in range(4000):
+        p = np.array(opts["start"], float)
+        legs = 0.0
+        for (xa, xb), (ya, yb) in opts["waypoints"]:
+            q = np.array([rng.uniform(xa, xb), rng.uniform(ya, yb)])
+            legs += float(np.hypot(*(q - p)))
+            p = q
+        best = max(best, legs + (len(opts["waypoints"]) - 2) * rr)
+    assert best <= bound and best > bound - 1.5  # random draws come near the corner case
+
+
+def _episode(env_id, ctrl_spec, seed, **kw):
+    ctrl = make_controller(ctrl_spec)
+    env = gym.make(env_id, obs_mode=ctrl.obs_mode, action_mode=ctrl.action_mode, **kw)
+    ctrl.bind(env)
+    obs, info = env.reset(seed=seed)
+    ctrl.reset(info, obs)
+    ret = 0.0
+    while True:
+        obs, r, term, trunc, info = env.step(ctrl.act(obs))
+        ret += r
+        if term or trunc:
+            return ret, info
+
+
+@pytest.mark.parametrize("version", ["v0", "v1"])
+def test_reward_threshold_separates_success_from_failure(version):
+    """The heading controller's successful FlatTraction episode returns more than the id's
+    reward_threshold; its blocked ObstacleCrossing episode (0.06 m step) less."""
+    flat, obst = f"RoverSlip/FlatTraction-{version}", f"RoverSlip/ObstacleCrossing-{version}"
+    assert gym.spec(flat).reward_threshold == reward_threshold("flat_traction", version)
+    ret, info = _episode(flat, "heading", seed=2)
+    assert info["is_success"] and ret > gym.spec(flat).reward_threshold
+    ret, info = _episode(obst, "heading", seed=2)
+    assert not info["is_success"] and ret < gym.spec(obst).reward_threshold
+
+
+# --- difficulty levels ------------------------------------------------------------------------
+def test_difficulty_levels_merge_over_the_task_table_and_keep_the_default():
+    for task in TASKS:
+        base = EnvConfig.resolve(task)
+        assert base.difficulty is None and base.task_options.to_dict() == load_env_config(task)["task"]
+        for level, opts in task_levels(task).items():
+            c = EnvConfig.resolve(task, difficulty=level)
+            for k, v in opts.items():
+                assert c.task_options[k] == tuple(v), (task, level, k)
+            assert EnvConfig.resolve(**c.to_dict()) == c
+    assert set(task_levels("slope_climb")) == {"easy", "hard"}
+    assert set(task_levels("soil_randomized")) == {"train", "held_out"}
+    tr, ho = (set(task_levels("soil_randomized")[k]["soils"]) for k in ("train", "held_out"))
+    assert not tr & ho and tr | ho == set(load_env_config("soil_randomized")["task"]["soils"])
+    # through gymnasium: the spec's (default) task_options do not hide the level; a user's do
+    env = gym.make("RoverSlip/SlopeClimb-v0", difficulty="hard")
+    assert env.unwrapped.config.task_options["angles_deg"] == (5.0, 6.0, 7.0)
+    assert [t.name for t in env.unwrapped.core.terrains] == ["slope_5deg", "slope_6deg", "slope_7deg"]
+    assert gym.make(env.spec).unwrapped.config == env.unwrapped.config
+    env = gym.make("RoverSlip/SlopeClimb-v0", difficulty="hard", task_options={"angles_deg": [6.5]})
+    assert env.unwrapped.config.task_options["angles_deg"] == (6.5,)
+    with pytest.raises(ConfigError, match=r"difficulty = 'extreme' is not a level.*\['easy', 'hard'\]"):
+        gym.make("RoverSlip/SlopeClimb-v0", difficulty="extreme")
+    with pytest.raises(ConfigError, match=r"not a level of task 'flat_traction'; allowed: \[\]"):
+        EnvConfig.resolve("flat_traction", difficulty="easy")
