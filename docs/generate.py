@@ -21,7 +21,7 @@ sys.path.insert(0, str(DOC.parents[1]))
 
 
 def _ids() -> str:
-    from rover_slip_env.envs import ENV_TASKS, load_env_config
+    from rover_slip_env.envs import ENV_TASKS, ENV_VERSIONS, load_env_config
 
     lines = [
         "| id | task key (`configs/envs/<key>.toml`) | max_episode_steps | dt (s) | goal_radius (m) "
@@ -29,7 +29,7 @@ def _ids() -> str:
         "|---|---|---|---|---|---|---|",
     ]
     for env_id, task in ENV_TASKS.items():
-        e = load_env_config(task)["env"]
+        e = load_env_config(task, ENV_VERSIONS[env_id])["env"]
         soil = e.get("soil") or (
             "drawn per episode" if task == "soil_randomized" else "the terrain's soil map"
         )
@@ -42,29 +42,54 @@ def _ids() -> str:
 
 
 def _rewards() -> str:
-    from rover_slip_env.envs import ENV_TASKS, load_env_config
+    import gymnasium
+
+    from rover_slip_env.envs import ENV_TASKS, ENV_VERSIONS, load_env_config
     from rover_slip_env.envs.config import REWARD_TERMS
 
-    lines = ["| id | " + " | ".join(REWARD_TERMS) + " |", "|---|" + "---|" * len(REWARD_TERMS)]
+    lines = [
+        "| id | " + " | ".join(REWARD_TERMS) + " | penalty_basis | immobilised_rule | reward_threshold |",
+        "|---|" + "---|" * (len(REWARD_TERMS) + 3),
+    ]
     for env_id, task in ENV_TASKS.items():
-        w = load_env_config(task)["reward"]
-        lines.append(f"| `{env_id}` | " + " | ".join(f"{w.get(k, 0.0):g}" for k in REWARD_TERMS) + " |")
+        cfg = load_env_config(task, ENV_VERSIONS[env_id])
+        w, e = cfg["reward"], cfg["env"]
+        lines.append(
+            f"| `{env_id}` | "
+            + " | ".join(f"{w.get(k, 0.0):g}" for k in REWARD_TERMS)
+            + f" | {e['penalty_basis']} | {e['immobilised_rule']}"
+            + f" | {gymnasium.spec(env_id).reward_threshold:.4g} |"
+        )
     return "\n".join(lines)
 
 
 def _config_keys() -> str:
-    from rover_slip_env.envs.config import env_fields, read_env_file
+    from rover_slip_env.envs.config import VERSIONS, env_fields, read_env_file
 
     common = read_env_file("common")["env"]
-    hand = ("rover", "soil", "terrain", "model")  # in the hand-written table above
-    lines = ["| key | unit | meaning | allowed | common default |", "|---|---|---|---|---|"]
+    later = [(v, read_env_file(f"{v}/common")["env"]) for v in VERSIONS[1:]]
+    hand = ("rover", "soil", "terrain", "model", "difficulty")  # in the hand-written table above
+    head = "| key | unit | meaning | allowed | common default (-v0) |" + "".join(f" -{v} |" for v, _ in later)
+    lines = [head, "|---|---|---|---|---|" + "---|" * len(later)]
     for k, spec in env_fields().items():
         if k in hand:
             continue
         d = common.get(k, "per task (ids table)" if k == "max_episode_steps" else None)
         shown = "None" if d is None else (d if isinstance(d, str) else repr(d))
+        vs = "".join(f" {lay[k]!s} |" if k in lay else " same |" for _, lay in later)
         meaning = (spec.meaning + (f"; None: {spec.optional}" if spec.optional else "")).replace("|", "\\|")
-        lines.append(f"| `{k}` | {spec.unit or '-'} | {meaning} | {spec.allowed()} | {shown} |")
+        lines.append(f"| `{k}` | {spec.unit or '-'} | {meaning} | {spec.allowed()} | {shown} |{vs}")
+    return "\n".join(lines)
+
+
+def _levels() -> str:
+    from rover_slip_env.envs import TASK_NAMES, task_levels
+
+    lines = ["| task (ids) | difficulty | task options it sets |", "|---|---|---|"]
+    for task, name in TASK_NAMES.items():
+        for level, opts in task_levels(task).items():
+            o = "; ".join(f"`{k} = {v!r}`" for k, v in opts.items())
+            lines.append(f"| {name} (`{task}`) | `{level}` | {o} |")
     return "\n".join(lines)
 
 
@@ -98,6 +123,7 @@ SECTIONS = {
     "rewards": _rewards,
     "config": _config_keys,
     "task-options": _task_options,
+    "levels": _levels,
     "obs-state": _obs("state"),
     "obs-sensors": _obs("sensors"),
     "obs-sensors-v1": _obs("sensors", torques=True),

@@ -289,16 +289,24 @@ def test_spec_kwargs_hold_every_resolved_default_and_rebuild_the_same_env():
     for env_id, task in ENV_TASKS.items():
         kw = gym.spec(env_id).kwargs
         model = "coupled" if env_id.endswith("-v1") else "edres"
-        assert kw["task"] == task and kw["model"] == model
-        assert EnvConfig.resolve(**kw) == EnvConfig.resolve(task, model=model), env_id
+        version = env_id.rsplit("-", 1)[1]
+        assert kw["task"] == task and kw["model"] == model and kw["version"] == version
+        assert EnvConfig.resolve(**kw) == EnvConfig.resolve(task, version), env_id
         common, own = _toml("common"), _toml(task)
+        # a later version's layer (configs/envs/<version>/common.toml, <task>.toml) over both
+        vc, vt = (ENVS / version / "common.toml"), (ENVS / version / f"{task}.toml")
+        vcommon = tomllib.loads(vc.read_text()) if vc.is_file() else {}
+        vown = tomllib.loads(vt.read_text()) if vt.is_file() else {}
+        assert version == "v0" or vcommon, version  # v0 has no layer, every later one has
         assert "max_episode_steps" not in kw  # gymnasium's own field (TimeLimit)
-        for k, v in {**common["env"], **own.get("env", {})}.items():
+        layers = (common, own, vcommon, vown)
+        env_keys = {k: v for d in layers for k, v in d.get("env", {}).items()}
+        for k, v in env_keys.items():
             if k == "max_episode_steps":
                 assert gym.spec(env_id).max_episode_steps == v, env_id
-            elif k != "model":
+            else:
                 assert kw[k] == v, (env_id, k)
-        for k, v in own.get("reward", {}).items():
+        for k, v in {k: v for d in layers for k, v in d.get("reward", {}).items()}.items():
             assert kw["reward_weights"][k] == v, (env_id, k)
     env = gym.make("RoverSlip/SlopeClimb-v0", goal_radius=0.5)
     assert env.spec.kwargs["goal_radius"] == 0.5 and env.unwrapped.config.goal_radius == 0.5

@@ -15,6 +15,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+import scipy.optimize
 import tomllib
 
 import rover_slip_env  # noqa: F401  (registers the ids)
@@ -174,16 +175,21 @@ def test_progress_bound_against_independent_draws(rng):
     trav = load_env_config("traverse")
     opts, rr = trav["task"], trav["env"]["goal_radius"]
     bound = TASKS["traverse"].progress_bound(opts, rr)
-    best = 0.0
-    for _ in range(4000):
-        p = np.array(opts["start"], float)
-        legs = 0.0
-        for (xa, xb), (ya, yb) in opts["waypoints"]:
-            q = np.array([rng.uniform(xa, xb), rng.uniform(ya, yb)])
-            legs += float(np.hypot(*(q - p)))
-            p = q
-        best = max(best, legs + (len(opts["waypoints"]) - 2) * rr)
-    assert best <= bound and best > bound - 1.5  # random draws come near the corner case
+    boxes = [(xa, xb, ya, yb) for (xa, xb), (ya, yb) in opts["waypoints"]]
+    lo = np.array([v for b in boxes for v in (b[0], b[2])])
+    hi = np.array([v for b in boxes for v in (b[1], b[3])])
+
+    def neg_path(z):
+        pts = np.vstack([opts["start"], z.reshape(-1, 2)])
+        return -float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+
+    found = []
+    for _ in range(30):  # the longest path found by local optimisation from random draws
+        z0 = rng.uniform(lo, hi)
+        assert -neg_path(z0) + (len(boxes) - 2) * rr <= bound + 1e-9
+        res = scipy.optimize.minimize(neg_path, z0, bounds=list(zip(lo, hi, strict=True)), method="L-BFGS-B")
+        found.append(-res.fun + (len(boxes) - 2) * rr)
+    assert max(found) <= bound + 1e-9 and math.isclose(max(found), bound, rel_tol=1e-9)
 
 
 def _episode(env_id, ctrl_spec, seed, **kw):
@@ -203,10 +209,14 @@ def _episode(env_id, ctrl_spec, seed, **kw):
 @pytest.mark.parametrize("version", ["v0", "v1"])
 def test_reward_threshold_separates_success_from_failure(version):
     """The heading controller's successful FlatTraction episode returns more than the id's
-    reward_threshold; its blocked ObstacleCrossing episode (0.06 m step) less."""
+    reward_threshold; its blocked ObstacleCrossing episode (0.06 m step) less. The FlatTraction
+    episode starts straight at the goal (a draw of the id's ranges; on -v1 the heading
+    controller does not turn the coupled rover enough to correct a start heading error:
+    it leaves the map, see docs/envs.md "Difficulty levels")."""
     flat, obst = f"RoverSlip/FlatTraction-{version}", f"RoverSlip/ObstacleCrossing-{version}"
     assert gym.spec(flat).reward_threshold == reward_threshold("flat_traction", version)
-    ret, info = _episode(flat, "heading", seed=2)
+    straight = {"start_yaw_deg": [0.0, 0.0], "goal_lateral": [0.0, 0.0]}
+    ret, info = _episode(flat, "heading", seed=2, task_options=straight)
     assert info["is_success"] and ret > gym.spec(flat).reward_threshold
     ret, info = _episode(obst, "heading", seed=2)
     assert not info["is_success"] and ret < gym.spec(obst).reward_threshold

@@ -567,16 +567,20 @@ class Traverse(Task):
         a leg after the first starts within r = ``goal_radius`` of the previous waypoint
         (adding at most r to the leg's length L_k, the largest distance between the two
         draw boxes) and a reached leg ends at >= 0, the unfinished last one at >= r. The most
-        is with every leg but the last reached: sum_k L_k + (K - 1) r - r."""
+        is with every leg but the last reached: max sum_k L_k + (K - 1) r - r, the maximum over
+        the draws of the path length start -> waypoints. The path length is convex in the
+        waypoints (a sum of norms of affine maps), so its maximum over the product of the draw
+        boxes lies at a vertex: one corner per box, 4^K combinations."""
+        import itertools
+
         x0, y0 = (float(v) for v in options.get("start", (1.5, 0.0)))
         boxes = cls._boxes_of(options)
-        prev = [(x0, y0)]
-        total = 0.0
-        for xa, xb, ya, yb in boxes:
-            corners = [(x, y) for x in (xa, xb) for y in (ya, yb)]
-            total += max(math.hypot(cx - px, cy - py) for cx, cy in corners for px, py in prev)
-            prev = corners
-        return float(total + (len(boxes) - 2) * goal_radius)
+        corners = [[(x, y) for x in (xa, xb) for y in (ya, yb)] for xa, xb, ya, yb in boxes]
+        best = 0.0
+        for path in itertools.product(*corners):
+            pts = [(x0, y0), *path]
+            best = max(best, sum(math.dist(p, q) for p, q in itertools.pairwise(pts)))
+        return float(best + (len(boxes) - 2) * goal_radius)
 
     def goal_extent(self):
         x0, y0 = (float(v) for v in self.options.get("start", (1.5, 0.0)))
