@@ -112,10 +112,10 @@ def _task_options() -> str:
     return "\n".join(lines)
 
 
-def _obs(mode: str, torques: bool = False):
+def _obs(mode: str, torques: bool = False, vo_goal: bool = False):
     from rover_slip_env.envs import observation_table
 
-    return lambda: observation_table(mode, torques=torques)
+    return lambda: observation_table(mode, torques=torques, vo_goal=vo_goal)
 
 
 SECTIONS = {
@@ -127,6 +127,7 @@ SECTIONS = {
     "obs-state": _obs("state"),
     "obs-sensors": _obs("sensors"),
     "obs-sensors-v1": _obs("sensors", torques=True),
+    "obs-sensors-vo": _obs("sensors", vo_goal=True),
     "obs-dict": _obs("dict"),
 }
 

@@ -94,15 +94,16 @@ def test_task_rows_compiled_equal_plain_and_geometry(rng):
 def test_observation_row_compiled_equals_plain(rng):
     low = np.full(39, -2.0, np.float32)
     high = np.full(39, 2.0, np.float32)
-    for code, d in ((0, 39), (1, 15), (2, 21)):
+    for code, d in ((0, 39), (1, 15), (2, 21), (3, 17), (4, 23)):
         for _ in range(20):
             roll, pitch, yaw = rng.normal(size=3)
             v, rel, vo = rng.normal(size=3), rng.normal(size=2) * 3, rng.normal(size=3)
             six = [rng.normal(size=6) for _ in range(6)]
             out_c, out_p = np.empty(d, np.float32), np.empty(d, np.float32)
             args = (code, roll, pitch, yaw, v, rel, six[0], six[1], six[2], six[3], six[4], vo, six[5])
-            cc = O.observation_row(*args, low[:d], high[:d], out_c)
-            cp = O.observation_row.py_func(*args, low[:d], high[:d], out_p)
+            rel_vo = rng.normal(size=2) * 3  # the VO goal estimate (codes 3, 4)
+            cc = O.observation_row(*args, low[:d], high[:d], out_c, rel_vo)
+            cp = O.observation_row.py_func(*args, low[:d], high[:d], out_p, rel_vo)
             assert cc == cp
             np.testing.assert_allclose(out_c, out_p, rtol=1e-6, atol=1e-7)  # float32
             # independent: heading, goal distance and bearing (wrapped into [-pi, pi))
@@ -112,9 +113,13 @@ def test_observation_row_compiled_equals_plain(rng):
             ref_goal = [np.hypot(*rel), bearing]
             np.testing.assert_allclose(out_c[:4], np.clip(ref, -2, 2), rtol=1e-6, atol=1e-6)
             np.testing.assert_allclose(out_c[k : k + 2], np.clip(ref_goal, -2, 2), rtol=1e-6, atol=1e-6)
+            if code >= 3:  # the VO goal estimate: the last two values
+                b_vo = (np.arctan2(rel_vo[1], rel_vo[0]) - yaw + np.pi) % (2 * np.pi) - np.pi
+                ref_vo = np.clip([np.hypot(*rel_vo), b_vo], -2, 2)
+                np.testing.assert_allclose(out_c[d - 2 :], ref_vo, rtol=1e-6, atol=1e-6)
             # clipping: reported exactly when an unclipped value lies outside the bounds
             wide, out_w = np.full(d, 1e30, np.float32), np.empty(d, np.float32)
-            assert not O.observation_row(*args, -wide, wide, out_w)
+            assert not O.observation_row(*args, -wide, wide, out_w, rel_vo)
             assert cc == bool(np.any(np.abs(out_w) > 2.0))
             np.testing.assert_array_equal(out_c, np.clip(out_w, -2, 2))
     vo_c, vo_p = np.empty(3), np.empty(3)

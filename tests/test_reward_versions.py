@@ -247,3 +247,46 @@ def test_difficulty_levels_merge_over_the_task_table_and_keep_the_default():
         gym.make("RoverSlip/SlopeClimb-v0", difficulty="extreme")
     with pytest.raises(ConfigError, match=r"not a level of task 'flat_traction'; allowed: \[\]"):
         EnvConfig.resolve("flat_traction", difficulty="easy")
+
+
+# --- the visual-odometry goal estimate (sensors mode) ------------------------------------------
+def test_vo_goal_estimate_is_the_heading_controllers_dead_reckoning_and_ignores_slip():
+    """``vo_goal_estimate=True`` appends the goal seen from the VO + IMU dead reckoning; it is
+    what the heading controller integrates from the same observations (its own position and
+    goal, to float32 rounding), and at a blocking step where the wheels spin at slip ~1 it
+    stays near the truth while the wheel odometry runs away."""
+    env = gym.make("RoverSlip/ObstacleCrossing-v0", obs_mode="sensors", vo_goal_estimate=True)
+    core = env.unwrapped.core
+    g = core.obs_groups
+    assert env.observation_space.shape == (17,) and g["vo_goal"] == slice(15, 17)
+    ctrl = make_controller("heading")
+    ctrl.bind(env)
+    obs, info = env.reset(seed=4)
+    ctrl.reset(info, obs)
+    np.testing.assert_allclose(obs[g["vo_goal"]], obs[g["wheel_odometry"]], rtol=0, atol=0)
+    assert math.isclose(obs[15], info["distance_to_goal"], rel_tol=1e-6)
+    # the controller also integrates the reset's VO reading (noise at rest) over one dt; the
+    # env does not (no motion before the first step): that one term is taken out
+    roll, pitch, s, c = (float(x) for x in obs[g["imu"]])
+    vx, vy, _ = (float(x) for x in obs[g["visual_odometry"]])
+    hx, hy = vx * math.cos(pitch), vy * math.cos(roll)
+    first = core.dt * np.array([c * hx - s * hy, s * hx + c * hy])
+    for _ in range(60):
+        a = ctrl.act(obs)  # integrates this observation's VO reading into its position
+        # the controller's dead-reckoned goal vector (start frame) against the env's estimate
+        rel = ctrl.steer.goal - (ctrl.steer.pos - first)
+        assert abs(obs[15] - np.hypot(*rel)) < 1e-4
+        obs, _, term, trunc, info = env.step(a)
+        if term or trunc:
+            break
+    assert info["blocked"] and info["mean_slip"] > 0.6  # spun at the 0.06 m step
+    true_d, odo_d, vo_d = info["distance_to_goal"], obs[g["wheel_odometry"]][0], obs[15]
+    assert odo_d < true_d - 0.5 and abs(vo_d - true_d) < 0.1, (true_d, odo_d, vo_d)
+    # the coupled model's sensors: after the wheel torques
+    v1 = gym.make("RoverSlip/FlatTraction-v1", obs_mode="sensors", vo_goal_estimate=True)
+    assert v1.observation_space.shape == (23,) and v1.unwrapped.core.obs_groups["vo_goal"] == slice(21, 23)
+    o1, i1 = v1.reset(seed=1)
+    assert math.isclose(o1[21], i1["distance_to_goal"], rel_tol=1e-6) and v1.observation_space.contains(o1)
+    with pytest.raises(ConfigError, match=r"vo_goal_estimate = True needs obs_mode = 'sensors'"):
+        RoverSlipEnv("flat_traction", vo_goal_estimate=True)
+    assert gym.spec("RoverSlip/FlatTraction-v0").kwargs["vo_goal_estimate"] is False  # 0.1.0 layout

@@ -162,7 +162,7 @@ class Table(Mapping):
 # --- field specifications --------------------------------------------------------------------
 @dataclass(frozen=True)
 class _Spec:
-    kind: str  # "float", "int", "choice", "rover", "soil", "terrain", "level"
+    kind: str  # "float", "int", "choice", "bool", "rover", "soil", "terrain", "level"
     unit: str
     meaning: str
     low: float | None = None
@@ -174,6 +174,8 @@ class _Spec:
     def allowed(self) -> str:
         if self.kind == "choice":
             return str(list(self.choices))
+        if self.kind == "bool":
+            return "true or false"
         if self.kind == "level":
             return "the name of a level in [levels] of configs/envs/<task>.toml"
         if self.kind in ("float", "int"):
@@ -241,6 +243,10 @@ def _check_value(name: str, v: Any, spec: _Spec, where: str, task: str) -> Any:
         if isinstance(v, (str, os.PathLike, cls)):
             return v
         raise bad()
+    if k == "bool":
+        if not isinstance(v, bool):
+            raise bad("is not true or false")
+        return v
     if k == "level":
         levels = task_levels(task) if task in TASKS else {}
         if not isinstance(v, str) or v not in levels:
@@ -353,6 +359,10 @@ class EnvConfig:
         " below immobilised_speed_fraction of the max rim speed R w_max, whatever the command)",
         choices=IMMOBILISED_RULES,
     )
+    vo_goal_estimate: bool = _f(
+        "bool", "", "sensors mode: add the goal estimate dead-reckoned from visual odometry and the IMU"
+        " (2 values after the others)",
+    )
     difficulty: str | None = _f(
         "level", "", "a named level of the task's [levels] table, merged over its [task] table",
         optional="the task's [task] table as it is",
@@ -373,6 +383,10 @@ class EnvConfig:
             object.__setattr__(self, "reward_weights", _reward_weights(rw, "EnvConfig"))
         object.__setattr__(self, "task_options", _task_options(self.task, self.task_options, "EnvConfig"))
         object.__setattr__(self, "sim_options", _sim_options(self.sim_options, "EnvConfig"))
+        if self.vo_goal_estimate and self.obs_mode != "sensors":
+            raise ConfigError(
+                f"EnvConfig: vo_goal_estimate = True needs obs_mode = 'sensors' (got {self.obs_mode!r})"
+            )
         m = self.sim_options.get("model", self.model)
         if m != self.model:
             raise ConfigError(f"EnvConfig: model = {self.model!r} but sim_options.model = {m!r}")

@@ -121,9 +121,13 @@ class RoverSlipCore:
             d_max=d_max,
             d_odo=d_max + self.v_cmd_max * self.dt * steps,
             z_max=2.0 * self.R,
+            d_vo=d_max + math.sqrt(2.0) * v_max * self.dt * steps,
         )
-        self.obs_low, self.obs_high = bounds_arrays(self.obs_mode, self.bounds, self.torque_sensing)
-        self.obs_groups = groups(self.obs_mode, self.torque_sensing)
+        self.vo_goal = c.vo_goal_estimate
+        self.obs_low, self.obs_high = bounds_arrays(
+            self.obs_mode, self.bounds, self.torque_sensing, self.vo_goal
+        )
+        self.obs_groups = groups(self.obs_mode, self.torque_sensing, self.vo_goal)
         if self.obs_mode == "dict":
             self.single_observation_space = spaces.Dict(
                 {
@@ -150,7 +154,7 @@ class RoverSlipCore:
         self._res_buf = np.empty(self.n, RESULT_DTYPE)
         self._placement_fields = tuple(f.name for f in fields(self._ep.placement))
         self.terrain_names = np.array([t.name for t in self.terrains] + [""], dtype=object)[:-1]
-        self.obs_code = layout_code(self.obs_mode, self.torque_sensing)
+        self.obs_code = layout_code(self.obs_mode, self.torque_sensing, self.vo_goal)
         self._params = pack_params(
             dt=self.dt,
             radius=self.R,
@@ -274,7 +278,8 @@ class RoverSlipCore:
             dig[rows] = 0.0  # a new episode starts at static sinkage
         self.state = RoverState(pose, time, dig)
         ep.put(rows, steps=0, stall=0.0, waypoint=0, wheel_rates=0.0, v_body=0.0, validity_warned=False)
-        ep.put(rows, segment_start=pose[rows, :2], odometry=pose[rows, :2], started=True)
+        xy = pose[rows, :2]
+        ep.put(rows, segment_start=xy, odometry=xy, vo_position=xy, started=True)
         # the rover standing still: placement, statics and wheel-soil response at zero rates
         ev = self.sim.evaluate(self.state[rows], np.zeros((len(rows), 6)), rows)
         pl, cf, wr = ev.placement, ev.contacts, ev.wheels
@@ -346,7 +351,7 @@ class RoverSlipCore:
             self.obs_low, self.obs_high,
             ep.steps, ep.stall, ep.waypoints, ep.n_waypoints, ep.waypoint, ep.segment_start, ep.odometry,
             ep.wheel_rates, ep.v_body, ep.slip, ep.lateral_slip, ep.sinkage, ep.normal_load, ep.forces,
-            ep.loaded, ep.torque, obs, res,
+            ep.loaded, ep.torque, obs, res, ep.vo_position,
         )  # fmt: skip
         if len(rows) == self.n:
             for name in self._placement_fields:

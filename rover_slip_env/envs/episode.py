@@ -62,6 +62,7 @@ class EpisodeState:
     waypoint: np.ndarray  # (N,) int, index of the current waypoint
     segment_start: np.ndarray  # (N, 2) m, start of the current path segment (the previous waypoint)
     odometry: np.ndarray  # (N, 2) m, dead-reckoned position (wheel rates along the IMU heading)
+    vo_position: np.ndarray  # (N, 2) m, dead-reckoned position (visual odometry + IMU; vo_goal_estimate)
     wheel_rates: np.ndarray  # (N, 6) rad/s, last commanded wheel rates
     v_body: np.ndarray  # (N, 3) body velocity of B (v_x, v_y [m/s]) and yaw rate [rad/s]
     slip: np.ndarray  # (N, 6) -, longitudinal slip
@@ -89,6 +90,7 @@ class EpisodeState:
             waypoint=z(n, dtype=np.int64),
             segment_start=z((n, 2)),
             odometry=z((n, 2)),
+            vo_position=z((n, 2)),
             wheel_rates=z((n, 6)),
             v_body=z((n, 3)),
             slip=z((n, 6)),

@@ -32,6 +32,7 @@ __all__ = [
     "observation_row",
     "observe",
     "observe_rows",
+    "vo_dead_reckon_row",
     "vo_velocity_row",
     "wrap_angle",
 ]
@@ -49,6 +50,7 @@ SYMBOLS = {
     "d_max": "terrain diagonal + rover length + v_max dt",
     "d_odo": "d_max + R w_max dt x max_episode_steps (odometry moves at most R w_max per s)",
     "z_max": "2 R (a wheel sunk by its diameter)",
+    "d_vo": "d_max + sqrt(2) v_max dt x max_episode_steps (the VO reading is clipped to v_max per axis)",
     "n_max": "12 (twice the whole weight on one wheel; for torques: a shear of twice the weight at the rim)",
 }
 
@@ -101,20 +103,40 @@ _TORQUES = [
     ),
 ]
 
+#: What ``vo_goal_estimate = true`` adds to the sensors (after the torques of -v1): the goal
+#: seen from the position dead-reckoned from the visual odometry and the IMU.
+_VO_GOAL = [
+    (
+        "vo_goal",
+        "distance to the waypoint (visual-odometry estimate)",
+        "m",
+        "0",
+        "d_vo",
+        "dead reckoning from the VO velocity and the IMU attitude and heading (what the heading "
+        "controller integrates): drifts with the VO noise, not with slip",
+    ),
+    ("vo_goal", "bearing of the waypoint (visual-odometry estimate)", "rad", "-pi", "pi", ""),
+]
+
 LAYOUTS = {"state": _STATE, "sensors": _SENSORS}
 
 _PER_WHEEL = {"wheel_rates", "slip", "lateral_slip", "sinkage", "normal_load", "wheel_torque"}
 
 
-def layout(obs_mode: str, torques: bool = False) -> list[tuple[str, str, str, str, str, str]]:
+def layout(
+    obs_mode: str, torques: bool = False, vo_goal: bool = False
+) -> list[tuple[str, str, str, str, str, str]]:
     """Expanded entries (one per index) of a flat layout ('dict' uses the 'state' one).
-    ``torques``: the sensors layout of the coupled model (-v1), with the wheel torques."""
+    ``torques``: the sensors layout of the coupled model (-v1), with the wheel torques;
+    ``vo_goal``: the sensors layout with the visual-odometry goal estimate (after them)."""
     if obs_mode not in OBS_MODES:
         raise ValueError(f"obs_mode = {obs_mode!r} is not allowed; allowed: {list(OBS_MODES)}")
     out = []
     entries = LAYOUTS["state" if obs_mode == "dict" else obs_mode]
     if torques and obs_mode == "sensors":
         entries = entries + _TORQUES
+    if vo_goal and obs_mode == "sensors":
+        entries = entries + _VO_GOAL
     for g, q, u, lo, hi, note in entries:
         if "{w}" in q:
             out += [(g, q.format(w=w), u, lo, hi, note) for w in WHEEL_NAMES]
@@ -123,10 +145,10 @@ def layout(obs_mode: str, torques: bool = False) -> list[tuple[str, str, str, st
     return out
 
 
-def groups(obs_mode: str, torques: bool = False) -> dict[str, slice]:
+def groups(obs_mode: str, torques: bool = False, vo_goal: bool = False) -> dict[str, slice]:
     """Group name -> slice of the flat vector."""
     out: dict[str, list[int]] = {}
-    for i, e in enumerate(layout(obs_mode, torques)):
+    for i, e in enumerate(layout(obs_mode, torques, vo_goal)):
         out.setdefault(e[0], []).append(i)
     return {g: slice(v[0], v[-1] + 1) for g, v in out.items()}
 
@@ -141,6 +163,7 @@ class Bounds:
     d_odo: float  # m
     z_max: float  # m
     n_max: float = 12.0  # -
+    d_vo: float = 0.0  # m (the VO goal estimate's distance; 0: the layout has none)
 
     def value(self, sym: str) -> float:
         neg = sym.startswith("-")
@@ -151,25 +174,30 @@ class Bounds:
         return -v if neg else v
 
 
-def bounds_arrays(obs_mode: str, b: Bounds, torques: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def bounds_arrays(
+    obs_mode: str, b: Bounds, torques: bool = False, vo_goal: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """float32 (low, high) of the flat layout."""
-    ent = layout(obs_mode, torques)
+    ent = layout(obs_mode, torques, vo_goal)
     lo = np.array([b.value(e[3]) for e in ent], dtype=np.float32)
     hi = np.array([b.value(e[4]) for e in ent], dtype=np.float32)
     return lo, hi
 
 
-def observation_table(obs_mode: str = "state", bounds: Bounds | None = None, torques: bool = False) -> str:
+def observation_table(
+    obs_mode: str = "state", bounds: Bounds | None = None, torques: bool = False, vo_goal: bool = False
+) -> str:
     """The observation layout as a markdown table (index, quantity, unit, bounds, note).
 
     With ``bounds`` (an env's ``core.bounds``) the symbolic bounds get their numbers. In
     ``"dict"`` mode the first column is the key of the Dict space and the index within it.
-    ``torques``: the sensors layout of the coupled-model envs (-v1), with the wheel torques.
+    ``torques``: the sensors layout of the coupled-model envs (-v1), with the wheel torques;
+    ``vo_goal``: with the visual-odometry goal estimate (``vo_goal_estimate = true``).
     """
-    ent = layout(obs_mode, torques)
+    ent = layout(obs_mode, torques, vo_goal)
     first = "key[index]" if obs_mode == "dict" else "index"
     lines = [f"| {first} | quantity | unit | low | high | note |", "|---|---|---|---|---|---|"]
-    sl = groups(obs_mode, torques)
+    sl = groups(obs_mode, torques, vo_goal)
 
     def fmt(sym):
         if bounds is None or sym.lstrip("-") in ("pi", "pi/2", "0", "1"):
@@ -189,12 +217,15 @@ def observation_table(obs_mode: str = "state", bounds: Bounds | None = None, tor
     return "\n".join(lines)
 
 
-#: ``obs_mode`` (and torque sensing) -> the layout code of the compiled assembly
-#: (:func:`observation_row`): 0 state (also "dict"), 1 sensors, 2 sensors with wheel torques
-def layout_code(obs_mode: str, torques: bool = False) -> int:
+#: ``obs_mode`` (torque sensing, the VO goal estimate) -> the layout code of the compiled
+#: assembly (:func:`observation_row`): 0 state (also "dict"), 1 sensors, 2 sensors with wheel
+#: torques, 3 and 4: 1 and 2 with the visual-odometry goal estimate
+def layout_code(obs_mode: str, torques: bool = False, vo_goal: bool = False) -> int:
     if obs_mode not in OBS_MODES:
         raise ValueError(f"obs_mode = {obs_mode!r} is not allowed; allowed: {list(OBS_MODES)}")
-    return 0 if obs_mode in ("state", "dict") else (2 if torques else 1)
+    if obs_mode in ("state", "dict"):
+        return 0
+    return (2 if torques else 1) + (2 if vo_goal else 0)
 
 
 @nb.njit(cache=True)
@@ -233,7 +264,7 @@ def _put6(out, low, high, i, v, scale):
 @nb.njit(cache=True)
 def observation_row(
     code, roll, pitch, yaw, v_body, rel_goal, rates, slip, lateral_slip, sinkage, loads, vo, torques,
-    low, high, out,
+    low, high, out, rel_vo_goal,
 ):
     """One row of the layout ``code`` (:func:`layout_code`) into ``out`` (float32, clipped into
     [``low``, ``high``]); returns True when a value was clipped.
@@ -243,7 +274,8 @@ def observation_row(
     ``rates``, ``slip``, ``lateral_slip``, ``sinkage`` [m] and normalised normal ``loads``.
     Sensors layout (codes 1, 2): attitude and yaw, ``rates``, the visual-odometry velocity
     ``vo`` (3,), the goal vector ``rel_goal`` (2,) m of the odometry estimate, and with code
-    2 the normalised axle ``torques`` (6,). Unused arguments are ignored."""
+    2 and 4 the normalised axle ``torques`` (6,); codes 3 and 4 then the goal vector
+    ``rel_vo_goal`` (2,) m of the visual-odometry estimate. Unused arguments are ignored."""
     c = _put(out, low, high, 0, roll)
     c |= _put(out, low, high, 1, pitch)
     c |= _put(out, low, high, 2, np.sin(yaw))
@@ -266,24 +298,46 @@ def observation_row(
             c |= _put(out, low, high, 10 + k, vo[k])
         c |= _put(out, low, high, 13, dist)
         c |= _put(out, low, high, 14, bearing)
-        if code == 2:
+        k = 15
+        if code == 2 or code == 4:
             c |= _put6(out, low, high, 15, torques, 1.0)
+            k = 21
+        if code >= 3:
+            d_vo = np.sqrt(rel_vo_goal[0] * rel_vo_goal[0] + rel_vo_goal[1] * rel_vo_goal[1])
+            c |= _put(out, low, high, k, d_vo)
+            c |= _put(out, low, high, k + 1, wrap_angle(np.arctan2(rel_vo_goal[1], rel_vo_goal[0]) - yaw))
     return c
+
+
+@nb.njit(cache=True)
+def vo_dead_reckon_row(position, vo, roll, pitch, yaw, dt):
+    """Advance one row's visual-odometry position ``position`` (2,) m in place by ``dt`` [s]
+    of the VO reading ``vo`` (3,) (body v_x, v_y [m/s]) projected to the horizontal with the
+    IMU ``pitch`` / ``roll`` and turned by the IMU ``yaw`` [rad]: the dead reckoning of
+    :class:`~rover_slip_env.controllers.HeadingKeeper` (``pos += dt R(yaw) (v_x cos pitch,
+    v_y cos roll)``), so the estimate drifts with the VO noise, not with the wheels' slip."""
+    hx, hy = vo[0] * np.cos(pitch), vo[1] * np.cos(roll)
+    c, s = np.cos(yaw), np.sin(yaw)
+    position[0] += dt * (c * hx - s * hy)
+    position[1] += dt * (s * hx + c * hy)
 
 
 @nb.njit(cache=True)
 def observe_rows(
     code, rows, roll, pitch, pose, goal, v_body, odometry, wheel_rates, slip, lateral_slip, sinkage,
     normal_load, torque, g, mass, radius, w_max, noise, vo_std, vo_rel, vo_yaw_std, low, high, out, clipped,
+    vo_position, dt,
 ):
     """Observations of rows ``rows`` of the per-row arrays (leading axis N; ``roll``,
     ``pitch`` [rad] and ``goal`` (len(rows), 2) m, the current waypoints, and ``noise``
     (len(rows), 3) standard normals for the sensors' visual odometry, by position in ``rows``)
     into ``out`` (len(rows), D) float32 and ``clipped`` (len(rows),) bool. ``mass`` kg,
     ``radius`` m, ``w_max`` rad/s (normalisers: ``M g / 6`` for loads, ``R M g / 6`` for
-    torques), ``vo_*`` the visual-odometry noise (:func:`vo_velocity_row`)."""
+    torques), ``vo_*`` the visual-odometry noise (:func:`vo_velocity_row`). With the VO goal
+    estimate (codes 3, 4) each row's ``vo_position`` (N, 2) m advances by ``dt`` [s] of this
+    observation's VO reading (:func:`vo_dead_reckon_row`; ``dt`` 0 at a reset)."""
     rates, loads, torques = np.empty(6), np.empty(6), np.empty(6)
-    rel, vo = np.empty(2), np.empty(3)
+    rel, vo, rel_vo = np.empty(2), np.empty(3), np.zeros(2)
     for j in range(rows.shape[0]):
         r = rows[j]
         mg6 = mass * g[r] / 6.0
@@ -297,9 +351,12 @@ def observe_rows(
         else:
             rel[0], rel[1] = goal[j, 0] - odometry[r, 0], goal[j, 1] - odometry[r, 1]
             vo_velocity_row(v_body[r], noise[j], vo_std, vo_rel, vo_yaw_std, vo)
+            if code >= 3:
+                vo_dead_reckon_row(vo_position[r], vo, roll[j], pitch[j], pose[r, 2], dt)
+                rel_vo[0], rel_vo[1] = goal[j, 0] - vo_position[r, 0], goal[j, 1] - vo_position[r, 1]
         clipped[j] = observation_row(
             code, roll[j], pitch[j], pose[r, 2], v_body[r], rel, rates, slip[r], lateral_slip[r],
-            sinkage[r], loads, vo, torques, low, high, out[j],
+            sinkage[r], loads, vo, torques, low, high, out[j], rel_vo,
         )
 
 
@@ -317,6 +374,6 @@ def observe(core, rows, rngs):
         core.obs_code, rows, roll, pitch, core.state.pose, ep.current_waypoint(rows), ep.v_body,
         ep.odometry, ep.wheel_rates, ep.slip, ep.lateral_slip, ep.sinkage, ep.normal_load, ep.torque,
         core.sim.g, core.rover.mass, core.R, core.w_max, core.draw_noise(rngs), core.vo_std, core.vo_rel,
-        core.vo_yaw_std, core.obs_low, core.obs_high, out, clipped,
+        core.vo_yaw_std, core.obs_low, core.obs_high, out, clipped, ep.vo_position, 0.0,
     )
     return core.split_obs(out), clipped

@@ -151,7 +151,7 @@ def post_step(
     Fn, Ft, Fl, slip, lateral_slip, sinkage, loaded, torque, motor_power, g, noise, low, high,
     steps, stall, waypoints, n_waypoints, waypoint, segment_start, odometry, wheel_rates, v_body,
     ep_slip, ep_lateral_slip, ep_sinkage, ep_normal_load, ep_forces, ep_loaded, ep_torque,
-    obs, res,
+    obs, res, vo_position,
 ):  # fmt: skip
     """One env step of rows ``rows`` after the stepper (see the module docstring).
 
@@ -160,7 +160,9 @@ def post_step(
     stepper's StepInfo fields (``twist`` ... ``motor_power``; placement fields ``origin``,
     ``com``, ``rotation``, ``hubs``, ``in_reach``, ``inside``), gravity ``g`` (N,) and the
     episode arrays (``steps`` ... ``ep_torque``, updated in
-    place). By position in ``rows``: ``roll``/``pitch`` (M,) rad of the new placement,
+    place; ``vo_position`` (N, 2) m, the visual-odometry dead reckoning, advanced in the sensors
+    layouts with the VO goal estimate). By position in ``rows``: ``roll``/``pitch`` (M,) rad of
+    the new placement,
     ``noise`` (M, 3) (sensors mode) and the outputs ``obs`` (M, D) float32 and ``res`` (M,)
     :data:`RESULT_DTYPE`. ``params``: (1,) :data:`PARAMS_DTYPE`.
     """
@@ -240,7 +242,7 @@ def post_step(
     observe_rows(
         p.obs_code, rows, roll, pitch, pose, goal, v_body, odometry, wheel_rates, ep_slip, ep_lateral_slip,
         ep_sinkage, ep_normal_load, ep_torque, g, p.mass, p.radius, p.w_max, noise, p.vo_std, p.vo_rel,
-        p.vo_yaw_std, low, high, obs, clipped,
+        p.vo_yaw_std, low, high, obs, clipped, vo_position, dt,
     )  # fmt: skip
     for j in range(rows.shape[0]):
         res[j].obs_clipped = clipped[j]
