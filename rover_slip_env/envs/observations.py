@@ -335,9 +335,10 @@ def observe_rows(
     ``radius`` m, ``w_max`` rad/s (normalisers: ``M g / 6`` for loads, ``R M g / 6`` for
     torques), ``vo_*`` the visual-odometry noise (:func:`vo_velocity_row`). With the VO goal
     estimate (codes 3, 4) each row's ``vo_position`` (N, 2) m advances by ``dt`` [s] of this
-    observation's VO reading (:func:`vo_dead_reckon_row`; ``dt`` 0 at a reset)."""
+    observation's VO reading, clipped into its bounds as observed (:func:`vo_dead_reckon_row`;
+    ``dt`` 0 at a reset)."""
     rates, loads, torques = np.empty(6), np.empty(6), np.empty(6)
-    rel, vo, rel_vo = np.empty(2), np.empty(3), np.zeros(2)
+    rel, vo, rel_vo, vc = np.empty(2), np.empty(3), np.zeros(2), np.zeros(2)
     for j in range(rows.shape[0]):
         r = rows[j]
         mg6 = mass * g[r] / 6.0
@@ -351,8 +352,9 @@ def observe_rows(
         else:
             rel[0], rel[1] = goal[j, 0] - odometry[r, 0], goal[j, 1] - odometry[r, 1]
             vo_velocity_row(v_body[r], noise[j], vo_std, vo_rel, vo_yaw_std, vo)
-            if code >= 3:
-                vo_dead_reckon_row(vo_position[r], vo, roll[j], pitch[j], pose[r, 2], dt)
+            if code >= 3:  # the reading as observed: clipped into the VO bounds (indices 10, 11)
+                vc[0], vc[1] = min(max(vo[0], low[10]), high[10]), min(max(vo[1], low[11]), high[11])
+                vo_dead_reckon_row(vo_position[r], vc, roll[j], pitch[j], pose[r, 2], dt)
                 rel_vo[0], rel_vo[1] = goal[j, 0] - vo_position[r, 0], goal[j, 1] - vo_position[r, 1]
         clipped[j] = observation_row(
             code, roll[j], pitch[j], pose[r, 2], v_body[r], rel, rates, slip[r], lateral_slip[r],
