@@ -1,0 +1,56 @@
+"""train/benchmark.py: the normalisation, the learning-curve binning and the monitor reader
+against hand calculations; a tiny end-to-end run (slow)."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "train"))
+
+import benchmark as B  # noqa: E402
+
+
+def test_normalised_scores():
+    assert B.normalised(0.5, 0.2, 0.8) == pytest.approx(0.5)
+    assert B.normalised(0.2, 0.2, 0.8) == 0.0 and B.normalised(0.8, 0.2, 0.8) == pytest.approx(1.0)
+    assert B.normalised(-1.0, 0.0, -2.0) == pytest.approx(0.5)  # an oracle below open loop
+    assert math.isnan(B.normalised(0.5, 0.3, 0.3)) and math.isnan(B.normalised(float("nan"), 0, 1))
+
+
+def test_monitor_and_binned_curve_against_hand_counts(tmp_path):
+    f = tmp_path / "monitor.csv"
+    f.write_text('#{"t_start": 0}\nr,l,t,is_success\n1.0,10,0.1,0\n3.0,30,0.2,1\n-2.0,20,0.3,0\n')
+    steps, ret = B.read_monitor(f)
+    assert steps.tolist() == [10, 40, 60] and ret.tolist() == [1.0, 3.0, -2.0]
+    other = (np.array([5, 55]), np.array([4.0, 0.0]))
+    x, mean, lo, hi = B.binned_curve([(steps, ret), other], budget=60, bins=2)
+    assert x.tolist() == [15.0, 45.0]
+    # bin [0, 30): seed 1 has 1.0 (step 10), seed 2 has 4.0 (step 5); bin [30, 60]: seed 1 the
+    # mean of 3.0 and -2.0, seed 2 has 0.0
+    np.testing.assert_allclose(mean, [2.5, 0.25])
+    np.testing.assert_allclose(lo, [1.0, 0.0])
+    np.testing.assert_allclose(hi, [4.0, 0.5])
+    assert B.summarise([1.0, 3.0, float("nan")]) == (2.0, 1.0)
+
+
+@pytest.mark.slow
+def test_tiny_benchmark_writes_the_table_and_the_curves(tmp_path):
+    docs = tmp_path / "docs" / "baselines.md"
+    rc = B.main([
+        "--ids", "RoverSlip/FlatTraction-v0", "--algos", "ppo", "--seeds", "0,1", "--steps", "512",
+        "--eval-episodes", "1", "--out", str(tmp_path / "out"), "--docs", str(docs),
+    ])  # fmt: skip
+    assert rc == 0
+    text = docs.read_text()
+    for agent in (*B.REFERENCES, "PPO (2 seeds)"):
+        assert f"| `RoverSlip/FlatTraction-v0` | {agent} |" in text
+    assert (tmp_path / "docs" / "img" / "baselines_RoverSlip_FlatTraction-v0.png").is_file()
+    # the open-loop row normalises to 0, the oracle's to 1 (or n/a where they tie)
+    rows = {ln.split("|")[2].strip(): ln.split("|") for ln in text.splitlines() if ln.startswith("| `")}
+    assert rows["open_loop"][7].strip() in ("0.00", "n/a")
+    assert rows["oracle+heading"][7].strip() in ("1.00", "n/a")

@@ -1,0 +1,291 @@
+"""Baseline table: PPO and SAC on every env id, several seeds, next to every reference controller.
+
+One command trains each (id, algorithm, seed) with ``train/train.py`` (the shipped YAML of
+``train/hyperparams/``, the stated budget in env steps), evaluates every trained model and every
+reference controller with the evaluation harness's episode
+(:func:`rover_slip_env.tools.evaluate.run_episode`: the same env, seeds and metrics as
+``rover-slip eval``) on fixed evaluation seeds, and writes a markdown table and learning curves
+into ``docs/``::
+
+    NUMBA_NUM_THREADS=1 nice -n 10 python train/benchmark.py --steps 200000 --seeds 0,1,2 \\
+        --out results/benchmark --docs docs/baselines.md
+
+The table gives, per id and agent: success rate, return, energy per metre (J/m) and mean slip,
+each as the mean and the standard deviation over the seeds (a controller has one "seed": its
+episodes' spread is shown instead), and the success and return normalised between open loop
+(0) and the oracle (1): ``(x - x_open_loop) / (x_oracle - x_open_loop)`` ("oracle" =
+``oracle+heading``, the slip controller on the true slip with heading keeping; n/a where the two
+are equal). The learning curves are the training episodes' returns (``monitor.csv``), binned
+over env steps, mean and spread (min-max) over the seeds.
+
+Runs already trained under ``--out`` (a ``model.zip`` in the run folder) are reused, so an
+interrupted benchmark continues where it stopped. The return of an evaluation episode is
+summed by this script on the harness's env and seed (the harness's CSV has no return column).
+The trained models are loaded with ``trust_pickle=True``: they are this command's own output.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "train"))
+
+#: the reference controllers evaluated beside the agents (harness controller specs)
+REFERENCES = ("open_loop", "heading", "slip_control+heading", "oracle+heading")
+OPEN_LOOP, ORACLE = "open_loop", "oracle+heading"
+METRICS = ("success", "return", "energy_per_m", "mean_slip")
+
+
+# --- pure helpers (tested) -------------------------------------------------------------------
+def normalised(x: float, open_loop: float, oracle: float) -> float:
+    """``(x - open_loop) / (oracle - open_loop)``: 0 at open loop, 1 at the oracle (NaN where
+    the two are equal or undefined)."""
+    d = oracle - open_loop
+    if not (math.isfinite(x) and math.isfinite(d)) or abs(d) < 1e-12:
+        return float("nan")
+    return (x - open_loop) / d
+
+
+def read_monitor(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """(env steps at each episode's end, episode returns) of an SB3 ``monitor.csv`` (a ``#``
+    JSON line, then ``r,l,t,...``), episodes in the order they ended."""
+    with open(path, newline="") as f:
+        lines = [ln for ln in f if not ln.startswith("#")]
+    rows = list(csv.DictReader(lines))
+    r = np.array([float(x["r"]) for x in rows])
+    steps = np.cumsum([int(x["l"]) for x in rows])
+    return steps, r
+
+
+def binned_curve(
+    runs: Sequence[tuple[np.ndarray, np.ndarray]], budget: int, bins: int = 20
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Learning curves of several seeds on one grid: (bin centres [env steps], mean, min, max over
+    the seeds of each seed's mean return of the episodes that ended in the bin; NaN where a seed
+    has none)."""
+    edges = np.linspace(0, budget, bins + 1)
+    per = np.full((len(runs), bins), np.nan)
+    for i, (steps, ret) in enumerate(runs):
+        k = np.clip(np.searchsorted(edges, steps, side="right") - 1, 0, bins - 1)
+        for b in range(bins):
+            sel = ret[(k == b) & (steps <= budget)]
+            if sel.size:
+                per[i, b] = float(np.mean(sel))
+    with np.errstate(all="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            mean, lo, hi = np.nanmean(per, 0), np.nanmin(per, 0), np.nanmax(per, 0)
+    return (edges[:-1] + edges[1:]) / 2, mean, lo, hi
+
+
+def summarise(values: Sequence[float]) -> tuple[float, float]:
+    """(mean, standard deviation) of the finite values (NaN, NaN without any)."""
+    v = np.array([x for x in values if math.isfinite(x)], float)
+    if not v.size:
+        return float("nan"), float("nan")
+    return float(v.mean()), float(v.std(ddof=0))
+
+
+def _fmt(m: float, s: float | None = None, digits: int = 2) -> str:
+    if not math.isfinite(m):
+        return "n/a"
+    return f"{m:.{digits}f}" if s is None or not math.isfinite(s) else f"{m:.{digits}f} ± {s:.{digits}f}"
+
+
+# --- one episode's metrics -------------------------------------------------------------------
+def episode(scenario, controller: str, k: int) -> dict[str, float]:
+    """The harness's episode ``k`` (its row: success, energy per metre, mean slip) and its
+    return, summed here on the same env and seed."""
+    from rover_slip_env.controllers import make_controller
+    from rover_slip_env.tools.evaluate import episode_seed, make_env, run_episode
+
+    row, _ = run_episode(scenario, controller, k, trust_pickle=True)
+    ctrl = make_controller(controller, trust_pickle=True, cache=True)
+    env = make_env(scenario, ctrl.obs_mode, ctrl.action_mode)
+    try:
+        ctrl.bind(env)
+        obs, info = env.reset(seed=episode_seed(scenario.seed, k))
+        ctrl.reset(info, obs)
+        ret, done = 0.0, False
+        while not done:
+            obs, r, term, trunc, info = env.step(ctrl.act(obs))
+            ret += float(r)
+            done = term or trunc
+    finally:
+        env.close()
+    if bool(info["is_success"]) != (row["success"] == "1"):  # pragma: no cover - a guard
+        raise RuntimeError(f"{controller} episode {k}: the return run and the harness run differ")
+
+    def f(key):
+        try:
+            return float(row[key])
+        except (KeyError, ValueError):
+            return float("nan")
+
+    return {
+        "success": f("success"),
+        "return": ret,
+        "energy_per_m": f("energy_per_m"),
+        "mean_slip": f("mean_slip"),
+    }
+
+
+def evaluate_agent(scenario, controller: str, episodes: int) -> dict[str, float]:
+    """Means over ``episodes`` evaluation episodes of each metric."""
+    eps = [episode(scenario, controller, k) for k in range(episodes)]
+    return {m: summarise([e[m] for e in eps])[0] for m in METRICS} | {
+        f"{m}_std": summarise([e[m] for e in eps])[1] for m in METRICS
+    }
+
+
+# --- the command ------------------------------------------------------------------------------
+def train_run(out: Path, algo: str, env_id: str, seed: int, steps: int) -> Path:
+    import train as trainer
+
+    name = f"{env_id.replace('/', '-')}_seed{seed}"
+    run = out / "runs" / algo / name
+    if (run / "model.zip").is_file():
+        return run
+    if run.exists():  # an interrupted run: start it again
+        import shutil
+
+        shutil.rmtree(run)
+    argv = [
+        "--algo", algo, "--env", env_id, "-n", str(steps), "--seed", str(seed),
+        "-f", str(out / "runs"), "--run-name", name, "--eval-freq", "0", "--save-freq", "0",
+        "--no-progress-bar",
+    ]  # fmt: skip
+    return Path(trainer.main(argv))
+
+
+def write_atomic(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def table(results: Mapping[str, Mapping[str, Mapping[str, float]]]) -> str:
+    """Markdown: one row per id and agent (``results[id][agent]`` -> metrics with ``_std``)."""
+    head = (
+        "| id | agent | success | return | energy per m (J/m) | mean slip "
+        "| success (normalised) | return (normalised) |"
+    )
+    lines = [head, "|---|---|---|---|---|---|---|---|"]
+    for env_id, agents in results.items():
+        ol, orc = agents.get(OPEN_LOOP, {}), agents.get(ORACLE, {})
+        for agent, m in agents.items():
+            ns = normalised(m["success"], ol.get("success", math.nan), orc.get("success", math.nan))
+            nr = normalised(m["return"], ol.get("return", math.nan), orc.get("return", math.nan))
+            lines.append(
+                f"| `{env_id}` | {agent} | {_fmt(m['success'], m['success_std'])} "
+                f"| {_fmt(m['return'], m['return_std'], 1)} "
+                f"| {_fmt(m['energy_per_m'], m['energy_per_m_std'], 0)} "
+                f"| {_fmt(m['mean_slip'], m['mean_slip_std'])} | {_fmt(ns)} | {_fmt(nr)} |"
+            )
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--ids", default="", help="comma-separated env ids (default: every RoverSlip id)")
+    ap.add_argument("--algos", default="ppo,sac")
+    ap.add_argument("--seeds", default="0,1,2")
+    ap.add_argument("--steps", type=int, default=200_000, help="env steps per training run")
+    ap.add_argument("--eval-episodes", type=int, default=10)
+    ap.add_argument("--eval-seed", type=int, default=90_000, help="scenario seed of the evaluation episodes")
+    ap.add_argument("--out", default="results/benchmark")
+    ap.add_argument("--docs", default="docs/baselines.md")
+    a = ap.parse_args(argv)
+
+    import rover_slip_env  # noqa: F401
+    from rover_slip_env.envs import ENV_IDS
+    from rover_slip_env.tools.evaluate import Scenario
+
+    ids = a.ids.split(",") if a.ids else list(ENV_IDS)
+    algos, seeds = a.algos.split(","), [int(s) for s in a.seeds.split(",")]
+    out, docs = Path(a.out), Path(a.docs)
+    t0 = time.time()
+    results: dict[str, dict[str, dict[str, float]]] = {}
+    curves: dict[tuple[str, str], list] = {}
+    for env_id in ids:
+        sc = Scenario(name=env_id, group=env_id, env_id=env_id, seed=a.eval_seed, env_kwargs={})
+        results[env_id] = {c: evaluate_agent(sc, c, a.eval_episodes) for c in REFERENCES}
+        for algo in algos:
+            per_seed, runs = [], []
+            for seed in seeds:
+                run = train_run(out, algo, env_id, seed, a.steps)
+                per_seed.append(evaluate_agent(sc, f"{algo}:{run / 'model.zip'}", a.eval_episodes))
+                runs.append(read_monitor(run / "monitor.csv"))
+            m = {k: summarise([p[k] for p in per_seed])[0] for k in METRICS}
+            m |= {f"{k}_std": summarise([p[k] for p in per_seed])[1] for k in METRICS}
+            results[env_id][f"{algo.upper()} ({len(seeds)} seeds)"] = m
+            curves[(env_id, algo)] = runs
+        print(f"{env_id}: done after {time.time() - t0:.0f} s", flush=True)
+    plots = _plot(curves, a.steps, docs.parent / "img")
+    cmd = "python train/benchmark.py " + " ".join(sys.argv[1:] if argv is None else argv)
+    text = (
+        "# Baselines (generated by `train/benchmark.py`)\n\n"
+        f"Command: `{cmd}`. Budget: {a.steps} env steps per training run (the shipped YAML of "
+        f"`train/hyperparams/`), seeds {seeds}; evaluation: {a.eval_episodes} episodes per agent on "
+        f"the harness's fixed seeds (`episode_seed({a.eval_seed}, k)`). Agents' spread: the standard "
+        "deviation over the seeds of each seed's mean; controllers': over their episodes. Normalised: "
+        "open loop = 0, oracle (`oracle+heading`) = 1. Wall time "
+        f"{time.time() - t0:.0f} s.\n\n"
+        + table(results)
+        + "\n\n"
+        + "\n".join(f"![{k}]({p})" for k, p in plots.items())
+        + "\n"
+    )
+    write_atomic(docs, text)
+    write_atomic(out / "results.json", json.dumps(results, indent=1))
+    print(text)
+    return 0
+
+
+def _plot(curves, budget: int, folder: Path) -> dict[str, str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = {}
+    for env_id in sorted({k[0] for k in curves}):
+        fig, ax = plt.subplots(figsize=(6, 3.5))
+        for (eid, algo), runs in curves.items():
+            if eid != env_id:
+                continue
+            x, mean, lo, hi = binned_curve(runs, budget)
+            ax.plot(x, mean, label=f"{algo.upper()} (mean of {len(runs)} seeds)")
+            ax.fill_between(x, lo, hi, alpha=0.25)
+        ax.set_xlabel("env steps")
+        ax.set_ylabel("training episode return")
+        ax.set_title(env_id)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        name = f"baselines_{env_id.replace('/', '_')}.png"
+        folder.mkdir(parents=True, exist_ok=True)
+        tmp = folder / f".{name}.tmp.png"
+        fig.savefig(tmp, dpi=90)
+        os.replace(tmp, folder / name)
+        plt.close(fig)
+        out[env_id] = f"img/{name}"
+    return out
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
