@@ -133,8 +133,10 @@ class RoverSlipEnv(gym.Env):
       ``M g`` [N] (an equivalent lift height, m). Coupled model: the work the motors
       deliver, ``sum |tau_i w_i| dt`` with the axle torques and the actual wheel rates (no
       regeneration: a wheel the soil drives costs ``|tau w|`` too, it is not refunded);
-    * ``slip``: minus the mean |slip| of the loaded wheels times ``dt`` (s);
-    * ``sinkage``: minus the mean sinkage / wheel radius of the loaded wheels times ``dt`` (s);
+    * ``slip``: minus the mean |slip| of the loaded wheels times ``dt`` (s; ``penalty_basis =
+      "time"``, the -v0 ids) or times the wheel rim travel ``R mean|w| dt`` (m; ``"travel"``,
+      the -v1 ids: charged per metre the wheels turn, not per second);
+    * ``sinkage``: minus the mean sinkage / wheel radius of the loaded wheels times the same;
     * ``terminal``: +1 on success, -1 on blocked, tip-over or leaving the map, else 0.
 
     ## Starting State
@@ -146,12 +148,14 @@ class RoverSlipEnv(gym.Env):
     ## Episode End
 
     Termination (``terminated=True``): the last waypoint reached (``info["is_success"]``);
-    immobilisation, i.e. commanding motion (mean |w| >= ``immobilised_min_command`` w_max)
-    while the mean hub speed stays below ``immobilised_speed_fraction`` of the mean rim speed
-    for ``immobilised_time`` s (``info["blocked"]``; a stepper without static equilibrium,
-    ``StepInfo.stable`` False, stalls and ends this way); tip-over, |roll| or |pitch| beyond
-    ``tip_roll_deg`` / ``tip_pitch_deg`` or fewer than 3 wheels within reach of the ground
-    (``info["tipped"]``);
+    immobilisation for ``immobilised_time`` s (``info["blocked"]``): under
+    ``immobilised_rule = "command"`` (-v0) commanding motion (mean |w| >=
+    ``immobilised_min_command`` w_max) while the mean hub speed stays below
+    ``immobilised_speed_fraction`` of the mean rim speed, under ``"motion"`` (-v1) the mean hub
+    speed below ``immobilised_speed_fraction`` of the max rim speed whatever the command (a
+    stepper without static equilibrium, ``StepInfo.stable`` False, stalls and ends this way);
+    tip-over, |roll| or |pitch| beyond ``tip_roll_deg`` / ``tip_pitch_deg`` or fewer than 3
+    wheels within reach of the ground (``info["tipped"]``);
     leaving the map (``info["out_of_map"]``). Truncation (``truncated=True``) only at
     ``max_episode_steps`` (time limits are never termination).
 
