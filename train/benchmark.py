@@ -16,7 +16,8 @@ episodes' spread is shown instead), and the success and return normalised betwee
 (0) and the oracle (1): ``(x - x_open_loop) / (x_oracle - x_open_loop)`` ("oracle" =
 ``oracle+heading``, the slip controller on the true slip with heading keeping; n/a where the two
 are equal). The learning curves are the training episodes' returns (``monitor.csv``), binned
-over env steps, mean and spread (min-max) over the seeds.
+over env steps (the running sum of episode lengths, SB3's convention), mean and spread (min-max)
+over the seeds.
 
 Runs already trained under ``--out`` (a ``model.zip`` in the run folder) are reused, so an
 interrupted benchmark continues where it stopped. The return of an evaluation episode is
@@ -60,7 +61,10 @@ def normalised(x: float, open_loop: float, oracle: float) -> float:
 
 def read_monitor(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """(env steps at each episode's end, episode returns) of an SB3 ``monitor.csv`` (a ``#``
-    JSON line, then ``r,l,t,...``), episodes in the order they ended."""
+    JSON line, then ``r,l,t,...``), episodes in the order they ended. The steps are the running
+    sum of the episode lengths, SB3's own convention (``results_plotter.ts2xy`` with
+    ``X_TIMESTEPS``; not used here: it needs pandas): with parallel envs it counts the steps
+    of the episodes ended so far, not the steps the other envs are into their episodes."""
     with open(path, newline="") as f:
         lines = [ln for ln in f if not ln.startswith("#")]
     rows = list(csv.DictReader(lines))
@@ -270,8 +274,9 @@ def _plot(curves, budget: int, folder: Path) -> dict[str, str]:
             if eid != env_id:
                 continue
             x, mean, lo, hi = binned_curve(runs, budget)
-            ax.plot(x, mean, label=f"{algo.upper()} (mean of {len(runs)} seeds)")
-            ax.fill_between(x, lo, hi, alpha=0.25)
+            ok = np.isfinite(mean)  # bins where no seed ended an episode are left out
+            ax.plot(x[ok], mean[ok], "o-", ms=3, label=f"{algo.upper()} (mean of {len(runs)} seeds)")
+            ax.fill_between(x[ok], lo[ok], hi[ok], alpha=0.25)
         ax.set_xlabel("env steps")
         ax.set_ylabel("training episode return")
         ax.set_title(env_id)
