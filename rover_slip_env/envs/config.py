@@ -325,10 +325,18 @@ class EnvConfig:
         "float", "s", "commanding motion without moving this long ends the episode", low=0.0, low_open=True
     )
     immobilised_speed_fraction: float = _f(
-        "float", "-", "'not moving': mean hub speed below this fraction of the mean rim speed", low=0.0
+        "float",
+        "-",
+        "'not moving': mean hub speed below this fraction of the mean rim speed (immobilised_rule"
+        " 'command') or of the max rim speed R w_max ('motion')",
+        low=0.0,
     )
     immobilised_min_command: float = _f(
-        "float", "-", "'commanding motion': mean |wheel rate| at least this fraction of the max", low=0.0
+        "float",
+        "-",
+        "'commanding motion': mean |wheel rate| at least this fraction of the max (immobilised_rule"
+        " 'command' only)",
+        low=0.0,
     )
     tip_roll_deg: float = _f("float", "deg", "|roll| beyond this is a tip-over", low=0.0, low_open=True)
     tip_pitch_deg: float = _f("float", "deg", "|pitch| beyond this is a tip-over", low=0.0, low_open=True)
