@@ -1,11 +1,18 @@
-"""One environment configuration, :class:`EnvConfig`, resolved ONCE from three layers.
+"""One environment configuration, :class:`EnvConfig`, resolved ONCE from its layers.
 
-    configs/envs/common.toml  ->  configs/envs/<task>.toml  ->  user overrides
+    configs/envs/common.toml  ->  configs/envs/<task>.toml  ->  (the version's layer)
+        ->  (a difficulty level's task options)  ->  user overrides
+
+The first two files are the ``-v0`` ids (the released 0.1.0 behaviour); a later version's
+changes are a layer, ``configs/envs/<version>/common.toml`` then ``<version>/<task>.toml``
+(:func:`layer_stems`; :data:`VERSIONS`). A task file's ``[levels.<name>]`` tables are named
+sets of task options that ``difficulty=<name>`` merges over its ``[task]`` table.
 
 (HighwayEnv's ``default_config()`` plus overrides, mujoco_playground's config + overrides.)
-Each file may hold four tables: ``[env]`` (the scalar fields of :class:`EnvConfig`, e.g.
+Each file may hold these tables: ``[env]`` (the scalar fields of :class:`EnvConfig`, e.g.
 ``dt``), ``[reward]`` (the reward weights, one per named term), ``[task]`` (the task's own
-options) and ``[sim]`` (:class:`~rover_slip_env.physics.RoverSim` keywords). A later layer
+options), ``[sim]`` (:class:`~rover_slip_env.physics.RoverSim` keywords) and, in a task's base
+file, ``[levels]``. A later layer
 overrides an earlier one key by key (sub-tables merge). The code holds no default of its own:
 every default is in the files, and ``EnvConfig.resolve(task)`` shows them.
 
