@@ -132,10 +132,11 @@ def vector_info(n: int, parts) -> dict[str, Any]:
     """The vector env's info from ``parts``: (rows, :func:`info_arrays`) pairs covering all
     ``n`` sub-envs once: each key's (n, ...) array followed by its ``_key`` mask (all True:
     every sub-env reports every key), as ``VectorEnv._add_info`` lays them out."""
+    whole = len(parts) == 1 and len(parts[0][0]) == n and _is_identity(parts[0][0])  # (once, not per key)
 
     def merge(arrays_by_part):
         first = arrays_by_part[0][1]
-        if len(arrays_by_part) == 1 and len(arrays_by_part[0][0]) == n and _is_identity(arrays_by_part[0][0]):
+        if whole:
             return first
         out = np.empty((n, *first.shape[1:]), dtype=first.dtype)
         for rows, a in arrays_by_part:
@@ -144,16 +145,17 @@ def vector_info(n: int, parts) -> dict[str, Any]:
 
     info: dict[str, Any] = {}
     keys = parts[0][1].keys()
+    true = np.ones(n, dtype=bool)  # every mask a copy of it (one array per key, as _add_info makes)
     for k in keys:
         if k == "reward_terms":
             sub: dict[str, Any] = {}
             for t in TERM_NAMES:
                 sub[t] = merge([(rows, a[k][t]) for rows, a in parts])
-                sub["_" + t] = np.ones(n, dtype=bool)
+                sub["_" + t] = true.copy()
             info[k] = sub
         else:
             info[k] = merge([(rows, a[k]) for rows, a in parts])
-        info["_" + k] = np.ones(n, dtype=bool)
+        info["_" + k] = true.copy()
     return info
 
 
