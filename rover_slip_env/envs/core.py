@@ -32,11 +32,12 @@ from ..physics.motion import max_hub_speed
 from ..physics.stepper import SINKAGE_VALIDITY, take_rows
 from . import observations as O
 from .actions import ACTION_CLIP_TOL, check_actions, wheel_rates_rows
-from .config import REWARD_TERMS, EnvConfig
+from .config import IMMOBILISED_RULES, REWARD_TERMS, EnvConfig
 from .episode import EpisodeState, put_rows
 from .infos import info_arrays, reset_results, row_dict
 from .observations import Bounds, bounds_arrays, groups, layout_code
 from .render_data import RenderData, render_data
+from .rewards import PENALTY_BASIS_CODES
 from .step_kernel import RESULT_DTYPE, pack_params, post_step, trajectory_append
 from .tasks import PROGRESS_MODES, Episode, Task, make_task
 
@@ -123,9 +124,13 @@ class RoverSlipCore:
             d_max=d_max,
             d_odo=d_max + self.v_cmd_max * self.dt * steps,
             z_max=2.0 * self.R,
+            d_vo=d_max + math.sqrt(2.0) * v_max * self.dt * steps,
         )
-        self.obs_low, self.obs_high = bounds_arrays(self.obs_mode, self.bounds, self.torque_sensing)
-        self.obs_groups = groups(self.obs_mode, self.torque_sensing)
+        self.vo_goal = c.vo_goal_estimate
+        self.obs_low, self.obs_high = bounds_arrays(
+            self.obs_mode, self.bounds, self.torque_sensing, self.vo_goal
+        )
+        self.obs_groups = groups(self.obs_mode, self.torque_sensing, self.vo_goal)
         if self.obs_mode == "dict":
             self.single_observation_space = spaces.Dict(
                 {
@@ -159,7 +164,7 @@ class RoverSlipCore:
         self._old_pose = np.empty((self.n, 3))
         self._zero_noise = np.zeros((self.n, 3))
         self.terrain_names = np.array([t.name for t in self.terrains] + [""], dtype=object)[:-1]
-        self.obs_code = layout_code(self.obs_mode, self.torque_sensing)
+        self.obs_code = layout_code(self.obs_mode, self.torque_sensing, self.vo_goal)
         self._params = pack_params(
             dt=self.dt,
             radius=self.R,
@@ -171,6 +176,8 @@ class RoverSlipCore:
             immobilised_time=self.immobilised_time,
             immobilised_speed_fraction=self.imm_frac,
             immobilised_min_command=self.imm_cmd,
+            immobilised_rule=IMMOBILISED_RULES.index(c.immobilised_rule),
+            penalty_basis=PENALTY_BASIS_CODES[c.penalty_basis],
             vo_std=self.vo_std,
             vo_rel=self.vo_rel,
             vo_yaw_std=self.vo_yaw_std,
@@ -334,7 +341,8 @@ class RoverSlipCore:
         # a new episode starts at static sinkage (no dig-in)
         self._set_state_rows(rows, pose, np.zeros(len(rows)), None)
         ep.put(rows, steps=0, stall=0.0, waypoint=0, wheel_rates=0.0, v_body=0.0, validity_warned=False)
-        ep.put(rows, segment_start=pose[:, :2], odometry=pose[:, :2], started=True)
+        xy = pose[:, :2]
+        ep.put(rows, segment_start=xy, odometry=xy, vo_position=xy, started=True)
         # the rover standing still: placement, statics and wheel-soil response at zero rates
         zero = np.zeros((len(rows), 6))
         ip = self._records()
@@ -426,7 +434,7 @@ class RoverSlipCore:
             self.obs_low, self.obs_high,
             ep.steps, ep.stall, ep.waypoints, ep.n_waypoints, ep.waypoint, ep.segment_start, ep.odometry,
             ep.wheel_rates, ep.v_body, ep.slip, ep.lateral_slip, ep.sinkage, ep.normal_load, ep.forces,
-            ep.loaded, ep.torque, obs, res,
+            ep.loaded, ep.torque, obs, res, ep.vo_position,
         )  # fmt: skip
         if ip is None:
             post_step(*args)

@@ -23,13 +23,14 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from ..physics.motion import immobilised_row, pitch_row, roll_row
+from ..physics.motion import immobilised_row, not_moving_row, pitch_row, roll_row
 from .observations import observe_rows
 from .rewards import (
     N_TERMS,
     blocked_row,
     loaded_means_row,
     motor_energy_row,
+    penalty_exposure_row,
     reward_terms_row,
     stall_time_row,
     termination_row,
@@ -61,6 +62,8 @@ PARAMS_DTYPE = np.dtype(
         ("immobilised_time", "f8"),  # s
         ("immobilised_speed_fraction", "f8"),  # - (physics.motion.immobilised_row)
         ("immobilised_min_command", "f8"),  # -
+        ("immobilised_rule", "i8"),  # 0 "command" (motion.immobilised_row), 1 "motion" (not_moving_row)
+        ("penalty_basis", "i8"),  # rewards.PENALTY_BASIS_CODES
         ("vo_std", "f8"),  # m/s
         ("vo_rel", "f8"),  # -
         ("vo_yaw_std", "f8"),  # rad/s
@@ -149,7 +152,7 @@ def post_step(
     Fn, Ft, Fl, slip, lateral_slip, sinkage, loaded, torque, motor_power, g, noise, low, high,
     steps, stall, waypoints, n_waypoints, waypoint, segment_start, odometry, wheel_rates, v_body,
     ep_slip, ep_lateral_slip, ep_sinkage, ep_normal_load, ep_forces, ep_loaded, ep_torque,
-    obs, res,
+    obs, res, vo_position,
 ):  # fmt: skip
     """One env step of rows ``rows`` after the stepper (see the module docstring).
 
@@ -158,7 +161,9 @@ def post_step(
     stepper's StepInfo fields (``twist`` ... ``motor_power``; placement fields ``origin``,
     ``com``, ``rotation``, ``hubs``, ``in_reach``, ``inside``), gravity ``g`` (N,) and the
     episode arrays (``steps`` ... ``ep_torque``, updated in
-    place; the attitude is read from the new placement's ``rotation``). By position in ``rows``:
+    place; ``vo_position`` (N, 2) m, the visual-odometry dead reckoning, advanced in the sensors
+    layouts with the VO goal estimate; the attitude is read from the new placement's
+    ``rotation``). By position in ``rows``:
     ``noise`` (M, 3) (sensors mode) and the outputs ``obs`` (M, D) float32 and ``res`` (M,)
     :data:`RESULT_DTYPE`. ``params``: (1,) :data:`PARAMS_DTYPE`.
     """
@@ -198,9 +203,13 @@ def post_step(
         for w in range(6):
             for k in range(3):
                 lever[w, k] = hubs[r, w, k] - com[r, k]
-        imm = immobilised_row(
-            twist[r], lever, om[r], p.radius, p.w_max, p.immobilised_speed_fraction, p.immobilised_min_command
-        )
+        if p.immobilised_rule == 0:
+            imm = immobilised_row(
+                twist[r], lever, om[r], p.radius, p.w_max, p.immobilised_speed_fraction,
+                p.immobilised_min_command,
+            )  # fmt: skip
+        else:
+            imm = not_moving_row(twist[r], lever, p.radius, p.w_max, p.immobilised_speed_fraction)
         stall[r] = stall_time_row(stall[r], imm, dt)
         steps[r] += 1
         old_xy[0], old_xy[1] = old_pose[r, 0], old_pose[r, 1]
@@ -219,7 +228,10 @@ def post_step(
         mean_slip, mean_sink = loaded_means_row(slip[r], sinkage[r], loaded[r])
         failure = term and not success
         weight = p.mass * g[r]
-        reward_terms_row(prog, energy, weight, mean_slip, mean_sink, p.radius, dt, success, failure, raw)
+        exposure = penalty_exposure_row(p.penalty_basis, dt, p.radius, om[r])
+        reward_terms_row(
+            prog, energy, weight, mean_slip, mean_sink, p.radius, exposure, success, failure, raw
+        )  # fmt: skip
         q = res[j]
         q.reward = weigh_row(raw, p.weights, terms)
         for k in range(N_TERMS):
@@ -233,7 +245,7 @@ def post_step(
     observe_rows(
         p.obs_code, rows, roll, pitch, pose, goal, v_body, odometry, wheel_rates, ep_slip, ep_lateral_slip,
         ep_sinkage, ep_normal_load, ep_torque, g, p.mass, p.radius, p.w_max, noise, p.vo_std, p.vo_rel,
-        p.vo_yaw_std, low, high, obs, clipped,
+        p.vo_yaw_std, low, high, obs, clipped, vo_position, dt,
     )  # fmt: skip
     for j in range(rows.shape[0]):
         res[j].obs_clipped = clipped[j]
