@@ -115,9 +115,10 @@ V1_IDS = [i for i in ENV_IDS if i.endswith("-v1")]
 
 
 @pytest.mark.slow  # ~5 min on 2 cores for the six -v0 ids (the -v1 ids ~10x slower per step)
-# random spinning on random soils digs a -v1 wheel past 0.8 R (the dig-in state): the env says
-# so (info["wheel_invalid"], a RuntimeWarning once per episode), which is not this test's subject
-@pytest.mark.filterwarnings("ignore:.*limit of the contact model's validity:RuntimeWarning")
+# random spinning on random soils digs a -v1 wheel past 0.8 R (the dig-in state), or brakes one
+# beyond the braking dig-in's cap: the env says so (info["wheel_invalid"], a RuntimeWarning once
+# per episode), which is not this test's subject
+@pytest.mark.filterwarnings("ignore:.*outside the model \\(warned once per episode\\):RuntimeWarning")
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_10000_random_steps_obs_in_space_finite(env_id):
     """10,000 random steps per id, as 200 sub-envs x 50 steps of the batched stepper."""

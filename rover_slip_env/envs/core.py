@@ -345,6 +345,9 @@ class RoverSlipCore:
             ep.wheel_rates, ep.v_body, ep.slip, ep.lateral_slip, ep.sinkage, ep.normal_load, ep.forces,
             ep.loaded, ep.torque, obs, res,
         )  # fmt: skip
+        capped = info.dig_in_capped  # braking dig-in capped: outside the dig-in law (-v1 only)
+        if capped.any():
+            res["wheel_invalid"] |= capped[rows] & info.loaded[rows]
         if len(rows) == self.n:
             for name in self._placement_fields:
                 np.copyto(getattr(ep.placement, name), getattr(pl, name))

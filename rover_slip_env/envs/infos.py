@@ -157,19 +157,30 @@ def _is_identity(rows) -> bool:
 
 
 def sinkage_validity(core, rows, invalid) -> np.ndarray:
-    """(len(rows), 6) bool ``invalid``: loaded wheels sunk beyond the contact model's
-    validity; the first such step of an episode warns (once per episode and row)."""
+    """(len(rows), 6) bool ``invalid``: loaded wheels outside the contact model's validity,
+    either sunk beyond ``SINKAGE_VALIDITY`` R or (``-v1``) with a braking dig-in capped at
+    ``DigInParams.brake_cap`` R (``StepInfo.dig_in_capped``: the braking law's target lies
+    beyond its fitted range); the first such step of an episode warns (once per episode and
+    row), naming which of the two it is."""
     if invalid.any():
         ep = core._ep
         for j, r in enumerate(rows):
             if invalid[j].any() and not ep.validity_warned[r]:
                 ep.validity_warned[r] = True
                 z = float(np.max(ep.sinkage[r]))
+                if z > SINKAGE_VALIDITY * core.R:
+                    what = (
+                        f"wheel sinkage {z:.3g} m = {z / core.R:.2f} R exceeds {SINKAGE_VALIDITY:g} R, "
+                        "the limit of the contact model's validity"
+                    )
+                else:
+                    what = (
+                        "a braking wheel's dig-in target is capped (StepInfo.dig_in_capped; the "
+                        "braking dig-in law is outside its fitted range there)"
+                    )
                 warnings.warn(
-                    f"{core.rover.name} on {ep.soil_names[r]}: wheel sinkage {z:.3g} m "
-                    f"= {z / core.R:.2f} R exceeds {SINKAGE_VALIDITY:g} R, the limit of "
-                    "the contact model's validity (info['wheel_invalid']); results of this episode are "
-                    "outside the model (warned once per episode)",
+                    f"{core.rover.name} on {ep.soil_names[r]}: {what} (info['wheel_invalid']); "
+                    "results of this episode are outside the model (warned once per episode)",
                     RuntimeWarning,
                     stacklevel=4,  # the env's step / reset
                 )
