@@ -31,7 +31,14 @@ Specs (``--controllers`` of ``rover-slip eval``):
   the :func:`~rover_slip_env.physics.single_wheel` rig for the env's rover on the episode's
   soil at the nominal load M g / 6 (DP/W itself rises monotonically with slip in this
   Janosi-Hanamoto model: it has no peak), clipped to [0.15, 0.6]; unknown soil (soil maps):
-  ``default_target`` = 0.3.
+  ``default_target`` = 0.3. **Release** (``release_s``, default 5 s; issue 11's re-tune): a
+  channel that has sat at ``min_fraction`` for ``release_s`` with its slip still above the
+  target gives up limiting and returns to ``fraction`` until its slip falls below the target
+  (then the PI is armed again). Both rover models are quasi-static and rate-independent: the
+  slip is set by the force balance, and lowering every rate together only stretches time
+  (``tests/test_traction.py``), so a cut that has not lowered the slip will not; without the
+  release the controller creeps at its floor into the time limit on climbs near the limit
+  (issue 11's evaluation). ``release_s <= 0``: never release (the controller before issue 11).
 * ``oracle``: the same PI per wheel on the TRUE slip (``obs_mode="state"``): privileged.
 * ``heading``: heading and cross-track keeping towards the straight line from the start
   to the current waypoint (the waypoint's distance and bearing at reset fix the line; the
@@ -221,6 +228,9 @@ class _SlipPI(_Base):
         "kp": 0.5,  # per unit slip error
         "ki": 1.0,  # per unit slip error per s
         "tau": 0.75,  # s, low-pass of the slip estimate
+        # s at the floor with the slip still above target before the channel gives up limiting
+        # (back to ``fraction``, held until the slip falls below target); <= 0: never
+        "release_s": 5.0,
     }
     n_channels = 2
 
@@ -239,6 +249,8 @@ class _SlipPI(_Base):
         self.s_f = np.full(self.n_channels, np.nan)
         self.e_prev = np.zeros(self.n_channels)
         self.alpha = 1.0 - math.exp(-self.dt / self.tau) if self.tau > 0 else 1.0
+        self.floor_time = np.zeros(self.n_channels)  # s at the floor with the slip above target
+        self.released = np.zeros(self.n_channels, dtype=bool)
         self.history: list[np.ndarray] = []
 
     def _target(self, env_info):
@@ -262,8 +274,19 @@ class _SlipPI(_Base):
         e = np.where(np.isnan(self.s_f), 0.0, self.s_f - self.target_slip)  # > 0: too much slip
         de = np.where(valid & ~first, e - self.e_prev, 0.0)
         du = -(self.kp * de + self.ki * self.dt * e)
+        applied_floor = self.u <= self.min_fraction + 1e-9  # the last step ran at the floor
         self.u = np.clip(np.where(valid, self.u + du, self.u), self.min_fraction, self.fraction)
         self.e_prev = np.where(valid, e, self.e_prev)
+        if self.release_s > 0:
+            # the release: lowering the rate did not lower the slip (the quasi-static models
+            # set the slip by the force balance, whatever the rate: a uniform rate cut only
+            # stretches time), so stop limiting: full command until the slip is below target
+            self.released &= ~(valid & (e < 0.0))  # re-armed once the slip is below target
+            at_floor = valid & (e > 0.0) & applied_floor
+            self.floor_time = np.where(at_floor, self.floor_time + self.dt, 0.0)
+            self.released |= self.floor_time >= self.release_s - 1e-9
+            self.floor_time = np.where(self.released, 0.0, self.floor_time)
+            self.u = np.where(self.released, float(self.fraction), self.u)
         self.history.append(np.concatenate([self.s_f, self.u]))
 
 

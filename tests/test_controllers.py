@@ -138,9 +138,25 @@ def test_wheel_rate_cannot_move_the_quasi_static_slip():
     """The documented limit: a target below the natural slip drives the command to the
     creeping minimum (and not below) while the true slip does not change at all."""
     _, true_ol, _, _ = _slip_run("open_loop", steps=25)
-    _, true_sc, _, cmd = _slip_run("slip_control[target=0.15;min_fraction=0.3]", steps=25)
+    _, true_sc, _, cmd = _slip_run("slip_control[target=0.15;min_fraction=0.3;release_s=0]", steps=25)
     assert np.allclose(true_sc[1:], true_ol[1:], atol=1e-6)
     assert np.allclose(cmd[-5:], 0.3) and cmd.min() >= 0.3 - 1e-6
+
+
+def test_release_returns_to_full_rate_when_the_cut_did_not_lower_the_slip():
+    """The re-tune (issue 11): after ``release_s`` at the floor with the slip still above the
+    target, the command goes back to ``fraction`` and stays there while the slip stays high;
+    the true slip is the open-loop one throughout (the cut never moved it)."""
+    _, true_ol, _, _ = _slip_run("open_loop", steps=40)
+    ctrl, true_sc, _, cmd = _slip_run("slip_control[target=0.15;min_fraction=0.3;release_s=3]", steps=40)
+    assert np.allclose(true_sc[1:], true_ol[1:], atol=1e-6)
+    c = cmd.mean(axis=1)
+    floor = np.flatnonzero(np.isclose(c, 0.3))
+    assert floor.size, "the PI never reached its floor"
+    k0 = floor[0]  # first step at the floor; the release comes release_s / dt = 6 steps later
+    n = int(round(3.0 / ctrl.dt))
+    assert np.allclose(c[k0 : k0 + n], 0.3)
+    assert np.allclose(c[k0 + n :], 1.0) and ctrl.released.all()
 
 
 def test_oracle_lowers_the_spinning_wheels():

@@ -55,7 +55,7 @@ def _run(ctrl_spec, immobilised_time=12.0, max_steps=90):
 @pytest.mark.filterwarnings("ignore:.*sinkage.*:RuntimeWarning")  # embedded beyond 0.8 R: flagged
 def test_dig_in_trap_embeds_open_loop_and_slip_limiting_ends_at_the_same_place():
     x_ol, z_ol, _, info_ol, R, dt = _run("open_loop")
-    x_sc, z_sc, cmd_sc, info_sc, _, _ = _run("slip_control")
+    x_sc, z_sc, cmd_sc, info_sc, _, _ = _run("slip_control[release_s=0]")  # the limiter, no release
     n10 = int(round(10.0 / dt))
     for x, info in ((x_ol, info_ol), (x_sc, info_sc)):
         # embedded: no progress over the last 10 s, stopped at the band, not across it
