@@ -32,9 +32,11 @@ Specs (``--controllers`` of ``rover-slip eval``):
   soil at the nominal load M g / 6 (DP/W itself rises monotonically with slip in this
   Janosi-Hanamoto model: it has no peak), clipped to [0.15, 0.6]; unknown soil (soil maps):
   ``default_target`` = 0.3. **Release** (``release_s``, default 5 s; issue 11's re-tune): a
-  channel that has sat at ``min_fraction`` for ``release_s`` with its slip still above the
-  target gives up limiting and returns to ``fraction`` until its slip falls below the target
-  (then the PI is armed again). Both rover models are quasi-static and rate-independent: the
+  channel that has run at ``min_fraction`` for ``release_s`` with its slip not below
+  ``target - rearm_margin`` ends the limiting: every channel returns to ``fraction``
+  (together: one side released alone would brake the other, a left/right differential that
+  costs energy and steers) until every slip is ``rearm_margin`` (0.1) below the target (then
+  the PI is armed again; the margin stops the noisy estimate re-arming it on every dip). Both rover models are quasi-static and rate-independent: the
   slip is set by the force balance, and lowering every rate together only stretches time
   (``tests/test_traction.py``), so a cut that has not lowered the slip will not; without the
   release the controller creeps at its floor into the time limit on climbs near the limit
@@ -231,6 +233,7 @@ class _SlipPI(_Base):
         # s at the floor with the slip still above target before the channel gives up limiting
         # (back to ``fraction``, held until the slip falls below target); <= 0: never
         "release_s": 5.0,
+        "rearm_margin": 0.1,  # a released channel re-arms once its slip is this far below target
     }
     n_channels = 2
 
@@ -280,12 +283,16 @@ class _SlipPI(_Base):
         if self.release_s > 0:
             # the release: lowering the rate did not lower the slip (the quasi-static models
             # set the slip by the force balance, whatever the rate: a uniform rate cut only
-            # stretches time), so stop limiting: full command until the slip is below target
-            self.released &= ~(valid & (e < 0.0))  # re-armed once the slip is below target
-            at_floor = valid & (e > 0.0) & applied_floor
+            # stretches time), so stop limiting: full command until the slip is clearly below
+            # target. All channels together: one side released alone would brake the other
+            # (a left/right differential that costs energy and steers).
+            if self.released.any() and np.any(valid) and np.all(e[valid] < -self.rearm_margin):
+                self.released[:] = False  # re-armed: every slip clearly below target
+            at_floor = valid & (e > -self.rearm_margin) & applied_floor
             self.floor_time = np.where(at_floor, self.floor_time + self.dt, 0.0)
-            self.released |= self.floor_time >= self.release_s - 1e-9
-            self.floor_time = np.where(self.released, 0.0, self.floor_time)
+            if np.any(self.floor_time >= self.release_s - 1e-9):
+                self.released[:] = True
+                self.floor_time[:] = 0.0
             self.u = np.where(self.released, float(self.fraction), self.u)
         self.history.append(np.concatenate([self.s_f, self.u]))
 

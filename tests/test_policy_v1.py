@@ -1,0 +1,54 @@
+"""The policy retrained on the coupled model (issue 11), shipped beside the -v0 one under
+rover_slip_env/assets/policy_v1/: it loads without unpickling, reads the -v1 sensors (with the
+six axle torques), drives its task, and its RESULTS.md states the budget its config.yml records."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+yaml = pytest.importorskip("yaml")
+
+import gymnasium as gym  # noqa: E402
+
+import rover_slip_env  # noqa: E402, F401
+
+POLICY_DIR = Path(__file__).resolve().parents[1] / "rover_slip_env" / "assets" / "policy_v1"
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    if not (POLICY_DIR / "model.zip").exists():
+        pytest.skip("no -v1 policy shipped under rover_slip_env/assets/policy_v1/")
+    return yaml.safe_load((POLICY_DIR / "config.yml").read_text())
+
+
+def test_v1_policy_loads_reads_the_torques_and_climbs(cfg):
+    from rover_slip_env.controllers import make_controller
+
+    assert cfg["env_id"] == "RoverSlip/SlopeClimb-v1" and cfg["env_kwargs"]["obs_mode"] == "sensors"
+    assert (POLICY_DIR / "vecnormalize.npz").exists() and not (POLICY_DIR / "vecnormalize.pkl").exists()
+    ctrl = make_controller(f"{cfg['algo']}:{POLICY_DIR / 'model.zip'}")
+    assert ctrl.obs_rms is not None
+    env = gym.make(cfg["env_id"], obs_mode=ctrl.obs_mode, action_mode=ctrl.action_mode)
+    assert env.observation_space.shape == (21,)  # 15 sensors + the six axle torques
+    ctrl.bind(env)
+    obs, info = env.reset(seed=0)
+    ctrl.reset(info, obs)
+    x0 = info["pose"][0]
+    for _ in range(30):
+        a = ctrl.act(obs)
+        assert a.shape == env.action_space.shape and np.all(np.abs(a) <= 1.0)
+        obs, _r, term, trunc, info = env.step(a)
+        if term or trunc:
+            break
+    assert info["pose"][0] > x0 + 0.3  # it drives up the slope
+
+
+def test_v1_results_state_the_recorded_budget(cfg):
+    text = (POLICY_DIR / "RESULTS.md").read_text()
+    steps = int(cfg["num_timesteps"])
+    assert f"{steps:,}" in text  # the env-step count the run's config.yml records
