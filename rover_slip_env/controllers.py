@@ -36,11 +36,12 @@ Specs (``--controllers`` of ``rover-slip eval``):
   ``target - rearm_margin`` ends the limiting: every channel returns to ``fraction``
   (together: one side released alone would brake the other, a left/right differential that
   costs energy and steers) until every slip is ``rearm_margin`` (0.1) below the target (then
-  the PI is armed again; the margin stops the noisy estimate re-arming it on every dip). Both rover models are quasi-static and rate-independent: the
-  slip is set by the force balance, and lowering every rate together only stretches time
-  (``tests/test_traction.py``), so a cut that has not lowered the slip will not; without the
-  release the controller creeps at its floor into the time limit on climbs near the limit
-  (issue 11's evaluation). ``release_s <= 0``: never release (the controller before issue 11).
+  the PI is armed again; the margin stops the noisy estimate re-arming it on every dip).
+  Both rover models are quasi-static and rate-independent: the slip is set by the force
+  balance, and lowering every rate together only stretches time (``tests/test_traction.py``),
+  so a cut that has not lowered the slip will not; without the release the controller creeps
+  at its floor into the time limit on climbs near the limit (issue 11's evaluation).
+  ``release_s <= 0``: never release (the controller before issue 11).
 * ``oracle``: the same PI per wheel on the TRUE slip (``obs_mode="state"``): privileged.
 * ``heading``: heading and cross-track keeping towards the straight line from the start
   to the current waypoint (the waypoint's distance and bearing at reset fix the line; the
@@ -552,12 +553,14 @@ class SB3Policy:
             self.vecnormalize_path = pkl
         from gymnasium import spaces
 
+        from .envs.observations import layout
+
         osp, asp = self.model.observation_space, self.model.action_space
         if isinstance(osp, spaces.Dict):
             self.obs_mode = "dict"
-        elif osp.shape == (15,):
-            self.obs_mode = "sensors"
-        elif osp.shape == (39,):
+        elif osp.shape in ((len(layout("sensors")),), (len(layout("sensors", torques=True)),)):
+            self.obs_mode = "sensors"  # 15 values; 21 on the coupled model (-v1: + axle torques)
+        elif osp.shape == (len(layout("state")),):
             self.obs_mode = "state"
         else:
             raise ValueError(f"controller {self.name}: observation space {osp} matches no RoverSlip obs_mode")
@@ -575,6 +578,14 @@ class SB3Policy:
                 f"controller {self.name}: needs obs_mode={self.obs_mode!r}, "
                 f"action_mode={self.action_mode!r}; "
                 f"the env has {core.obs_mode!r}, {core.action_mode!r}"
+            )
+        n_model, n_env = self.model.observation_space.shape, getattr(env, "observation_space", None)
+        n_env = getattr(n_env, "shape", n_model)
+        if self.obs_mode == "sensors" and n_env != n_model:
+            raise ValueError(
+                f"controller {self.name}: the model reads {n_model[0]} sensor values, the env gives "
+                f"{n_env[0]} (the coupled model's sensors add the 6 axle torques: a policy trained on "
+                "-v1 needs a -v1 env or model='coupled', one trained on -v0 an EDRES env)"
             )
 
     def reset(self, env_info: dict, obs) -> None:
