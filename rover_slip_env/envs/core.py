@@ -443,6 +443,9 @@ class RoverSlipCore:
             self._post_call = (ip, BoundCall(post_step, args, check=(0, 2, 22, 41, 42)))
         else:
             self._post_call[1](*args)
+        capped = info.dig_in_capped  # braking dig-in capped: outside the dig-in law (-v1 only)
+        if capped.any():
+            res["wheel_invalid"] |= capped[rows] & info.loaded[rows]
         if self._traj is not None:
             self._trajectory_append(rows, pl.origin if all_rows else pl.origin[rows])
         return rows, self.split_obs(obs), res

@@ -247,6 +247,7 @@ class InPlaceStepper:
         self.torque, self.motor_power = ev["torque"], ev["power"]
         self.slip, self.lateral_slip, self.sinkage = ev["slip"], ev["lateral_slip"], ev["sinkage"]
         self.loaded = _bool_view(ev["loaded"])
+        self.dig_in_capped = _bool_view(ev["dig_in_capped"])
 
     def state(self):
         """The current :class:`..stepper.RoverState` (copies)."""
