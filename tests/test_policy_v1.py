@@ -6,13 +6,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 pytest.importorskip("stable_baselines3")
 yaml = pytest.importorskip("yaml")
 
 import gymnasium as gym  # noqa: E402
+from _helpers import policy_drive_distance  # noqa: E402
 
 import rover_slip_env  # noqa: E402, F401
 
@@ -35,17 +35,7 @@ def test_v1_policy_loads_reads_the_torques_and_climbs(cfg):
     assert ctrl.obs_rms is not None
     env = gym.make(cfg["env_id"], obs_mode=ctrl.obs_mode, action_mode=ctrl.action_mode)
     assert env.observation_space.shape == (21,)  # 15 sensors + the six axle torques
-    ctrl.bind(env)
-    obs, info = env.reset(seed=0)
-    ctrl.reset(info, obs)
-    x0 = info["pose"][0]
-    for _ in range(30):
-        a = ctrl.act(obs)
-        assert a.shape == env.action_space.shape and np.all(np.abs(a) <= 1.0)
-        obs, _r, term, trunc, info = env.step(a)
-        if term or trunc:
-            break
-    assert info["pose"][0] > x0 + 0.3  # it drives up the slope
+    assert policy_drive_distance(ctrl, env) > 0.3  # it drives up the slope
 
 
 def test_v1_results_state_the_recorded_budget(cfg):

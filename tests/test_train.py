@@ -16,6 +16,7 @@ pytest.importorskip("stable_baselines3")
 yaml = pytest.importorskip("yaml")
 
 import gymnasium as gym  # noqa: E402
+from _helpers import policy_drive_distance  # noqa: E402
 
 import rover_slip_env  # noqa: E402, F401
 
@@ -358,17 +359,7 @@ def test_shipped_policy_loads_and_runs():
     assert ctrl.obs_rms is not None  # the VecNormalize statistics beside it were found
     kw = {k: v for k, v in cfg["env_kwargs"].items() if k not in ("obs_mode", "action_mode")}
     env = gym.make(cfg["env_id"], obs_mode=ctrl.obs_mode, action_mode=ctrl.action_mode, **kw)
-    ctrl.bind(env)
-    obs, info = env.reset(seed=0)
-    ctrl.reset(info, obs)
-    x0 = info["pose"][0]
-    for _ in range(30):
-        a = ctrl.act(obs)
-        assert a.shape == env.action_space.shape and np.all(np.abs(a) <= 1.0)
-        obs, _r, term, trunc, info = env.step(a)
-        if term or trunc:
-            break
-    assert info["pose"][0] > x0 + 0.3  # it drives up the slope
+    assert policy_drive_distance(ctrl, env) > 0.3  # it drives up the slope
 
 
 def test_demo_with_the_shipped_policy_drives_its_own_task(tmp_path):
