@@ -96,6 +96,9 @@ def test_check_env_modes(kw):
 
 
 @pytest.mark.parametrize("env_id", CHECK_IDS)
+# random actions on the coupled model can brake a wheel past the dig-in law's cap (flagged in
+# info["wheel_invalid"] with a warning): this test's subject is the observation bounds
+@pytest.mark.filterwarnings("ignore:.*outside the model \\(warned once per episode\\):RuntimeWarning")
 def test_random_steps_single(env_id):
     env = gym.make(env_id, max_episode_steps=30)
     env.action_space.seed(3)
