@@ -74,12 +74,7 @@ class CompiledStepper:
         self._scratch = (np.zeros(T, EVAL_DTYPE), np.zeros(T, CTX_DTYPE), np.zeros((T, 4), ITER_DTYPE))
         self._params = None
         self._cache = None  # (the Placement handed to sim._place_cache, its records)
-
-    def _all_active(self, n: int) -> np.ndarray:
-        a = getattr(self, "_active_all", None)
-        if a is None or len(a) != n:
-            a = self._active_all = np.ones(n, dtype=bool)
-        return a
+        self._active_all = np.ones(sim.n, dtype=bool)  # every row steps (RoverSim.step)
 
     def params(self):
         """(rovers, options, soils, placement work, placement scratch), packed if stale."""
@@ -144,7 +139,7 @@ class CompiledStepper:
             soils,
             st,
             om,
-            self._all_active(N),
+            self._active_all,
             float(dt),
             cache_ok,
             pl_cache,
