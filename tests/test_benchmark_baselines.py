@@ -54,3 +54,30 @@ def test_tiny_benchmark_writes_the_table_and_the_curves(tmp_path):
     rows = {ln.split("|")[2].strip(): ln.split("|") for ln in text.splitlines() if ln.startswith("| `")}
     assert rows["open_loop"][7].strip() in ("0.00", "n/a")
     assert rows["oracle+heading"][7].strip() in ("1.00", "n/a")
+
+
+def test_budgets_per_algorithm_and_their_errors():
+    assert B.parse_budgets("2e5", ["ppo", "sac"]) == {"ppo": 200_000, "sac": 200_000}
+    assert B.parse_budgets("sac=30000, PPO=100000", ["ppo", "sac"]) == {"ppo": 100_000, "sac": 30_000}
+    with pytest.raises(ValueError, match=r"no budget for \['sac'\]"):
+        B.parse_budgets("ppo=100", ["ppo", "sac"])
+    with pytest.raises(ValueError, match="must be > 0"):
+        B.parse_budgets("ppo=0", ["ppo"])
+    with pytest.raises(ValueError, match="expected N or algo=N"):
+        B.parse_budgets("ppo:100", ["ppo"])
+
+
+def test_merge_joins_parts_and_refuses_different_budgets():
+    def part(env_id, wall, budgets=None):
+        return {
+            "budgets": budgets or {"ppo": 10}, "seeds": [0], "eval_episodes": 1, "eval_seed": 5,
+            "wall_s": wall, "train_s": {"ppo": [wall / 2]}, "commands": [f"cmd {env_id}"],
+            "results": {env_id: {"open_loop": {}}}, "runs": {env_id: {"ppo": [f"/r/{env_id}"]}},
+        }  # fmt: skip
+
+    m = B.merge_parts([part("A", 10.0), part("B", 30.0)])
+    assert list(m["results"]) == ["A", "B"] and m["runs"]["B"] == {"ppo": ["/r/B"]}
+    assert m["wall_s"] == 40.0 and m["train_s"] == {"ppo": [5.0, 15.0]}
+    assert m["commands"] == ["cmd A", "cmd B"]
+    with pytest.raises(SystemExit, match=r"differ in \['budgets'\]"):
+        B.merge_parts([part("A", 1.0), part("B", 1.0, {"ppo": 20})])

@@ -7,7 +7,7 @@ reference controller with the evaluation harness's episode
 ``rover-slip eval``) on fixed evaluation seeds, and writes a markdown table and learning curves
 into ``docs/``::
 
-    NUMBA_NUM_THREADS=1 nice -n 10 python train/benchmark.py --steps 200000 --seeds 0,1,2 \\
+    NUMBA_NUM_THREADS=1 nice -n 10 python train/benchmark.py --steps ppo=100000,sac=30000 --seeds 0,1,2 \\
         --out results/benchmark --docs docs/baselines.md
 
 The table gives, per id and agent: success rate, return, energy per metre (J/m) and mean slip,
@@ -20,9 +20,11 @@ over env steps (the running sum of episode lengths, SB3's convention), mean and 
 over the seeds.
 
 Runs already trained under ``--out`` (a ``model.zip`` in the run folder) are reused, so an
-interrupted benchmark continues where it stopped. The return of an evaluation episode is
-summed by this script on the harness's env and seed (the harness's CSV has no return column).
-The trained models are loaded with ``trust_pickle=True``: they are this command's own output.
+interrupted benchmark continues where it stopped, and ``--ids`` splits the table over
+processes (each writes its own ``--out``/``--docs``; ``--merge`` joins their ``results.json``
+into one table). ``--steps`` is one budget for every algorithm or one per algorithm
+(``ppo=100000,sac=30000``: SAC's gradient step per env step makes its env step ~4x dearer
+here). The trained models are loaded with ``trust_pickle=True``: they are this command's own output.
 """
 
 from __future__ import annotations
@@ -47,6 +49,29 @@ sys.path.insert(0, str(ROOT / "train"))
 REFERENCES = ("open_loop", "heading", "slip_control+heading", "oracle+heading")
 OPEN_LOOP, ORACLE = "open_loop", "oracle+heading"
 METRICS = ("success", "return", "energy_per_m", "mean_slip")
+
+
+def parse_budgets(text: str, algos: Sequence[str]) -> dict[str, int]:
+    """``"200000"`` (every algorithm) or ``"ppo=100000,sac=30000"`` -> {algo: env steps}."""
+    text = text.strip()
+    try:
+        if "=" not in text:
+            n = int(float(text))
+            out = {a: n for a in algos}
+        else:
+            out = {}
+            for part in text.split(","):
+                k, v = part.split("=")
+                out[k.strip().lower()] = int(float(v))
+    except ValueError:
+        raise ValueError(f"--steps {text!r}: expected N or algo=N,algo=N (env steps)") from None
+    missing = [a for a in algos if a not in out]
+    if missing:
+        raise ValueError(f"--steps {text!r}: no budget for {missing}")
+    bad = {a: n for a, n in out.items() if n <= 0}
+    if bad:
+        raise ValueError(f"--steps {text!r}: budgets must be > 0 env steps, got {bad}")
+    return {a: out[a] for a in algos}
 
 
 # --- pure helpers (tested) -------------------------------------------------------------------
@@ -112,27 +137,10 @@ def _fmt(m: float, s: float | None = None, digits: int = 2) -> str:
 
 # --- one episode's metrics -------------------------------------------------------------------
 def episode(scenario, controller: str, k: int) -> dict[str, float]:
-    """The harness's episode ``k`` (its row: success, energy per metre, mean slip) and its
-    return, summed here on the same env and seed."""
-    from rover_slip_env.controllers import make_controller
-    from rover_slip_env.tools.evaluate import episode_seed, make_env, run_episode
+    """The harness's episode ``k``: its success, return, energy per metre and mean slip."""
+    from rover_slip_env.tools.evaluate import run_episode
 
     row, _ = run_episode(scenario, controller, k, trust_pickle=True)
-    ctrl = make_controller(controller, trust_pickle=True, cache=True)
-    env = make_env(scenario, ctrl.obs_mode, ctrl.action_mode)
-    try:
-        ctrl.bind(env)
-        obs, info = env.reset(seed=episode_seed(scenario.seed, k))
-        ctrl.reset(info, obs)
-        ret, done = 0.0, False
-        while not done:
-            obs, r, term, trunc, info = env.step(ctrl.act(obs))
-            ret += float(r)
-            done = term or trunc
-    finally:
-        env.close()
-    if bool(info["is_success"]) != (row["success"] == "1"):  # pragma: no cover - a guard
-        raise RuntimeError(f"{controller} episode {k}: the return run and the harness run differ")
 
     def f(key):
         try:
@@ -140,12 +148,7 @@ def episode(scenario, controller: str, k: int) -> dict[str, float]:
         except (KeyError, ValueError):
             return float("nan")
 
-    return {
-        "success": f("success"),
-        "return": ret,
-        "energy_per_m": f("energy_per_m"),
-        "mean_slip": f("mean_slip"),
-    }
+    return {m: f(m) for m in METRICS}
 
 
 def evaluate_agent(scenario, controller: str, episodes: int) -> dict[str, float]:
@@ -157,12 +160,25 @@ def evaluate_agent(scenario, controller: str, episodes: int) -> dict[str, float]
 
 
 # --- the command ------------------------------------------------------------------------------
+def run_folder(out: Path, algo: str, env_id: str, seed: int) -> Path:
+    """Where ``train_run`` trains (id, algorithm, seed) under ``out``."""
+    return out / "runs" / algo / f"{env_id.replace('/', '-')}_seed{seed}"
+
+
 def train_run(out: Path, algo: str, env_id: str, seed: int, steps: int) -> Path:
     import train as trainer
 
-    name = f"{env_id.replace('/', '-')}_seed{seed}"
-    run = out / "runs" / algo / name
+    run = run_folder(out, algo, env_id, seed)
+    name = run.name
     if (run / "model.zip").is_file():
+        import yaml
+
+        done = yaml.safe_load((run / "config.yml").read_text()).get("n_timesteps")
+        if done != steps:
+            raise SystemExit(
+                f"{run}: trained for {done} env steps, this benchmark's budget is {steps}; "
+                "use another --out (or move the run away)"
+            )
         return run
     if run.exists():  # an interrupted run: start it again
         import shutil
@@ -209,59 +225,147 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--ids", default="", help="comma-separated env ids (default: every RoverSlip id)")
     ap.add_argument("--algos", default="ppo,sac")
     ap.add_argument("--seeds", default="0,1,2")
-    ap.add_argument("--steps", type=int, default=200_000, help="env steps per training run")
+    ap.add_argument(
+        "--steps", default="200000", help="env steps per training run: N, or per algorithm ppo=N,sac=M"
+    )
     ap.add_argument("--eval-episodes", type=int, default=10)
     ap.add_argument("--eval-seed", type=int, default=90_000, help="scenario seed of the evaluation episodes")
     ap.add_argument("--out", default="results/benchmark")
     ap.add_argument("--docs", default="docs/baselines.md")
+    ap.add_argument(
+        "--merge", default="",
+        help="comma-separated --out folders of earlier (partial) runs: join their results.json into "
+        "one table and plots (no training, no evaluation)",
+    )  # fmt: skip
     a = ap.parse_args(argv)
+    cmd = "python train/benchmark.py " + " ".join(sys.argv[1:] if argv is None else argv)
+    out, docs = Path(a.out), Path(a.docs)
+    if a.merge:
+        parts = [json.loads((Path(d) / "results.json").read_text()) for d in a.merge.split(",")]
+        data = merge_parts(parts)
+    else:
+        data = run_benchmark(a, out, cmd)
+    curves = {
+        (env_id, algo): [read_monitor(Path(r) / "monitor.csv") for r in runs]
+        for env_id, per_algo in data["runs"].items()
+        for algo, runs in per_algo.items()
+    }
+    plots = _plot(curves, data["budgets"], docs.parent / "img")
+    text = document(data, plots, cmd)
+    write_atomic(docs, text)
+    print(text)
+    return 0
 
+
+def run_benchmark(a, out: Path, cmd: str) -> dict:
+    """Train and evaluate (``a``: the parsed arguments); the JSON-able results, also written to
+    ``out/results.json`` after each id."""
     import rover_slip_env  # noqa: F401
     from rover_slip_env.envs import ENV_IDS
     from rover_slip_env.tools.evaluate import Scenario
 
     ids = a.ids.split(",") if a.ids else list(ENV_IDS)
+    unknown = [i for i in ids if i not in ENV_IDS]
+    if unknown:
+        raise SystemExit(f"--ids: unknown env id(s) {unknown}; known: {list(ENV_IDS)}")
     algos, seeds = a.algos.split(","), [int(s) for s in a.seeds.split(",")]
-    out, docs = Path(a.out), Path(a.docs)
+    try:
+        budgets = parse_budgets(a.steps, algos)
+    except ValueError as e:
+        raise SystemExit(str(e)) from None
     t0 = time.time()
     results: dict[str, dict[str, dict[str, float]]] = {}
-    curves: dict[tuple[str, str], list] = {}
+    runs: dict[str, dict[str, list[str]]] = {}
+    train_s: dict[str, list[float]] = {algo: [] for algo in algos}
+
+    def say(msg):
+        print(f"[{time.time() - t0:6.0f} s] {msg}", flush=True)
+
     for env_id in ids:
         sc = Scenario(name=env_id, group=env_id, env_id=env_id, seed=a.eval_seed, env_kwargs={})
-        results[env_id] = {c: evaluate_agent(sc, c, a.eval_episodes) for c in REFERENCES}
+        results[env_id] = {}
+        for c in REFERENCES:
+            results[env_id][c] = evaluate_agent(sc, c, a.eval_episodes)
+            say(f"{env_id} {c}: success {results[env_id][c]['success']:.2f}")
+        runs[env_id] = {}
         for algo in algos:
-            per_seed, runs = [], []
+            per_seed, folders = [], []
             for seed in seeds:
-                run = train_run(out, algo, env_id, seed, a.steps)
+                t1 = time.time()
+                trained = (run_folder(out, algo, env_id, seed) / "model.zip").is_file()
+                run = train_run(out, algo, env_id, seed, budgets[algo])
+                if not trained:
+                    train_s[algo].append(time.time() - t1)
                 per_seed.append(evaluate_agent(sc, f"{algo}:{run / 'model.zip'}", a.eval_episodes))
-                runs.append(read_monitor(run / "monitor.csv"))
+                folders.append(str(run))
+                say(f"{env_id} {algo} seed {seed}: success {per_seed[-1]['success']:.2f}")
             m = {k: summarise([p[k] for p in per_seed])[0] for k in METRICS}
             m |= {f"{k}_std": summarise([p[k] for p in per_seed])[1] for k in METRICS}
             results[env_id][f"{algo.upper()} ({len(seeds)} seeds)"] = m
-            curves[(env_id, algo)] = runs
-        print(f"{env_id}: done after {time.time() - t0:.0f} s", flush=True)
-    plots = _plot(curves, a.steps, docs.parent / "img")
-    cmd = "python train/benchmark.py " + " ".join(sys.argv[1:] if argv is None else argv)
-    text = (
+            runs[env_id][algo] = folders
+        data = {
+            "budgets": budgets,
+            "seeds": seeds,
+            "eval_episodes": a.eval_episodes,
+            "eval_seed": a.eval_seed,
+            "wall_s": time.time() - t0,
+            "train_s": train_s,
+            "results": results,
+            "runs": runs,
+            "commands": [cmd],
+        }
+        # after each id, so that an interrupted benchmark's finished ids can be --merge'd
+        write_atomic(out / "results.json", json.dumps(data, indent=1))
+    return data
+
+
+def merge_parts(parts: Sequence[Mapping]) -> dict:
+    """One results dict from several partial runs' (same budgets, seeds and evaluation)."""
+    keys = ("budgets", "seeds", "eval_episodes", "eval_seed")
+    for p in parts[1:]:
+        diff = [k for k in keys if p[k] != parts[0][k]]
+        if diff:
+            raise SystemExit(f"--merge: the parts differ in {diff}; they cannot share one table")
+    merged = {k: parts[0][k] for k in keys}
+    merged["wall_s"] = sum(p["wall_s"] for p in parts)
+    merged["train_s"] = {
+        algo: [t for p in parts for t in p["train_s"].get(algo, [])] for algo in parts[0]["budgets"]
+    }
+    merged["results"], merged["runs"], merged["commands"] = {}, {}, []
+    for p in parts:
+        merged["results"].update(p["results"])
+        merged["runs"].update(p["runs"])
+        merged["commands"] += p.get("commands", [])
+    return merged
+
+
+def document(data: Mapping, plots: Mapping[str, str], cmd: str) -> str:
+    """The markdown page: how it was made, the table, the learning curves."""
+    budgets = ", ".join(f"{algo.upper()} {n:,} env steps" for algo, n in data["budgets"].items())
+    rates = []
+    for algo, ts in data["train_s"].items():
+        if ts:
+            rates.append(f"{algo.upper()} {data['budgets'][algo] * len(ts) / sum(ts):.0f} env steps/s")
+    made = "; ".join(f"`{c}`" for c in data.get("commands", [])) or f"`{cmd}`"
+    return (
         "# Baselines (generated by `train/benchmark.py`)\n\n"
-        f"Command: `{cmd}`. Budget: {a.steps} env steps per training run (the shipped YAML of "
-        f"`train/hyperparams/`), seeds {seeds}; evaluation: {a.eval_episodes} episodes per agent on "
-        f"the harness's fixed seeds (`episode_seed({a.eval_seed}, k)`). Agents' spread: the standard "
-        "deviation over the seeds of each seed's mean; controllers': over their episodes. Normalised: "
-        "open loop = 0, oracle (`oracle+heading`) = 1. Wall time "
-        f"{time.time() - t0:.0f} s.\n\n"
-        + table(results)
+        f"Made by {made}"
+        + (f", joined by `{cmd}`" if cmd not in data.get("commands", []) else "")
+        + f". Budget per training run: {budgets} (the shipped YAML of `train/hyperparams/`), seeds "
+        f"{data['seeds']}; evaluation: {data['eval_episodes']} episodes per agent on the harness's fixed "
+        f"seeds (`episode_seed({data['eval_seed']}, k)`). Agents' spread: the standard deviation over "
+        "the seeds of each seed's mean; controllers': over their episodes. Normalised: open loop = 0, "
+        f"oracle (`oracle+heading`) = 1. Wall time {data['wall_s']:.0f} s"
+        + (f" (training, including start-up: {', '.join(rates)})" if rates else "")
+        + ".\n\n"
+        + table(data["results"])
         + "\n\n"
         + "\n".join(f"![{k}]({p})" for k, p in plots.items())
         + "\n"
     )
-    write_atomic(docs, text)
-    write_atomic(out / "results.json", json.dumps(results, indent=1))
-    print(text)
-    return 0
 
 
-def _plot(curves, budget: int, folder: Path) -> dict[str, str]:
+def _plot(curves, budgets: Mapping[str, int], folder: Path) -> dict[str, str]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -273,7 +377,7 @@ def _plot(curves, budget: int, folder: Path) -> dict[str, str]:
         for (eid, algo), runs in curves.items():
             if eid != env_id:
                 continue
-            x, mean, lo, hi = binned_curve(runs, budget)
+            x, mean, lo, hi = binned_curve(runs, budgets[algo])
             ok = np.isfinite(mean)  # bins where no seed ended an episode are left out
             ax.plot(x[ok], mean[ok], "o-", ms=3, label=f"{algo.upper()} (mean of {len(runs)} seeds)")
             ax.fill_between(x[ok], lo[ok], hi[ok], alpha=0.25)

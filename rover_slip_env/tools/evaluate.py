@@ -112,6 +112,7 @@ COLUMNS = (
     "lateral_drift_m",
     "drift_per_m",
     "mean_command",
+    "return",
     "scenario_hash",
 )
 
@@ -508,7 +509,7 @@ def run_episode(
         ctrl.reset(info, obs)
         mass_g = core.rover.mass * float(info["g"])
         xy = np.asarray(info["pose"][:2], dtype=float)
-        dist = energy = slip_dist = 0.0
+        dist = energy = slip_dist = ret = 0.0
         slips, max_slip, max_sink, cmds = [], 0.0, float(info["max_sinkage"]), []
         drift, along_final, e_final = 0.0, 0.0, 0.0
         steps, term, trunc = 0, False, False
@@ -517,8 +518,9 @@ def run_episode(
         while True:
             seg0 = core.episode.segment_start[0].copy()
             action = ctrl.act(obs)
-            obs, _r, term, trunc, info = env.step(action)
+            obs, r, term, trunc, info = env.step(action)
             steps += 1
+            ret += float(r)
             new = np.asarray(info["pose"][:2], dtype=float)
             dd = float(np.linalg.norm(new - xy))
             dist += dd
@@ -595,6 +597,7 @@ def run_episode(
             "lateral_drift_m": drift,
             "drift_per_m": abs(e_final) / along_final if along_final > 0.05 else nan,
             "mean_command": float(np.mean(cmds)) if cmds else nan,
+            "return": ret,
             "scenario_hash": scenario.key(),
         }
         return {k: _fmt(row[k]) for k in COLUMNS}, records
