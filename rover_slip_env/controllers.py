@@ -52,8 +52,13 @@ Specs (``--controllers`` of ``rover-slip eval``):
   raises the longitudinal slip, so the limit grows (up to ``max_crab_deg``) while the
   slip estimated from VO stays under ``slip_limit`` and shrinks above it. The yaw-rate
   command ``k_psi (psi_desired - psi)`` becomes a left/right differential of the wheel
-  rates. Alone it steers ``open_loop``; ``X+heading`` steers the wheel-rate command of X
-  (``slip_control+heading``, ``oracle+heading``; it reads the true velocity in state mode).
+  rates. ``k_psi`` defaults to the bound env's model: 1.0 /s on EDRES (``-v0``), 3.0 /s on
+  the coupled model (``-v1``), whose skid-steered yaw response to a left/right split is ~10x
+  weaker (docs/coupled-model.md, "Departures"): with 1.0 the coupled rover keeps a start
+  heading error and leaves the map on 6 of 8 FlatTraction-v1 episodes (8/8 with 3.0, no
+  change on ``-v0``; docs/envs.md). Alone it steers ``open_loop``; ``X+heading`` steers the
+  wheel-rate command of X (``slip_control+heading``, ``oracle+heading``; it reads the true
+  velocity in state mode).
 * ``ppo:path/to/model.zip``, ``sac:...`` (also ``a2c``, ``td3``, ``ddpg``): a saved
   SB3 model, run deterministically; ``obs_mode`` and ``action_mode`` follow from its
   observation and action spaces. The model is loaded without unpickling anything; a
@@ -353,7 +358,7 @@ class HeadingKeeper(_Base):
     name = "heading"
     obs_mode = "sensors"  # or "state": it reads the velocity and heading groups of either
     params = {
-        "k_psi": 1.0,  # 1/s, yaw rate per rad of heading error
+        "k_psi": None,  # 1/s, yaw rate per rad of heading error (None: K_PSI of the env's model)
         "k_e": 1.5,  # 1/s, cross-track gain of the Stanley term atan(k_e e / v_ref)
         "k_i": 0.0,  # rad/(m s), optional integral of the cross-track error
         "max_crab_deg": 35.0,  # largest heading offset from the path
@@ -364,6 +369,8 @@ class HeadingKeeper(_Base):
         "max_diff": 0.6,  # largest left/right differential, fraction of the command
     }
     modes = ("sensors", "state")
+    #: 1/s, the default yaw-rate gain by rover model (see the module docstring, ``heading``)
+    K_PSI = {"edres": 1.0, "coupled": 3.0}
 
     def bind(self, env) -> None:
         core = _core(env)
@@ -373,6 +380,7 @@ class HeadingKeeper(_Base):
             )
         self.obs_mode = core.obs_mode
         super().bind(env)
+        self.k_psi_used = float(self.k_psi) if self.k_psi is not None else self.K_PSI[core.model]
 
     def _velocity(self, obs):
         g = "visual_odometry" if self.obs_mode == "sensors" else "velocity"
@@ -447,7 +455,7 @@ class HeadingKeeper(_Base):
         crab = -math.atan(self.k_e * e / v_ref) - self.k_i * self.ie
         crab = float(np.clip(crab, -self.crab_lim, self.crab_lim))
         self.crab = crab
-        yaw_rate = self.k_psi * _wrap(self.psi_path + crab - yaw)
+        yaw_rate = self.k_psi_used * _wrap(self.psi_path + crab - yaw)
         base = np.asarray(base, dtype=float)
         mean_rate = float(np.mean(np.abs(base))) * self.w_max
         if mean_rate <= 0:

@@ -75,16 +75,19 @@ def wheel_rates_rows(a, skid, v_max, yaw_rate_max, track, radius, w_max, tol, ou
     """Actions ``a`` (N, A) -> wheel rates ``out`` (N, 6) rad/s, each component clipped into
     [-1, 1] and counted in ``clipped`` (N,) when beyond 1 + ``tol`` in magnitude; ``skid``:
     (v, yaw rate) actions (:func:`skid_wheel_rates_row`), else six fractions of ``w_max``.
-    Returns False (``out`` incomplete) at the first non-finite component."""
+    Returns the number of clipped components of all rows, or -1 (``out`` incomplete) at the
+    first non-finite component."""
+    total = 0
     for i in range(a.shape[0]):
         c = 0
         for k in range(a.shape[1]):
             x = a[i, k]
             if not np.isfinite(x):
-                return False
+                return -1
             if abs(x) > 1.0 + tol:
                 c += 1
         clipped[i] = c
+        total += c
         if skid:
             a0 = min(max(a[i, 0], -1.0), 1.0)
             a1 = min(max(a[i, 1], -1.0), 1.0)
@@ -92,7 +95,7 @@ def wheel_rates_rows(a, skid, v_max, yaw_rate_max, track, radius, w_max, tol, ou
         else:
             for k in range(6):
                 out[i, k] = min(max(a[i, k], -1.0), 1.0) * w_max
-    return True
+    return total
 
 
 def skid_wheel_rates(a, v_max, yaw_rate_max, track, radius, w_max) -> np.ndarray:

@@ -153,7 +153,11 @@ class RoverSlipCore:
         self._post_call = None  # (records, post_step bound to their argument types)
         self._traj = np.zeros((self.n, self.history, 3)) if trajectory and self.history > 0 else None
         self._traj_count = np.zeros(self.n, dtype=np.int64)
-        self.action_clipped = np.zeros(self.n, dtype=np.int64)
+        self.action_clipped = np.zeros(self.n, dtype=np.int64)  # of the last step (wheel_rates)
+        self._om = np.zeros((self.n, 6))  # rad/s, the last step's commanded rates (wheel_rates)
+        self._rates_call = None
+        self._rate_limits = (self.v_cmd_max, self.yaw_cmd_max, self.track, self.R, self.w_max)
+        self._rate_limits += (ACTION_CLIP_TOL,)
         self._clip_warned = False
         # --- what the compiled step reads (fixed for the core's life) ---------------------------
         self._all_rows = np.arange(self.n, dtype=np.int64)
@@ -199,7 +203,7 @@ class RoverSlipCore:
         d["_inplace"] = None
         # ... and refilled from these, so the copy steps on exactly as the original would
         d["_saved_records"] = None if ip is None else ip.saved()
-        d["_post_call"] = None
+        d["_post_call"] = d["_rates_call"] = None  # compiled entry points: resolved again
         sim = d.pop("sim")
         d["_sim_state"] = dict(
             terrain_index=sim.terrain_index.copy(),
@@ -299,15 +303,19 @@ class RoverSlipCore:
         adim = self.single_action_space.shape[0]
         if raw.dtype.kind != "f" or raw.shape != (self.n, adim):
             raw = check_actions(raw, self.n, adim, self.action_mode)  # refuses, or converts ints
-        a = np.asarray(raw, dtype=float)
-        om = np.empty((self.n, 6))
-        clipped = np.empty(self.n, dtype=np.int64)
-        skid = self.action_mode == "skid"
-        limits = (self.v_cmd_max, self.yaw_cmd_max, self.track, self.R, self.w_max, ACTION_CLIP_TOL)
-        if not wheel_rates_rows(a, skid, *limits, om, clipped):
+        a = raw if raw.dtype == np.float64 and raw.flags.c_contiguous else np.ascontiguousarray(raw, float)
+        # written in place (the rates and counts of the last call; step_rows reads them at once)
+        om, clipped = self._om, self.action_clipped
+        args = (a, self.action_mode == "skid", *self._rate_limits, om, clipped)
+        call = self._rates_call
+        if call is None:  # resolve the overload once (BoundCall): only ``a`` varies between calls
+            call = self._rates_call = BoundCall(wheel_rates_rows, args, check=(0,))
+            n_clipped = wheel_rates_rows(*args)
+        else:
+            n_clipped = call(*args)
+        if n_clipped < 0:
             check_actions(a, self.n, adim, self.action_mode)  # raises the clear error (non-finite)
-        self.action_clipped = clipped
-        if not self._clip_warned and clipped.any():
+        if n_clipped and not self._clip_warned:
             self._clip_warned = True
             from gymnasium import logger
 
@@ -434,7 +442,7 @@ class RoverSlipCore:
             self.obs_low, self.obs_high,
             ep.steps, ep.stall, ep.waypoints, ep.n_waypoints, ep.waypoint, ep.segment_start, ep.odometry,
             ep.wheel_rates, ep.v_body, ep.slip, ep.lateral_slip, ep.sinkage, ep.normal_load, ep.forces,
-            ep.loaded, ep.torque, obs, res, ep.vo_position,
+            ep.loaded, ep.torque, obs, res, ep.vo_position, info.dig_in_capped,
         )  # fmt: skip
         if ip is None:
             post_step(*args)
@@ -443,9 +451,6 @@ class RoverSlipCore:
             self._post_call = (ip, BoundCall(post_step, args, check=(0, 2, 22, 41, 42)))
         else:
             self._post_call[1](*args)
-        capped = info.dig_in_capped  # braking dig-in capped: outside the dig-in law (-v1 only)
-        if capped.any():
-            res["wheel_invalid"] |= capped[rows] & info.loaded[rows]
         if self._traj is not None:
             self._trajectory_append(rows, pl.origin if all_rows else pl.origin[rows])
         return rows, self.split_obs(obs), res

@@ -92,30 +92,40 @@ def info_arrays(core, rows, res, clipped, stepped: bool) -> dict[str, Any]:
 
 
 _RESULT_NAMES = RESULT_DTYPE.names
+# positions in a result record's ``item()`` tuple (row_dict reads it by position, not by a dict)
+(_SUCCESS, _BLOCKED, _TIPPED, _OUT, _REASON, _DIST, _PROGRESS, _ENERGY, _SLIP, _SINK, _TERMS, _INVALID) = (
+    _RESULT_NAMES.index(k)
+    for k in (
+        "success", "blocked", "tipped", "out_of_map", "reason", "distance_to_goal", "progress", "energy",
+        "mean_slip", "max_sinkage", "terms", "wheel_invalid",
+    )
+)  # fmt: skip
+_NO_INVALID = bytes(6)
 
 
 def row_dict(core, r: int, res, clipped: bool, stepped: bool) -> dict[str, Any]:
     """The info dict of row ``r`` (its :data:`RESULT_DTYPE` record ``res``) with Python
     scalars (what gymnasium's ``_add_info`` batches into :func:`info_arrays`' dtypes)."""
     ep = core._ep
-    v = dict(zip(_RESULT_NAMES, res.item(), strict=True))  # one conversion to Python values
-    invalid = v["wheel_invalid"].astype(bool)
-    if invalid.any():
+    v = res.item()  # one conversion to Python values (sub-arrays stay arrays)
+    raw_invalid = v[_INVALID]
+    invalid = raw_invalid.astype(bool)
+    if raw_invalid.tobytes() != _NO_INVALID:  # (a bytes compare: cheaper than .any() on 6 values)
         invalid = sinkage_validity(core, [r], invalid[None])[0]
     pose, time = core.pose_time(r)
     return {
-        "reward_terms": dict(zip(TERM_NAMES, v["terms"].tolist(), strict=True)),
-        "is_success": v["success"],
-        "blocked": v["blocked"],
-        "tipped": v["tipped"],
-        "out_of_map": v["out_of_map"],
-        "termination": REASONS[v["reason"]],
-        "distance_to_goal": v["distance_to_goal"],
+        "reward_terms": dict(zip(TERM_NAMES, v[_TERMS].tolist(), strict=True)),
+        "is_success": v[_SUCCESS],
+        "blocked": v[_BLOCKED],
+        "tipped": v[_TIPPED],
+        "out_of_map": v[_OUT],
+        "termination": REASONS[v[_REASON]],
+        "distance_to_goal": v[_DIST],
         "waypoint": int(ep.waypoint[r]),
-        "progress": v["progress"],
-        "energy": v["energy"],
-        "mean_slip": v["mean_slip"],
-        "max_sinkage": v["max_sinkage"],
+        "progress": v[_PROGRESS],
+        "energy": v[_ENERGY],
+        "mean_slip": v[_SLIP],
+        "max_sinkage": v[_SINK],
         "stall_time": float(ep.stall[r]),
         "pose": pose,
         "sim_time": time,

@@ -152,7 +152,7 @@ def post_step(
     Fn, Ft, Fl, slip, lateral_slip, sinkage, loaded, torque, motor_power, g, noise, low, high,
     steps, stall, waypoints, n_waypoints, waypoint, segment_start, odometry, wheel_rates, v_body,
     ep_slip, ep_lateral_slip, ep_sinkage, ep_normal_load, ep_forces, ep_loaded, ep_torque,
-    obs, res, vo_position,
+    obs, res, vo_position, dig_in_capped,
 ):  # fmt: skip
     """One env step of rows ``rows`` after the stepper (see the module docstring).
 
@@ -163,7 +163,8 @@ def post_step(
     episode arrays (``steps`` ... ``ep_torque``, updated in
     place; ``vo_position`` (N, 2) m, the visual-odometry dead reckoning, advanced in the sensors
     layouts with the VO goal estimate; the attitude is read from the new placement's
-    ``rotation``). By position in ``rows``:
+    ``rotation``; ``dig_in_capped`` (N, 6) bool: the stepper's flag of a braking dig-in capped,
+    outside the dig-in law, which marks a loaded wheel ``wheel_invalid``). By position in ``rows``:
     ``noise`` (M, 3) (sensors mode) and the outputs ``obs`` (M, D) float32 and ``res`` (M,)
     :data:`RESULT_DTYPE`. ``params``: (1,) :data:`PARAMS_DTYPE`.
     """
@@ -248,7 +249,12 @@ def post_step(
         p.vo_yaw_std, low, high, obs, clipped, vo_position, dt,
     )  # fmt: skip
     for j in range(rows.shape[0]):
-        res[j].obs_clipped = clipped[j]
+        r = rows[j]
+        q = res[j]
+        q.obs_clipped = clipped[j]
+        for w in range(6):  # (-v1 only: EDRES never caps)
+            if dig_in_capped[r, w] and loaded[r, w]:
+                q.wheel_invalid[w] = 1
 
 
 @nb.njit(cache=True)

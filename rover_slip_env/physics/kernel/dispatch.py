@@ -42,6 +42,14 @@ class BoundCall:
         self._check = tuple(check)
         self._keys = tuple(_array_key(args[i]) for i in self._check)
 
+    def entry_for(self, args):
+        """The compiled entry point for ``args`` (the first call's types, else the dispatcher:
+        it re-resolves), for a caller that repeats exactly these argument objects."""
+        for i, k in zip(self._check, self._keys, strict=True):
+            if _array_key(args[i]) != k:
+                return self.dispatcher
+        return self._entry
+
     def __call__(self, *args):
         for i, k in zip(self._check, self._keys, strict=True):
             if _array_key(args[i]) != k:

@@ -234,6 +234,9 @@ class InPlaceStepper:
         self.immobilised = np.zeros(N, dtype=np.bool_)
         self.all_rows = np.ones(N, dtype=bool)
         self._calls: dict[bool, BoundCall] = {}  # the step's compiled call, serial / threaded
+        # the last all-rows call: (params, om, dt, parallel, entry point, arguments), repeated as
+        # it is while the caller steps every row with the same rate buffer (the envs' cores)
+        self._repeat = None
         st, ev = self.states, self.ev
         self.pose, self.time, self.dig_in = st["pose"], st["time"], st["dig_in"]
         forces = ev["forces"]
@@ -291,21 +294,32 @@ class InPlaceStepper:
         from .step import PARALLEL_MIN_ROWS, step_batch, step_serial
 
         c = self.compiled
-        rovers, opts, soils, pl_work, pscr = c.params()
+        packed = c.params()
         N = len(self.cache_ok)
+        parallel = N >= PARALLEL_MIN_ROWS and nb.get_num_threads() > 1
+        rep = self._repeat
+        if active is None and rep is not None:
+            p0, om0, dt0, par0, entry, args = rep
+            if p0 is packed and om0 is om and dt0 == dt and par0 == parallel:
+                entry(*args)  # the very objects of the call that resolved it: nothing to check
+                self.cache_ok[:] = True
+                return
+        rovers, opts, soils, pl_work, pscr = packed
         st, pl = self.states, self.pl
         args = (
             c.terrain, rovers, opts, soils, st, om, self.all_rows if active is None else active, float(dt),
             self.cache_ok, pl, st, self.ev, pl, pl_work, pscr, self.substeps, self.newton, self.immobilised,
             *c._scratch,
         )  # fmt: skip
-        parallel = N >= PARALLEL_MIN_ROWS and nb.get_num_threads() > 1
         call = self._calls.get(parallel)
         if call is None:  # the first call resolves the overload (BoundCall: no per-call dispatch after)
-            self._calls[parallel] = BoundCall(step_batch if parallel else step_serial, args, check=(5, 6))
+            kernel = step_batch if parallel else step_serial
+            call = self._calls[parallel] = BoundCall(kernel, args, check=(5, 6))
         else:
             call(*args)
         if active is None:
+            if om.dtype == np.float64 and om.ndim == 2 and om.flags.c_contiguous and om.flags.writeable:
+                self._repeat = (packed, om, float(dt), parallel, call.entry_for(args), args)
             self.cache_ok[:] = True
         else:
             self.cache_ok[active] = True
