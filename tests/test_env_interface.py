@@ -90,3 +90,39 @@ def test_unknown_env_kwarg_is_refused_with_the_valid_ones(vector):
     assert "['soill']" in msg
     for k in ("'soil'", "'rover'", "'task_options'", "'sim_options'", "'config'", "'obs_mode'"):
         assert k in msg, msg
+
+
+def test_lean_info_holds_the_full_infos_values_single_and_vector():
+    from rover_slip_env.envs.infos import LEAN_INFO_KEYS
+
+    a = np.full(6, 0.9, np.float32)
+    full, lean = (gym.make("RoverSlip/FlatTraction-v1", **kw) for kw in ({}, {"info": "lean"}))
+    for env in (full, lean):
+        env.reset(seed=3)
+    for _ in range(12):
+        of, rf, tf, trf, i_full = full.step(a)
+        ol, rl, tl, trl, i_lean = lean.step(a)
+        assert tuple(i_lean) == LEAN_INFO_KEYS
+        assert i_lean == {k: i_full[k] for k in LEAN_INFO_KEYS}
+        np.testing.assert_array_equal(ol, of)  # the info mode changes nothing else
+        assert (rl, tl, trl) == (rf, tf, trf)
+    venvs = [
+        gym.make_vec("RoverSlip/FlatTraction-v0", num_envs=3, vectorization_mode="vector_entry_point", **kw)
+        for kw in ({}, {"info": "lean"})
+    ]
+    for v in venvs:
+        v.reset(seed=5)
+    (_, _, _, _, vf), (_, _, _, _, vl) = (v.step(np.ones((3, 6), np.float32)) for v in venvs)
+    assert sorted(vl) == sorted([*LEAN_INFO_KEYS, *("_" + k for k in LEAN_INFO_KEYS)])
+    for k in LEAN_INFO_KEYS:
+        np.testing.assert_array_equal(vl[k], vf[k])
+        assert vl[k].dtype == vf[k].dtype and vl["_" + k].all()
+
+
+def test_the_harness_refuses_a_lean_info_scenario():
+    from rover_slip_env.tools.evaluate import Scenario, make_env
+
+    kw = {"info": "lean"}
+    sc = Scenario(name="s", group="g", env_id="RoverSlip/FlatTraction-v0", seed=0, env_kwargs=kw)
+    with pytest.raises(ValueError, match=r"scenario 's'.*info = 'lean'.*full info"):
+        make_env(sc)

@@ -150,6 +150,9 @@ def test_episode_metrics_against_a_hand_count(tr):
     out = acc.update([{"pose": np.array([100.0, 0, 0])}, {"pose": np.zeros(3)}], [True, True])
     assert out[0]["path_length"] == 0.0 and np.isnan(out[0]["energy_per_m"])
     assert out[1]["path_length"] == 0.0 and out[1]["mean_slip"] == pytest.approx(0.5 * 4 / 5)
+    # an env built with info="lean" (is_success and termination only): success, nothing made up
+    out = acc.update([{"is_success": True, "termination": "success"}, {"is_success": False}], [True, False])
+    assert out == [{"is_success": 1.0}]
 
 
 # --- the gymnasium -> SB3 vector adapter ------------------------------------------------------

@@ -673,7 +673,8 @@ class EpisodeMetrics:
     is_success     0/1    the task's success flag at the episode's end
     ============== ====== ==========================================================
 
-    ``energy_per_m`` is NaN for an episode that did not move (no path). The path is summed
+    ``energy_per_m`` is NaN for an episode that did not move (no path); an env built with
+    ``info="lean"`` reports ``is_success`` only. The path is summed
     from ``info["pose"]``; SB3's auto-reset hands the last step's info of an ended episode to
     this step, so the reset pose never enters the path.
     """
@@ -698,7 +699,9 @@ class EpisodeMetrics:
             self.slip[i] += float(info.get("mean_slip", 0.0))
             self.sink[i] = max(self.sink[i], float(info.get("max_sinkage", 0.0)))
             self.steps[i] += 1
-            if done:
+            if done and "pose" not in info:  # an env built with info="lean": success only
+                done_metrics.append({"is_success": float(bool(info.get("is_success", False)))})
+            elif done:
                 path = self.path[i]
                 done_metrics.append(
                     {

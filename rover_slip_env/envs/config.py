@@ -99,6 +99,8 @@ TASK_FILES: tuple[str, ...] = tuple(TASKS)
 PENALTY_BASES = ("time", "travel")
 #: ``immobilised_rule`` values (docs/envs.md, "Episode end")
 IMMOBILISED_RULES = ("command", "motion")
+#: ``info`` values: every key (docs/envs.md, "Info"), or only ``is_success`` and ``termination``
+INFO_MODES = ("full", "lean")
 #: the tables a config file may hold -> the override keyword that merges into it
 TABLES = {
     "env": None, "reward": "reward_weights", "task": "task_options", "sim": "sim_options", "levels": None,
@@ -377,6 +379,11 @@ class EnvConfig:
     vo_goal_estimate: bool = _f(
         "bool", "", "sensors mode: add the goal estimate dead-reckoned from visual odometry and the IMU"
         " (2 values after the others)",
+    )
+    info: str = _f(
+        "choice", "", "info dict: 'full' (every key of docs/envs.md, Info) or 'lean' (is_success and"
+        " termination only: a cheaper step for training loops that read nothing else)",
+        choices=INFO_MODES,
     )
     difficulty: str | None = _f(
         "level", "", "a named level of the task's [levels] table, merged over its [task] table",

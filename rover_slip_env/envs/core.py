@@ -34,7 +34,7 @@ from . import observations as O
 from .actions import ACTION_CLIP_TOL, check_actions, wheel_rates_rows
 from .config import IMMOBILISED_RULES, REWARD_TERMS, EnvConfig
 from .episode import EpisodeState, put_rows
-from .infos import info_arrays, reset_results, row_dict
+from .infos import info_arrays, lean_info_arrays, lean_row_dict, reset_results, row_dict
 from .observations import Bounds, bounds_arrays, groups, layout_code
 from .render_data import RenderData, render_data
 from .rewards import PENALTY_BASIS_CODES
@@ -127,6 +127,7 @@ class RoverSlipCore:
             d_vo=d_max + math.sqrt(2.0) * v_max * self.dt * steps,
         )
         self.vo_goal = c.vo_goal_estimate
+        self.lean_info = c.info == "lean"  # info: is_success and termination only
         self.obs_low, self.obs_high = bounds_arrays(
             self.obs_mode, self.bounds, self.torque_sensing, self.vo_goal
         )
@@ -458,10 +459,14 @@ class RoverSlipCore:
     # --- infos ---------------------------------------------------------------------------
     def info_dict(self, r: int, res, stepped: bool = True) -> dict[str, Any]:
         """Row ``r``'s info dict (docs/envs.md, Info) from its result record ``res``."""
+        if self.lean_info:
+            return lean_row_dict(self, r, res)
         return row_dict(self, r, res, bool(res["obs_clipped"]), stepped)
 
     def info_arrays(self, rows, res, stepped: bool = True) -> dict[str, Any]:
         """The infos of ``rows`` as arrays by key (:func:`~.infos.info_arrays`)."""
+        if self.lean_info:
+            return lean_info_arrays(self, rows, res)
         return info_arrays(self, rows, res, res["obs_clipped"], stepped)
 
     # --- trajectory (rendering) ----------------------------------------------------------

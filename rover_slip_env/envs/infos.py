@@ -18,7 +18,17 @@ from ..physics.stepper import SINKAGE_VALIDITY
 from .rewards import REASONS, TERM_NAMES
 from .step_kernel import RESULT_DTYPE, info_values_rows
 
-__all__ = ["INFO_KEYS", "info_arrays", "reset_results", "row_dict", "sinkage_validity", "vector_info"]
+__all__ = [
+    "INFO_KEYS",
+    "LEAN_INFO_KEYS",
+    "info_arrays",
+    "lean_info_arrays",
+    "lean_row_dict",
+    "reset_results",
+    "row_dict",
+    "sinkage_validity",
+    "vector_info",
+]
 
 #: the keys of every info, in order (docs/envs.md, Info); ``reward_terms`` is a dict by term
 INFO_KEYS = (
@@ -44,6 +54,8 @@ INFO_KEYS = (
     "action_clipped",
     "wheel_invalid",
 )
+#: the keys of the lean info (``info="lean"``): the same values as the full info's
+LEAN_INFO_KEYS = ("is_success", "termination")
 _REASONS = np.array(REASONS, dtype=object)
 
 
@@ -136,6 +148,22 @@ def row_dict(core, r: int, res, clipped: bool, stepped: bool) -> dict[str, Any]:
         "action_clipped": int(core.action_clipped[r]) if stepped else 0,
         "wheel_invalid": invalid,
     }
+
+
+def lean_row_dict(core, r: int, res) -> dict[str, Any]:
+    """Row ``r``'s lean info (:data:`LEAN_INFO_KEYS`; ``info="lean"``). The once-per-episode
+    warning of a wheel outside the model's validity is still given."""
+    raw_invalid = res["wheel_invalid"]
+    if raw_invalid.tobytes() != _NO_INVALID:
+        sinkage_validity(core, [r], raw_invalid.astype(bool)[None])
+    return {"is_success": bool(res["success"]), "termination": REASONS[res["reason"]]}
+
+
+def lean_info_arrays(core, rows, res) -> dict[str, Any]:
+    """The lean infos of ``rows`` as arrays (:func:`info_arrays`' dtypes), with the warning of
+    :func:`lean_row_dict`."""
+    sinkage_validity(core, rows, res["wheel_invalid"].astype(bool))
+    return {"is_success": res["success"].copy(), "termination": _REASONS[res["reason"]]}
 
 
 def vector_info(n: int, parts) -> dict[str, Any]:

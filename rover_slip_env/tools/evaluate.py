@@ -443,6 +443,11 @@ def make_env(scenario: Scenario, obs_mode: str = "sensors", action_mode: str = "
         # sets both that and the env's limit (its truncation and observation bounds)
         spec = gym.spec(scenario.env_id)
         spec = replace(spec, max_episode_steps=mes, kwargs={**spec.kwargs, "max_episode_steps": mes})
+    if kw.get("info", "full") != "full":
+        raise ValueError(
+            f"scenario {scenario.name!r} ({scenario.source}): env_kwargs info = {kw['info']!r}; the "
+            "harness reads the full info (pose, energy, slip, sinkage): leave info out or set 'full'"
+        )
     try:
         return gym.make(spec, obs_mode=obs_mode, action_mode=action_mode, **kw)
     except (TypeError, ValueError) as e:
