@@ -50,6 +50,8 @@ def test_benchmark_cli_writes_json(tmp_path):
                 "1",
                 "--no-progress",
                 "--no-compile-time",
+                "--info",
+                "lean",
                 "--json",
                 str(out),
             ]
@@ -58,6 +60,7 @@ def test_benchmark_cli_writes_json(tmp_path):
     )
     data = json.loads(out.read_text())
     assert data["vector_env_steps_per_s"]["2"] > 0
+    assert data["info"] == "lean" and "info='lean'" in format_table(data)
 
 
 def test_row_buffer_bytes_counts_each_per_row_buffer_once():

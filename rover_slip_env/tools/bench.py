@@ -68,8 +68,9 @@ def check_backend(backend: str | None) -> None:
         )
 
 
-def _env_kwargs(backend: str | None) -> dict:
-    return {} if backend is None else {"sim_options": {"backend": backend}}
+def _env_kwargs(backend: str | None, info: str = "full") -> dict:
+    kw = {} if backend is None else {"sim_options": {"backend": backend}}
+    return kw if info == "full" else {**kw, "info": info}
 
 
 def cores() -> int:
@@ -108,27 +109,34 @@ def _gym_env_rate(env, steps: int, repeats: int, warmup: int) -> float:
 
 
 def single_env_rate(
-    env_id: str, steps: int, repeats: int, warmup: int = 5, backend: str | None = None
+    env_id: str, steps: int, repeats: int, warmup: int = 5, backend: str | None = None, info: str = "full"
 ) -> float:
     import gymnasium as gym
 
     import rover_slip_env  # noqa: F401
 
-    return _gym_env_rate(gym.make(env_id, **_env_kwargs(backend)), steps, repeats, warmup)
+    return _gym_env_rate(gym.make(env_id, **_env_kwargs(backend, info)), steps, repeats, warmup)
 
 
 def single_thread_rates(
-    env_ids: Sequence[str], steps: int, repeats: int, hc_steps: int | None, backend: str | None = None
+    env_ids: Sequence[str],
+    steps: int,
+    repeats: int,
+    hc_steps: int | None,
+    backend: str | None = None,
+    info: str = "full",
 ) -> dict:
     """{"single": {id: steps/s}, "halfcheetah": steps/s or None}, measured in a fresh
     interpreter with ``NUMBA_NUM_THREADS=1`` (and one BLAS / OpenMP thread)."""
     code = (
         "import json, sys; from rover_slip_env.tools import bench as b; a = json.loads(sys.argv[1]); "
-        "out = {'single': {i: b.single_env_rate(i, a['steps'], a['repeats'], backend=a['backend']) "
+        "out = {'single': {i: b.single_env_rate(i, a['steps'], a['repeats'], backend=a['backend'], "
+        "info=a['info']) "
         "for i in a['ids']}, 'halfcheetah': b.halfcheetah_rate(a['hc'], a['repeats']) if a['hc'] else None}; "
         "print(json.dumps(out))"
     )
     args = {"ids": list(env_ids), "steps": steps, "repeats": repeats, "hc": hc_steps, "backend": backend}
+    args["info"] = info
     env = {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
     env.setdefault("PYTHONWARNINGS", "ignore")
     out = subprocess.run(
@@ -137,12 +145,14 @@ def single_thread_rates(
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def vector_env_rate(env_id: str, n_envs: int, steps: int, repeats: int, backend: str | None = None) -> float:
+def vector_env_rate(
+    env_id: str, n_envs: int, steps: int, repeats: int, backend: str | None = None, info: str = "full"
+) -> float:
     import gymnasium as gym
 
     import rover_slip_env  # noqa: F401
 
-    kw = _env_kwargs(backend)
+    kw = _env_kwargs(backend, info)
     env = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", **kw)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
@@ -372,6 +382,7 @@ def run_benchmark(
     progress: bool = True,
     compile_time: bool = True,
     backend: str | None = None,
+    info: str = "full",
 ) -> dict:
     from tqdm.auto import tqdm
 
@@ -384,12 +395,13 @@ def run_benchmark(
     n_cores = cores()
     res: dict = {
         "machine": {"python": sys.version.split()[0], "cores": n_cores, "backend": backend or "default"},
+        "info": info,
         "single_env_steps_per_s": {},
         "vector_env_steps_per_s": {},
         "vector_env_steps_per_s_per_core": {},
         "raw_stepper_steps_per_s": {},
     }
-    one = single_thread_rates(ids, single_steps, repeats, max(1000, 10 * single_steps), backend)
+    one = single_thread_rates(ids, single_steps, repeats, max(1000, 10 * single_steps), backend, info)
     hc = one["halfcheetah"]
     res["halfcheetah_v5_steps_per_s"] = hc
     res["single_env_steps_per_s"] = one["single"]
@@ -397,7 +409,7 @@ def run_benchmark(
     bar.update(2)
     for n in vector_sizes:
         steps = max(2, vector_steps if n > 64 else 10 * vector_steps)
-        rate = vector_env_rate(DEFAULT_ENV, n, steps, repeats, backend)
+        rate = vector_env_rate(DEFAULT_ENV, n, steps, repeats, backend, info)
         res["vector_env_steps_per_s"][str(n)] = rate
         res["vector_env_steps_per_s_per_core"][str(n)] = rate / n_cores
         bar.update()
@@ -436,12 +448,13 @@ def format_table(res: dict) -> str:
 
     if hc:
         lines.append(f"| HalfCheetah-v5, single env (reference, one thread) | {hc:,.0f} | 1 |")
+    lean = ", info='lean'" if res.get("info", "full") == "lean" else ""
     for k, v in res["single_env_steps_per_s"].items():
-        row(f"{k}, single env (gymnasium.make, one thread)", v)
+        row(f"{k}, single env (gymnasium.make, one thread{lean})", v)
     per_core = res.get("vector_env_steps_per_s_per_core", {})
     n_cores = res.get("machine", {}).get("cores", 1)
     for k, v in res["vector_env_steps_per_s"].items():
-        row(f"{DEFAULT_ENV} vector env, N = {k} (env-steps/s, {n_cores} cores)", v)
+        row(f"{DEFAULT_ENV} vector env, N = {k} (env-steps/s, {n_cores} cores{lean})", v)
         if k in per_core:
             row(f"{DEFAULT_ENV} vector env, N = {k} (env-steps/s per core)", per_core[k])
     for k, v in res["raw_stepper_steps_per_s"].items():
@@ -530,6 +543,13 @@ def build_parser(prog: str = "rover-slip bench") -> argparse.ArgumentParser:
         "envs' default: the compiled stepper) or numpy (the reference, the speed before issue 13)",
     )
     p.add_argument(
+        "--info",
+        choices=("full", "lean"),
+        default="full",
+        help="the envs' info for the single- and vector-env rates: full (default, every key) or lean "
+        "(is_success and termination only: the env option info='lean')",
+    )
+    p.add_argument(
         "--no-compile-time",
         action="store_true",
         help="skip the first-run numba compile time (a fresh interpreter with an empty cache)",
@@ -559,6 +579,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "rover-slip bench") -> i
             not a.no_progress,
             compile_time=not a.no_compile_time,
             backend=a.backend,
+            info=a.info,
         )
         print(format_table(res))
         if a.json:
