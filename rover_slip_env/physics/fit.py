@@ -51,7 +51,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import optimize
 
 from .soil import LAWS, Soil, load_soil
 
@@ -427,6 +426,8 @@ def fit_soil(
     prior_list = [(p, float(m), float(sd)) for p, (m, sd) in pri.items() if p in names]
 
     x0 = np.clip(x0, lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))
+    from scipy import optimize  # (here: not part of every import of the package)
+
     res = optimize.least_squares(residuals, x0, bounds=(lo, hi), x_scale=np.array(xs), method="trf")
     x = np.where(np.abs(res.x - lo) <= 1e-9 * (hi - lo), lo, res.x)
     x = np.where(np.abs(x - hi) <= 1e-9 * (hi - lo), hi, x)

@@ -35,8 +35,9 @@ developed lateral shear ``F_m``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from scipy.special import gammaln, lambertw
 
 from ._kernels import sinkage_newton as _sinkage_newton
 
@@ -58,6 +59,7 @@ __all__ = [
 
 _SQRT2 = np.sqrt(2.0)
 _SQRTPI = np.sqrt(np.pi)
+_lgamma = np.vectorize(math.lgamma, otypes=[float])
 
 
 def _f(x) -> np.ndarray:
@@ -80,7 +82,8 @@ def bekker_k(z, soil, radius, width) -> np.ndarray:
 def _shape_factor(n) -> np.ndarray:
     """``sqrt(pi) Gamma(n+1) / (sqrt(2) Gamma(n+3/2))``, the integral of (1-t^2)^n times sqrt(2)."""
     n = _f(n)
-    return _SQRTPI / _SQRT2 * np.exp(gammaln(n + 1.0) - gammaln(n + 1.5))
+    # math.lgamma per element (as the compiled kernels): scipy.special is not imported for it
+    return _SQRTPI / _SQRT2 * np.exp(_lgamma(n + 1.0) - _lgamma(n + 1.5))
 
 
 def normal_force(z, soil, radius, width) -> np.ndarray:
@@ -214,6 +217,8 @@ def shear_ratio_inverse(r) -> np.ndarray:
     ``u = 2r + 4/3 r^2 + 10/9 r^3 + 136/135 r^4`` replaces W_0 near its branch point. One
     Newton step on ``h(u) = r`` then brings either to full precision.
     """
+    from scipy.special import lambertw  # (here: its import costs ~0.3 s of every start-up)
+
     r = _f(r)
     rc = np.clip(r, 0.0, 1.0)
     sat = rc >= 1.0
