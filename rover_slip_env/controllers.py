@@ -61,7 +61,9 @@ Specs (``--controllers`` of ``rover-slip eval``):
   velocity in state mode).
 * ``ppo:path/to/model.zip``, ``sac:...`` (also ``a2c``, ``td3``, ``ddpg``): a saved
   SB3 model, run deterministically; ``obs_mode`` and ``action_mode`` follow from its
-  observation and action spaces. The model is loaded without unpickling anything; a
+  observation and action spaces (a sensors size of 17 or 23 also sets
+  ``env_kwargs = {"vo_goal_estimate": True}``, which the evaluation harness builds its env
+  with). The model is loaded without unpickling anything; a
   ``vecnormalize.npz`` (or ``<stem>_vecnormalize.npz``, pickle-free) beside the zip is loaded
   and its observation statistics applied (VecNormalize's formula, no VecEnv needed). A
   ``vecnormalize.pkl`` (or a zip with entries only a pickle can rebuild) is refused unless
@@ -564,10 +566,19 @@ class SB3Policy:
         from .envs.observations import layout
 
         osp, asp = self.model.observation_space, self.model.action_space
+        # the sensors layouts by size: (axle torques: -v1, VO goal estimate) -> 15, 21, 17, 23
+        sensors = {
+            (len(layout("sensors", torques=t, vo_goal=v)),): v for t in (False, True) for v in (False, True)
+        }
+        #: env keywords the model's observation needs beyond obs_mode / action_mode (the
+        #: evaluation harness builds its env with them)
+        self.env_kwargs: dict[str, Any] = {}
         if isinstance(osp, spaces.Dict):
             self.obs_mode = "dict"
-        elif osp.shape in ((len(layout("sensors")),), (len(layout("sensors", torques=True)),)):
-            self.obs_mode = "sensors"  # 15 values; 21 on the coupled model (-v1: + axle torques)
+        elif osp.shape in sensors:
+            self.obs_mode = "sensors"  # 15 values; 21 on -v1 (+ axle torques); +2 with the VO goal
+            if sensors[osp.shape]:
+                self.env_kwargs = {"vo_goal_estimate": True}
         elif osp.shape == (len(layout("state")),):
             self.obs_mode = "state"
         else:
@@ -593,7 +604,8 @@ class SB3Policy:
             raise ValueError(
                 f"controller {self.name}: the model reads {n_model[0]} sensor values, the env gives "
                 f"{n_env[0]} (the coupled model's sensors add the 6 axle torques: a policy trained on "
-                "-v1 needs a -v1 env or model='coupled', one trained on -v0 an EDRES env)"
+                "-v1 needs a -v1 env or model='coupled', one trained on -v0 an EDRES env; "
+                "vo_goal_estimate=True adds 2)"
             )
 
     def reset(self, env_info: dict, obs) -> None:

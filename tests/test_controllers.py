@@ -232,6 +232,27 @@ def test_heading_gain_follows_the_model_and_corrects_a_start_error_on_v1():
     assert ctrl_v0.steer.k_psi_used == 1.0  # -v0 keeps its gain (its references unchanged)
 
 
+def test_sb3_policy_trained_with_the_vo_goal_estimate_gets_its_env_from_the_harness(tmp_path):
+    sb3 = pytest.importorskip("stable_baselines3")
+    from rover_slip_env.tools.evaluate import Scenario, run_episode
+
+    env = gym.make("RoverSlip/FlatTraction-v1", obs_mode="sensors", vo_goal_estimate=True)
+    assert env.observation_space.shape == (23,)  # 15 + 6 axle torques + the 2-value VO goal
+    sb3.PPO("MlpPolicy", env, n_steps=64, batch_size=64, seed=0, device="cpu").save(tmp_path / "m.zip")
+    ctrl = make_controller(f"ppo:{tmp_path / 'm.zip'}")
+    assert ctrl.obs_mode == "sensors" and ctrl.env_kwargs == {"vo_goal_estimate": True}
+    sc = Scenario(name="vo", group="g", env_id="RoverSlip/FlatTraction-v1", seed=0, env_kwargs={})
+    row, _ = run_episode(sc, f"ppo:{tmp_path / 'm.zip'}", 0, max_steps=3)
+    assert row["steps"] == "3"
+    clash = Scenario(
+        name="clash", group="g", env_id="RoverSlip/FlatTraction-v1", seed=0,
+        env_kwargs={"vo_goal_estimate": False},
+    )  # fmt: skip
+    msg = "scenario 'clash'.*vo_goal_estimate = False.*needs vo_goal_estimate = True"
+    with pytest.raises(ValueError, match=msg):
+        run_episode(clash, f"ppo:{tmp_path / 'm.zip'}", 0, max_steps=3)
+
+
 def test_sb3_policy_with_vecnormalize(tmp_path):
     sb3 = pytest.importorskip("stable_baselines3")
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize

@@ -430,12 +430,27 @@ def episode_seed(scenario_seed: int, episode: int) -> int:
 
 
 # --- one episode ------------------------------------------------------------------------
-def make_env(scenario: Scenario, obs_mode: str = "sensors", action_mode: str = "wheels"):
+def make_env(
+    scenario: Scenario,
+    obs_mode: str = "sensors",
+    action_mode: str = "wheels",
+    controller_kwargs: Mapping[str, Any] | None = None,
+):
+    """The scenario's env for a controller's ``obs_mode`` / ``action_mode`` and the env
+    keywords its observation needs (``controller_kwargs``: an SB3 policy trained with
+    ``vo_goal_estimate=True`` needs it); a scenario that sets one of those differently is an error."""
     import gymnasium as gym
 
     import rover_slip_env  # noqa: F401  (registers the ids)
 
     kw = dict(scenario.env_kwargs)
+    for k, v in (controller_kwargs or {}).items():
+        if k in kw and kw[k] != v:
+            raise ValueError(
+                f"scenario {scenario.name!r} ({scenario.source}): env_kwargs {k} = {kw[k]!r}, the "
+                f"controller's observation needs {k} = {v!r}"
+            )
+        kw[k] = v
     spec: Any = scenario.env_id
     mes = kw.pop("max_episode_steps", None)
     if mes is not None:
@@ -505,7 +520,7 @@ def run_episode(
     from ..envs.rewards import end_reason
 
     ctrl = make_controller(controller, trust_pickle=trust_pickle, cache=True)
-    env = make_env(scenario, ctrl.obs_mode, ctrl.action_mode)
+    env = make_env(scenario, ctrl.obs_mode, ctrl.action_mode, getattr(ctrl, "env_kwargs", None))
     try:
         core = env.unwrapped.core
         ctrl.bind(env)
