@@ -12,6 +12,7 @@ and so its ``newton_iterations``; the test holds both residuals above LIMIT_TOL.
 motion, loads and rates are solved from rest and agree to 1e-9.
 """
 
+import itertools
 from dataclasses import replace
 
 import numpy as np
@@ -288,10 +289,12 @@ def test_scalar_wheel_functions_match_numpy():
             assert KW.motor_torque_limit(w, *par) == pytest.approx((float(t), float(d)), rel=1e-14)
     P = DEFAULT_DIG_IN
     for s in map(float, np.concatenate([rng.uniform(-1.2, 1.2, 50), [0.0, -1.0, 1.0]])):
-        e, cap = dig_in_target(s, 0.2, P)
-        ke, kcap = KW.dig_in_target(s, 0.2, P.drive_coeff, P.drive_exponent, P.brake_coeff,
-                                    P.brake_exponent, P.brake_cap)
-        assert ke == pytest.approx(float(e), rel=1e-14) and kcap == bool(cap)
+        # static sinkage: the static cap (off by default, 1.0 here) binds on the small ones
+        for zs, Pc in itertools.product((0.05, 0.01, 1e-6, 0.0), (P, replace(P, static_cap=1.0))):
+            e, cap = dig_in_target(s, 0.2, Pc, zs)
+            ke, kcap = KW.dig_in_target(s, 0.2, Pc.drive_coeff, Pc.drive_exponent, Pc.brake_coeff,
+                                        Pc.brake_exponent, Pc.brake_cap, Pc.static_cap, zs)
+            assert ke == pytest.approx(float(e), rel=1e-14, abs=1e-300) and kcap == bool(cap)
         zt = abs(s) * 0.05
         assert KW.relaxation_length(zt, 0.2, 1.3) == pytest.approx(
             float(relaxation_length(zt, 0.2, replace(P, relaxation_lengths=1.3))), rel=1e-14)

@@ -69,6 +69,38 @@ def test_braking_dig_in_is_capped_and_flagged():
         DigInParams(drive_coeff=float("nan"), drive_exponent=1.0, brake_coeff=0.5, brake_exponent=2.0)
 
 
+def test_static_cap_stops_the_runaway_on_a_soil_that_hardly_sinks():
+    # heavy clay: 0.003 mm static sinkage under IARES's wheel load; the dig-in law, calibrated on
+    # sand (dig-in up to 0.85 of the static datum), extrapolated to it runs the slip from 0.08 to
+    # 0.998 within 0.1 s; capped at the static sinkage (static_cap=1, an option) the rover drives
+    # at its EDRES slip
+    soil = load_soil("wong_heavy_clay_wes")
+    z_s = float(sinkage(IARES.mass * 9.81 / 6, soil, IARES.wheel_radius, IARES.wheel_width))
+    assert 0 < z_s < 1e-5
+    on = replace(DEFAULT_DIG_IN, static_cap=1.0)
+    e, cap = dig_in_target(np.array([0.1, 0.5]), IARES.wheel_radius, on, z_s)
+    assert cap.all() and np.allclose(e, z_s)
+    e, cap = dig_in_target(np.array([0.1, 0.5]), IARES.wheel_radius, DEFAULT_DIG_IN, z_s)
+    assert not cap.any() and np.all(e > 1e-3)  # the default: no static cap
+
+    def run(params, backend="numpy"):
+        sim = RoverSim([IARES], [_flat()], soils=[soil], model="coupled", backend=backend, dig_in=params)
+        st, rates = sim.initial_state(), np.full((1, 6), IARES.max_wheel_rate)
+        for _ in range(6):
+            st, info = sim.step(st, rates, 0.02)
+        return info
+
+    ref = RoverSim([IARES], [_flat()], soils=[soil])
+    edres = ref.step(ref.initial_state(), np.full((1, 6), IARES.max_wheel_rate), 0.02)[1]
+    capped = run(on)
+    assert np.all(np.abs(capped.slip - edres.slip) < 0.02) and capped.dig_in_capped.all()
+    compiled = run(on, "numba")  # the compiled kernel caps alike
+    np.testing.assert_allclose(compiled.slip, capped.slip, rtol=0, atol=1e-9)
+    assert compiled.dig_in_capped.all()
+    runaway = run(DEFAULT_DIG_IN)  # no cap (the default): the runaway
+    assert np.all(runaway.slip > 0.9) and not runaway.dig_in_capped.any()
+
+
 def test_relaxation_is_the_exact_exponential():
     # exact: two sub-steps compose into one (an explicit Euler step would not), any step length
     e0, et, L = 0.03, 0.01, 0.1

@@ -221,8 +221,9 @@ def sinkage_validity(core, rows, invalid) -> np.ndarray:
                     )
                 else:
                     what = (
-                        "a braking wheel's dig-in target is capped (StepInfo.dig_in_capped; the "
-                        "braking dig-in law is outside its fitted range there)"
+                        "a wheel's dig-in target is capped (StepInfo.dig_in_capped: a braking slip "
+                        "beyond the braking law's fitted range, or a target beyond the static "
+                        "sinkage, outside the K10 calibration)"
                     )
                 warnings.warn(
                     f"{core.rover.name} on {ep.soil_names[r]}: {what} (info['wheel_invalid']); "

@@ -86,6 +86,11 @@ class DigInParams:
     brake_coeff: float  # -, a_b: dig-in / R = a_b |s|^p_b while braking (capped)
     brake_exponent: float  # -, p_b
     brake_cap: float = 0.3  # -, largest braking dig-in / R (beyond: outside validity, flagged)
+    # -, largest dig-in / static sinkage (beyond: capped and flagged); inf (default): no cap.
+    # The K10 rows reach 0.85 of their static datum; 1.0 stops the runaway on a soil that hardly
+    # sinks (heavy clay, docs/coupled-model.md), but binds on lightly loaded wheels and stiffer
+    # sands of the -v1 distributions too, so it is an option, not the default
+    static_cap: float = math.inf
     compaction_fraction: float = 0.0  # -, kappa: part of the dig-in that counts as compacted rut
     relaxation_lengths: float = 1.0  # -, rut length in contact lengths l_c
     source: str = ""  # provenance
@@ -96,6 +101,7 @@ class DigInParams:
         "brake_coeff": (0.0, 2.0),
         "brake_exponent": (0.1, 5.0),
         "brake_cap": (0.0, 0.8),
+        "static_cap": (0.0, math.inf),  # (inf: no cap)
         "compaction_fraction": (0.0, 1.0),
         "relaxation_lengths": (0.05, 20.0),
     }
@@ -106,7 +112,8 @@ class DigInParams:
                 continue
             v = getattr(self, f.name)
             lo, hi = self._BOUNDS[f.name]
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            finite = math.isfinite(v) or (f.name == "static_cap" and v == math.inf)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not finite:
                 raise ValueError(f"DigInParams.{f.name} = {v!r} must be a finite number in [{lo:g}, {hi:g}]")
             if not lo <= v <= hi:
                 raise ValueError(
@@ -129,15 +136,20 @@ DEFAULT_DIG_IN = DigInParams(
 )
 
 
-def dig_in_target(slip, radius, params: DigInParams = DEFAULT_DIG_IN):
-    """Target dig-in ``e* = R f(s)`` [m] and ``capped`` (bool, braking beyond ``brake_cap``)."""
+def dig_in_target(slip, radius, params: DigInParams = DEFAULT_DIG_IN, z_static=None):
+    """Target dig-in ``e* = R f(s)`` [m] and ``capped`` (bool: braking beyond ``brake_cap``,
+    or, given the static sinkage ``z_static`` [m], ``e*`` beyond ``static_cap z_static``)."""
     s = np.clip(np.asarray(slip, dtype=float), -1.0, 1.0)
     R = np.asarray(radius, dtype=float)
     drive = params.drive_coeff * np.maximum(s, 0.0) ** params.drive_exponent
     brake = params.brake_coeff * np.maximum(-s, 0.0) ** params.brake_exponent
-    capped = brake > params.brake_cap
-    f = np.where(s >= 0, drive, np.minimum(brake, params.brake_cap))
-    return R * f, capped & (s < 0)
+    capped = (brake > params.brake_cap) & (s < 0)
+    e = R * np.where(s >= 0, drive, np.minimum(brake, params.brake_cap))
+    if z_static is not None and math.isfinite(params.static_cap):
+        limit = params.static_cap * np.maximum(np.asarray(z_static, dtype=float), 0.0)
+        capped = capped | (e > limit)
+        e = np.minimum(e, limit)
+    return e, capped
 
 
 def relaxation_length(z_target, radius, params: DigInParams = DEFAULT_DIG_IN):

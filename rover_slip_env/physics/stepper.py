@@ -768,9 +768,9 @@ class RoverSim:
         # slip-sinkage is part of the law, and off the ground), rut length at the target
         R = rb.radius[idx][:, None]
         on = sol.loaded & first_order
-        e_t, capped = dig_in_target(sol.wheels.slip, R, self.dig_in)
-        e_t = np.where(on, e_t, 0.0)
         z_static = np.where(sol.loaded, sol.wheels.sinkage - dig, 0.0)
+        e_t, capped = dig_in_target(sol.wheels.slip, R, self.dig_in, z_static)
+        e_t = np.where(on, e_t, 0.0)
         v_c = sol.v_contact
         speed = np.maximum(np.abs(R * sol.omega), np.hypot(v_c[..., 1], v_c[..., 2]))
         drive = Drive(

@@ -719,12 +719,12 @@ def coupled_eval_row(rover, opts, soils, pl, state, omega, ed, out, ctx, its):
         out.torque[w] = tau
         out.wheel_rate[w] = om
         out.power[w] = tau * om
+        z_static = W[W_Z, w] - c.dig[w]
         e_t, capped = dig_in_target(
             W[W_SLIP, w], R, opts.drive_coeff, opts.drive_exponent, opts.brake_coeff,
-            opts.brake_exponent, opts.brake_cap,
+            opts.brake_exponent, opts.brake_cap, opts.static_cap, z_static,
         )
         if act[w]:
-            z_static = W[W_Z, w] - c.dig[w]
             out.dig_in_target[w] = e_t
             out.dig_in_speed[w] = max(abs(R * om), math.hypot(sol.vt[w], sol.vl[w]))
             out.dig_in_length[w] = relaxation_length(z_static + e_t, R, opts.relaxation_lengths)

@@ -71,6 +71,7 @@ OPTIONS_DTYPE = np.dtype(
         ("brake_coeff", "f8"),
         ("brake_exponent", "f8"),
         ("brake_cap", "f8"),
+        ("static_cap", "f8"),
         ("compaction_fraction", "f8"),
         ("relaxation_lengths", "f8"),
     ]
@@ -196,7 +197,7 @@ def pack_options(sim) -> np.ndarray:
     o["substep_reuse"] = getattr(sim, "_substep_reuse", True)
     d = sim.dig_in
     for f in (
-        "drive_coeff", "drive_exponent", "brake_coeff", "brake_exponent", "brake_cap",
+        "drive_coeff", "drive_exponent", "brake_coeff", "brake_exponent", "brake_cap", "static_cap",
         "compaction_fraction", "relaxation_lengths",
     ):
         o[f] = getattr(d, f)

@@ -174,14 +174,20 @@ def motor_torque_limit(omega, stall_torque, no_load_speed, power):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def dig_in_target(slip, R, drive_coeff, drive_exponent, brake_coeff, brake_exponent, brake_cap):
-    """``(e*, capped)`` of :func:`..sinkage_state.dig_in_target` [m, bool]."""
+def dig_in_target(
+    slip, R, drive_coeff, drive_exponent, brake_coeff, brake_exponent, brake_cap, static_cap, z_static
+):
+    """``(e*, capped)`` of :func:`..sinkage_state.dig_in_target` [m, bool] (with ``z_static``)."""
     s = min(max(slip, -1.0), 1.0)
     drive = drive_coeff * max(s, 0.0) ** drive_exponent
     brake = brake_coeff * max(-s, 0.0) ** brake_exponent
-    capped = brake > brake_cap
-    f = drive if s >= 0 else min(brake, brake_cap)
-    return R * f, capped and s < 0
+    capped = brake > brake_cap and s < 0
+    e = R * (drive if s >= 0 else min(brake, brake_cap))
+    if static_cap < math.inf:  # (inf: no cap)
+        limit = static_cap * max(z_static, 0.0)
+        if e > limit:
+            return limit, True
+    return e, capped
 
 
 @nb.njit(cache=True, error_model="numpy")
