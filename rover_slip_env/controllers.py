@@ -59,6 +59,15 @@ Specs (``--controllers`` of ``rover-slip eval``):
   change on ``-v0``; docs/envs.md). Alone it steers ``open_loop``; ``X+heading`` steers the
   wheel-rate command of X (``slip_control+heading``, ``oracle+heading``; it reads the true
   velocity in state mode).
+* ``route_oracle``: privileged route following (``obs_mode="state"``, but it reads the true
+  pose and the terrain's soil map from the env, not the observation): at reset a shortest route
+  through the episode's waypoints on a ``cell`` grid (Dijkstra, ``scipy.sparse.csgraph``), off
+  the nodes within ``margin`` of a soil the task avoids (Traverse: the DLR simulant; default
+  margin the rover's half width + 0.3 m) and steeper than ``max_slope_deg``; then pure pursuit
+  (``lookahead``) with the heading gain of ``heading``, slowing to ``cos(error)`` and turning
+  in place beyond ``turn_in_place_deg``. It shows whether a waypoint task can be solved at all:
+  ``routed`` says per leg whether a route with that clearance exists (the straight line is
+  driven otherwise).
 * ``ppo:path/to/model.zip``, ``sac:...`` (also ``a2c``, ``td3``, ``ddpg``): a saved
   SB3 model, run deterministically; ``obs_mode`` and ``action_mode`` follow from its
   observation and action spaces (a sensors size of 17 or 23 also sets
@@ -246,6 +255,11 @@ class _SlipPI(_Base):
     n_channels = 2
 
     def bind(self, env) -> None:
+        if getattr(_core(env), "lean_info", False):
+            raise ValueError(
+                f"controller {self.name!r} reads the soil from the reset's info, which an env built "
+                "with info='lean' does not give; build it with info='full'"
+            )
         super().bind(env)
         if not (0.0 < self.min_fraction <= self.fraction <= 1.0):
             raise ValueError(
@@ -354,6 +368,23 @@ class OracleSlipControl(_SlipPI):
         return self.wheel_command(obs).astype(np.float32)
 
 
+def _differential(base, yaw_rate: float, track: float, R: float, w_max: float, max_diff: float) -> np.ndarray:
+    """The (6,) wheel command ``base`` in [-1, 1] with the left/right split of a skid-steered
+    ``yaw_rate`` [rad/s] (no-slip kinematics, the split clipped to ``max_diff`` of the command;
+    the result rescaled into [-1, 1] keeping its peak)."""
+    base = np.asarray(base, dtype=float)
+    mean_rate = float(np.mean(np.abs(base))) * w_max
+    if mean_rate <= 0:
+        return base
+    diff = yaw_rate * (track / 2) / (R * mean_rate)  # relative left/right split
+    diff = float(np.clip(diff, -max_diff, max_diff))
+    out = base.copy()
+    out[list(LEFT)] *= 1.0 - diff
+    out[list(RIGHT)] *= 1.0 + diff
+    peak = float(np.max(np.abs(out)))
+    return out / peak * float(np.max(np.abs(base))) if peak > 1.0 else out
+
+
 class HeadingKeeper(_Base):
     """Heading and cross-track keeping: a left/right differential on a wheel-rate command."""
 
@@ -458,20 +489,137 @@ class HeadingKeeper(_Base):
         crab = float(np.clip(crab, -self.crab_lim, self.crab_lim))
         self.crab = crab
         yaw_rate = self.k_psi_used * _wrap(self.psi_path + crab - yaw)
-        base = np.asarray(base, dtype=float)
-        mean_rate = float(np.mean(np.abs(base))) * self.w_max
-        if mean_rate <= 0:
-            return base
-        diff = yaw_rate * (self.track / 2) / (self.R * mean_rate)  # relative left/right split
-        diff = float(np.clip(diff, -self.max_diff, self.max_diff))
-        out = base.copy()
-        out[list(LEFT)] *= 1.0 - diff
-        out[list(RIGHT)] *= 1.0 + diff
-        peak = float(np.max(np.abs(out)))
-        return out / peak * float(np.max(np.abs(base))) if peak > 1.0 else out
+        return _differential(base, yaw_rate, self.track, self.R, self.w_max, self.max_diff)
 
     def act(self, obs) -> np.ndarray:
         return self.steer(obs, np.ones(6)).astype(np.float32)
+
+
+class RouteOracle(_Base):
+    """Privileged route following: a shortest route over the terrain's map around the soils
+    the task avoids, followed by pure pursuit on the true pose (see the module docstring)."""
+
+    name = "route_oracle"
+    obs_mode = "state"
+    params = {
+        "fraction": 1.0,  # wheel-rate command, fraction of the max
+        "margin": None,  # m, clearance from an avoided soil (None: the rover's half width + 0.3 m)
+        "max_slope_deg": 12.0,  # deg, steeper ground is off the route
+        "cell": 0.1,  # m, planning grid
+        "lookahead": 0.8,  # m, pure-pursuit look-ahead along the route
+        "k_psi": None,  # 1/s, yaw rate per rad (None: HeadingKeeper.K_PSI of the env's model)
+        "max_diff": 0.6,  # largest left/right differential, fraction of the command
+        "min_speed": 0.25,  # the command slows to cos(heading error) of fraction, not below this
+        "turn_in_place_deg": 60.0,  # deg, a larger heading error turns in place (sides opposed)
+    }
+
+    def bind(self, env) -> None:
+        super().bind(env)
+        self._core_ref = _core(env)
+        model = self._core_ref.model
+        self.k_psi_used = float(self.k_psi) if self.k_psi is not None else HeadingKeeper.K_PSI[model]
+
+    def reset(self, env_info: dict, obs) -> None:
+        super().reset(env_info, obs)
+        core = self._core_ref
+        ep = core.episode
+        terrain = core.terrains[int(core.sim.terrain_index[0])]
+        avoid = set(core.task.options.get("avoid_soils", ()))
+        start = core.pose_time(0)[0][:2]
+        wps = ep.waypoints[0][: int(ep.n_waypoints[0])]
+        margin = self.margin
+        if margin is None:  # the rover's half width (outer wheel edge) + 0.3 m for tracking
+            margin = float(np.max(np.abs(self.hub_y))) + 0.5 * float(self.rover.wheel_width) + 0.3
+        self.margin_used = margin
+        self.legs, self.routed = plan_route(
+            terrain, start, wps, avoid, margin, self.max_slope_deg, self.cell
+        )  # one polyline per waypoint; routed[i]: leg i has a route with that clearance
+        self.leg, self.k = 0, 0  # the leg followed (the env's waypoint index), the index on it
+
+    def act(self, obs) -> np.ndarray:
+        self._need_bound()
+        core = self._core_ref
+        pose = core.pose_time(0)[0]
+        i = min(int(core.episode.waypoint[0]), len(self.legs) - 1)
+        if i != self.leg:  # a waypoint reached: follow the next leg from its start
+            self.leg, self.k = i, 0
+        leg = self.legs[i]
+        xy = pose[:2]
+        # the closest route point from the last one on (monotone), then the look-ahead point
+        d = np.hypot(leg[self.k :, 0] - xy[0], leg[self.k :, 1] - xy[1])
+        self.k += int(np.argmin(d[: max(1, int(4 * self.lookahead / self.cell))]))
+        ahead = np.flatnonzero(np.hypot(leg[self.k :, 0] - xy[0], leg[self.k :, 1] - xy[1]) >= self.lookahead)
+        target = leg[self.k + ahead[0]] if ahead.size else leg[-1]
+        err = _wrap(math.atan2(target[1] - xy[1], target[0] - xy[0]) - pose[2])
+        if abs(err) > math.radians(self.turn_in_place_deg):  # turn in place towards the route
+            out = np.full(6, 0.5 * abs(float(self.fraction)))
+            out[list(LEFT if err > 0 else RIGHT)] *= -1.0
+            return out.astype(np.float32)
+        yaw_rate = self.k_psi_used * err
+        # slower while the heading error is large: a tighter turn, no orbit around a waypoint
+        speed = max(self.min_speed, math.cos(err)) * float(np.clip(self.fraction, -1.0, 1.0))
+        base = np.full(6, speed)
+        return _differential(base, yaw_rate, self.track, self.R, self.w_max, self.max_diff).astype(np.float32)
+
+
+def plan_route(
+    terrain, start, waypoints, avoid_soils, margin, max_slope_deg, cell
+) -> tuple[list[np.ndarray], list[bool]]:
+    """Shortest routes (one (M, 2) m polyline per waypoint: start -> waypoint 1 -> ...) over
+    ``terrain`` on a ``cell`` [m] grid (8-connected, Dijkstra: ``scipy.sparse.csgraph``), off the
+    nodes within ``margin`` [m] of a soil named in ``avoid_soils`` and steeper than
+    ``max_slope_deg``, and whether each leg has such a route (a leg without one is the
+    straight line: the rover then tries it)."""
+    from scipy import ndimage, sparse
+    from scipy.sparse.csgraph import dijkstra
+
+    x0, x1, y0, y1 = terrain.extent
+    xs = np.arange(x0, x1 + 1e-9, cell)
+    ys = np.arange(y0, y1 + 1e-9, cell)
+    X, Y = np.meshgrid(xs, ys)
+    bad_labels = [k for k, s in enumerate(terrain.soils) if s.name in set(avoid_soils)]
+    free = np.ones(X.shape, dtype=bool)
+    if bad_labels:
+        bad = np.isin(terrain.soil_label(X, Y), bad_labels)
+        free &= ndimage.distance_transform_edt(~bad) * cell > margin
+    gx, gy = terrain.gradient(X, Y)
+    free &= np.degrees(np.arctan(np.hypot(gx, gy))) <= max_slope_deg
+    ny, nx = X.shape
+    idx = np.arange(nx * ny).reshape(ny, nx)
+    rows, cols, w = [], [], []
+    for dj, di in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        j0, j1 = (0, ny - dj) if dj >= 0 else (-dj, ny)
+        i0, i1 = (0, nx - di) if di >= 0 else (-di, nx)
+        a = idx[j0:j1, i0:i1]
+        b = idx[j0 + dj : j1 + dj, i0 + di : i1 + di]
+        ok = free.ravel()[a.ravel()] & free.ravel()[b.ravel()]
+        rows.append(a.ravel()[ok])
+        cols.append(b.ravel()[ok])
+        w.append(np.full(int(ok.sum()), cell * math.hypot(di, dj)))
+    n = nx * ny
+    graph = sparse.coo_matrix((np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+    graph = graph.tocsr()
+
+    def node(p):
+        i = int(np.clip(round((p[0] - x0) / cell), 0, nx - 1))
+        j = int(np.clip(round((p[1] - y0) / cell), 0, ny - 1))
+        return j * nx + i
+
+    legs, routed, here = [], [], np.asarray(start, float)
+    for wp in np.asarray(waypoints, float):
+        s, t = node(here), node(wp)
+        _, pred = dijkstra(graph, directed=False, indices=s, return_predecessors=True)
+        routed.append(bool(free.ravel()[s] and free.ravel()[t] and (t == s or pred[t] >= 0)))
+        if not routed[-1]:  # no route: straight
+            legs.append(np.array([here, wp]))
+        else:
+            path = [t]
+            while path[-1] != s:
+                path.append(int(pred[path[-1]]))
+            pts = np.array([(xs[k % nx], ys[k // nx]) for k in reversed(path)])
+            legs.append(np.vstack([here, pts[1:-1], wp]) if len(pts) > 2 else np.array([here, wp]))
+        here = wp
+    return legs, routed
 
 
 class Steered:
@@ -629,6 +777,7 @@ CONTROLLERS: dict[str, type] = {
     "slip_control": SlipControl,
     "oracle": OracleSlipControl,
     "heading": HeadingKeeper,
+    "route_oracle": RouteOracle,
 }
 _BASES = ("open_loop", "slip_control", "oracle")
 

@@ -81,3 +81,14 @@ def test_merge_joins_parts_and_refuses_different_budgets():
     assert m["commands"] == ["cmd A", "cmd B"]
     with pytest.raises(SystemExit, match=r"differ in \['budgets'\]"):
         B.merge_parts([part("A", 1.0), part("B", 1.0, {"ppo": 20})])
+
+
+def test_budget_and_merge_errors_are_clear():
+    with pytest.raises(ValueError, match="expected N or algo=N"):
+        B.parse_budgets("ppo=inf", ["ppo"])
+    part = {
+        "budgets": {"ppo": 10}, "seeds": [0], "eval_episodes": 1, "eval_seed": 5, "wall_s": 1.0,
+        "train_s": {"ppo": []}, "results": {"A": {}}, "runs": {"A": {}},
+    }  # fmt: skip
+    with pytest.raises(SystemExit, match=r"\['A'\] appear in more than one part"):
+        B.merge_parts([part, part])

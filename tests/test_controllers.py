@@ -253,6 +253,64 @@ def test_sb3_policy_trained_with_the_vo_goal_estimate_gets_its_env_from_the_harn
         run_episode(clash, f"ppo:{tmp_path / 'm.zip'}", 0, max_steps=3)
 
 
+def _banded(gap_width):
+    """Flat 10 x 6 m dry sand with a DLR simulant band across x = 4..6 m, open over
+    |y - 1| < gap_width / 2."""
+    from rover_slip_env.physics import load_soil
+    from rover_slip_env.physics.terrain import flat
+
+    t = flat(size=(10.0, 6.0), cell_size=0.05, origin=(0.0, -3.0))
+    X, Y = np.meshgrid(t.xs, t.ys)
+    lab = ((X >= 4.0) & (X <= 6.0) & (np.abs(Y - 1.0) >= gap_width / 2)).astype(int)
+    return t.with_soils(lab, [load_soil("dry_sand"), load_soil("dlr_mars_simulant")])
+
+
+def test_plan_route_keeps_its_clearance_and_says_when_there_is_none():
+    from scipy import ndimage
+
+    from rover_slip_env.controllers import plan_route
+
+    t = _banded(gap_width=2.4)
+    wps = [(9.0, -2.0), (9.0, 2.5)]
+    legs, routed = plan_route(t, (1.0, -2.0), wps, ["dlr_mars_simulant"], 0.9, 12.0, 0.1)
+    assert routed == [True, True]
+    bad = t.soil_labels == 1
+    dist = ndimage.distance_transform_edt(~bad) * t.cell_size
+    for leg in legs:
+        i = np.clip(np.round((leg[:, 0] - t.origin[0]) / t.cell_size).astype(int), 0, t.shape[1] - 1)
+        j = np.clip(np.round((leg[:, 1] - t.origin[1]) / t.cell_size).astype(int), 0, t.shape[0] - 1)
+        assert dist[j, i].min() >= 0.9 - 0.1  # the clearance, to the planning cell
+    # the first leg detours through the gap (y near 1) instead of crossing the band at y = -2
+    inside = (legs[0][:, 0] > 4.0) & (legs[0][:, 0] < 6.0)
+    assert inside.any() and np.all(np.abs(legs[0][inside, 1] - 1.0) < 0.4)
+    assert sum(np.hypot(*np.diff(legs[0], axis=0).T)) > 8.0 + 1.0  # longer than the straight 8 m
+    _, routed = plan_route(_banded(1.2), (1.0, -2.0), [(9.0, -2.0)], ["dlr_mars_simulant"], 0.9, 12.0, 0.1)
+    assert routed == [False]  # a 1.2 m gap cannot keep 0.9 m on both sides
+
+
+def test_traverse_v0_third_waypoint_has_no_route_and_v1_has_one():
+    # the evidence behind Traverse's status (docs/envs.md, "Difficulty levels"): on mixed_soil the
+    # third waypoint box lies beyond DLR gaps narrower than IARES; mixed_soil_v1 routes them all
+    cases = (("RoverSlip/Traverse-v0", [True, True, False]), ("RoverSlip/Traverse-v1", [True] * 3))
+    for env_id, expected in cases:
+        ctrl = make_controller("route_oracle")
+        env = gym.make(env_id, obs_mode="state")
+        ctrl.bind(env)
+        for seed in (0, 1):
+            obs, info = env.reset(seed=seed)
+            ctrl.reset(info, obs)
+            assert ctrl.margin_used == pytest.approx(0.55 + 0.05 + 0.3)  # IARES half width + 0.3 m
+            assert ctrl.routed == expected, (env_id, seed)
+
+
+def test_route_oracle_solves_traverse_v1():
+    from rover_slip_env.tools.evaluate import Scenario, run_episode
+
+    sc = Scenario(name="t", group="t", env_id="RoverSlip/Traverse-v1", seed=90_000, env_kwargs={})
+    row, _ = run_episode(sc, "route_oracle", 0)
+    assert row["success"] == "1" and float(row["distance_m"]) > 15.0
+
+
 def test_sb3_policy_with_vecnormalize(tmp_path):
     sb3 = pytest.importorskip("stable_baselines3")
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize

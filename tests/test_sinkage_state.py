@@ -65,6 +65,12 @@ def test_braking_dig_in_is_capped_and_flagged():
     assert np.all(np.diff(e[2:]) > 0)
     with pytest.raises(ValueError, match="brake_cap"):
         replace(DEFAULT_DIG_IN, brake_cap=1.5)
+    for bad in ("0.3", None):  # a clear ValueError, not numbers' TypeError
+        with pytest.raises(ValueError, match="brake_cap"):
+            replace(DEFAULT_DIG_IN, brake_cap=bad)
+    assert replace(DEFAULT_DIG_IN, static_cap=float("inf")).static_cap == float("inf")
+    with pytest.raises(ValueError, match="static_cap"):
+        replace(DEFAULT_DIG_IN, static_cap=float("nan"))
     with pytest.raises(ValueError, match="drive_coeff"):
         DigInParams(drive_coeff=float("nan"), drive_exponent=1.0, brake_coeff=0.5, brake_exponent=2.0)
 

@@ -46,7 +46,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "train"))
 
 #: the reference controllers evaluated beside the agents (harness controller specs)
-REFERENCES = ("open_loop", "heading", "slip_control+heading", "oracle+heading")
+REFERENCES = ("open_loop", "heading", "slip_control+heading", "oracle+heading", "route_oracle")
 OPEN_LOOP, ORACLE = "open_loop", "oracle+heading"
 METRICS = ("success", "return", "energy_per_m", "mean_slip")
 
@@ -63,7 +63,7 @@ def parse_budgets(text: str, algos: Sequence[str]) -> dict[str, int]:
             for part in text.split(","):
                 k, v = part.split("=")
                 out[k.strip().lower()] = int(float(v))
-    except ValueError:
+    except (ValueError, OverflowError):
         raise ValueError(f"--steps {text!r}: expected N or algo=N,algo=N (env steps)") from None
     missing = [a for a in algos if a not in out]
     if missing:
@@ -173,7 +173,10 @@ def train_run(out: Path, algo: str, env_id: str, seed: int, steps: int) -> Path:
     if (run / "model.zip").is_file():
         import yaml
 
-        done = yaml.safe_load((run / "config.yml").read_text()).get("n_timesteps")
+        cfg = run / "config.yml"
+        if not cfg.is_file():
+            raise SystemExit(f"{run}: a model.zip without its config.yml; move the run away")
+        done = yaml.safe_load(cfg.read_text()).get("n_timesteps")
         if done != steps:
             raise SystemExit(
                 f"{run}: trained for {done} env steps, this benchmark's budget is {steps}; "
@@ -268,7 +271,8 @@ def run_benchmark(a, out: Path, cmd: str) -> dict:
     unknown = [i for i in ids if i not in ENV_IDS]
     if unknown:
         raise SystemExit(f"--ids: unknown env id(s) {unknown}; known: {list(ENV_IDS)}")
-    algos, seeds = a.algos.split(","), [int(s) for s in a.seeds.split(",")]
+    algos = [x.strip().lower() for x in a.algos.split(",")]
+    seeds = [int(s) for s in a.seeds.split(",")]
     try:
         budgets = parse_budgets(a.steps, algos)
     except ValueError as e:
@@ -297,7 +301,7 @@ def run_benchmark(a, out: Path, cmd: str) -> dict:
                 if not trained:
                     train_s[algo].append(time.time() - t1)
                 per_seed.append(evaluate_agent(sc, f"{algo}:{run / 'model.zip'}", a.eval_episodes))
-                folders.append(str(run))
+                folders.append(str(run.resolve()))  # absolute: --merge may run elsewhere
                 say(f"{env_id} {algo} seed {seed}: success {per_seed[-1]['success']:.2f}")
             m = {k: summarise([p[k] for p in per_seed])[0] for k in METRICS}
             m |= {f"{k}_std": summarise([p[k] for p in per_seed])[1] for k in METRICS}
@@ -333,6 +337,9 @@ def merge_parts(parts: Sequence[Mapping]) -> dict:
     }
     merged["results"], merged["runs"], merged["commands"] = {}, {}, []
     for p in parts:
+        twice = sorted(set(p["results"]) & set(merged["results"]))
+        if twice:
+            raise SystemExit(f"--merge: {twice} appear in more than one part; merge each id once")
         merged["results"].update(p["results"])
         merged["runs"].update(p["runs"])
         merged["commands"] += p.get("commands", [])

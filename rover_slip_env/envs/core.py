@@ -296,7 +296,8 @@ class RoverSlipCore:
 
     # --- actions -------------------------------------------------------------------------
     def wheel_rates(self, actions) -> np.ndarray:
-        """(N, A) actions in [-1, 1] -> (N, 6) wheel rates [rad/s]. NaN/inf raise ValueError;
+        """(N, A) actions in [-1, 1] -> (N, 6) wheel rates [rad/s] (the core's own buffer, which
+        the next call overwrites: copy it to keep it). NaN/inf raise ValueError;
         finite values outside [-1, 1] are clipped to the Box's bounds and counted: the number
         of clipped components of each row is ``self.action_clipped`` (the step's
         ``info["action_clipped"]``), and the first clipping warns once (gymnasium's logger)."""

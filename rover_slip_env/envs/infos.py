@@ -204,9 +204,10 @@ def _is_identity(rows) -> bool:
 
 def sinkage_validity(core, rows, invalid) -> np.ndarray:
     """(len(rows), 6) bool ``invalid``: loaded wheels outside the contact model's validity,
-    either sunk beyond ``SINKAGE_VALIDITY`` R or (``-v1``) with a braking dig-in capped at
-    ``DigInParams.brake_cap`` R (``StepInfo.dig_in_capped``: the braking law's target lies
-    beyond its fitted range); the first such step of an episode warns (once per episode and
+    either sunk beyond ``SINKAGE_VALIDITY`` R or (``-v1``) with a dig-in target capped
+    (``StepInfo.dig_in_capped``: a braking target at ``DigInParams.brake_cap`` R, beyond the
+    braking law's fitted range, or one beyond ``DigInParams.static_cap`` times the static
+    sinkage where that option is set); the first such step of an episode warns (once per episode and
     row), naming which of the two it is."""
     if invalid.any():
         ep = core._ep

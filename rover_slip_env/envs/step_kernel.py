@@ -163,8 +163,9 @@ def post_step(
     episode arrays (``steps`` ... ``ep_torque``, updated in
     place; ``vo_position`` (N, 2) m, the visual-odometry dead reckoning, advanced in the sensors
     layouts with the VO goal estimate; the attitude is read from the new placement's
-    ``rotation``; ``dig_in_capped`` (N, 6) bool: the stepper's flag of a braking dig-in capped,
-    outside the dig-in law, which marks a loaded wheel ``wheel_invalid``). By position in ``rows``:
+    ``rotation``; ``dig_in_capped`` (N, 6) bool: the stepper's flag of a capped dig-in target,
+    outside the dig-in law (braking, or ``DigInParams.static_cap``), which marks a loaded wheel
+    ``wheel_invalid``). By position in ``rows``:
     ``noise`` (M, 3) (sensors mode) and the outputs ``obs`` (M, D) float32 and ``res`` (M,)
     :data:`RESULT_DTYPE`. ``params``: (1,) :data:`PARAMS_DTYPE`.
     """

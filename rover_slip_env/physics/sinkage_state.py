@@ -112,8 +112,8 @@ class DigInParams:
                 continue
             v = getattr(self, f.name)
             lo, hi = self._BOUNDS[f.name]
-            finite = math.isfinite(v) or (f.name == "static_cap" and v == math.inf)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not finite:
+            number = not isinstance(v, bool) and isinstance(v, (int, float))
+            if not number or not (math.isfinite(v) or (f.name == "static_cap" and v == math.inf)):
                 raise ValueError(f"DigInParams.{f.name} = {v!r} must be a finite number in [{lo:g}, {hi:g}]")
             if not lo <= v <= hi:
                 raise ValueError(

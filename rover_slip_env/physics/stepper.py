@@ -148,7 +148,7 @@ class Drive:
     dig_in_target: np.ndarray  # (N, 6) m, e* the dig-in relaxes towards
     dig_in_speed: np.ndarray  # (N, 6) m/s, max(|R omega|, |v_hub|): how fast the rut is swept
     dig_in_length: np.ndarray  # (N, 6) m, the rut length (one contact length at the target)
-    dig_in_capped: np.ndarray  # (N, 6) bool, braking dig-in capped (outside the law's validity)
+    dig_in_capped: np.ndarray  # (N, 6) bool, dig-in target capped (braking, or static_cap): outside the law
 
 
 class Evaluation(NamedTuple):
@@ -193,7 +193,7 @@ class StepInfo:
     motor_power: np.ndarray  # (N, 6) W, torque x wheel_rate (the motor's mechanical power)
     motor_limited: np.ndarray  # (N, 6) bool
     newton_iterations: np.ndarray  # (N,) int, summed over the step's sub-steps (0 for EDRES)
-    dig_in_capped: np.ndarray  # (N, 6) bool, braking dig-in capped: outside the dig-in law's validity
+    dig_in_capped: np.ndarray  # (N, 6) bool, dig-in target capped (braking, or static_cap): outside the law
 
 
 def _rot_yaw(yaw):

@@ -217,7 +217,7 @@ def shear_ratio_inverse(r) -> np.ndarray:
     ``u = 2r + 4/3 r^2 + 10/9 r^3 + 136/135 r^4`` replaces W_0 near its branch point. One
     Newton step on ``h(u) = r`` then brings either to full precision.
     """
-    from scipy.special import lambertw  # (here: its import costs ~0.3 s of every start-up)
+    from scipy.special import lambertw  # (imported where used: the numpy reference's only need)
 
     r = _f(r)
     rc = np.clip(r, 0.0, 1.0)
