@@ -199,14 +199,20 @@ def test_heading_reduces_lateral_drift_on_15deg_cross_slope():
     assert y_sh < 0.85 * y_ol
 
 
-def test_heading_holds_the_line_on_flat():
-    ctrl, env = _env("heading", "RoverSlip/FlatTraction-v0", task_options={"start_yaw_deg": [8.0, 8.0]})
-    obs, info = env.reset(seed=2)
+def _episode(spec, env_id, start_yaw_deg, steps, seed=2):
+    """(controller, last info) of one episode from a fixed start heading, at most ``steps``."""
+    ctrl, env = _env(spec, env_id, task_options={"start_yaw_deg": [start_yaw_deg, start_yaw_deg]})
+    obs, info = env.reset(seed=seed)
     ctrl.reset(info, obs)
-    for _ in range(120):
+    for _ in range(steps):
         obs, _, term, trunc, info = env.step(ctrl.act(obs))
         if term or trunc:
             break
+    return ctrl, info
+
+
+def test_heading_holds_the_line_on_flat():
+    _, info = _episode("heading", "RoverSlip/FlatTraction-v0", 8.0, 120)
     assert info["is_success"]  # an 8 deg heading error corrected, goal within 0.3 m reached
 
 
@@ -214,19 +220,9 @@ def test_heading_gain_follows_the_model_and_corrects_a_start_error_on_v1():
     # the coupled rover's skid-steered yaw response is ~10x weaker than EDRES's: the -v0 gain
     # (1.0 /s) leaves a 9 deg start error uncorrected and the rover passes the goal; the
     # coupled default (3.0 /s) reaches it
-    def run(spec):
-        ctrl, env = _env(spec, "RoverSlip/FlatTraction-v1", task_options={"start_yaw_deg": [9.0, 9.0]})
-        obs, info = env.reset(seed=2)
-        ctrl.reset(info, obs)
-        for _ in range(200):
-            obs, _, term, trunc, info = env.step(ctrl.act(obs))
-            if term or trunc:
-                break
-        return ctrl, info
-
-    ctrl, info = run("heading")
+    ctrl, info = _episode("heading", "RoverSlip/FlatTraction-v1", 9.0, 200)
     assert ctrl.steer.k_psi_used == 3.0 and info["is_success"]
-    ctrl, info = run("heading[k_psi=1.0]")
+    ctrl, info = _episode("heading[k_psi=1.0]", "RoverSlip/FlatTraction-v1", 9.0, 200)
     assert ctrl.steer.k_psi_used == 1.0 and not info["is_success"] and info["termination"] == "out_of_map"
     ctrl_v0, _ = _env("heading", "RoverSlip/FlatTraction-v0")
     assert ctrl_v0.steer.k_psi_used == 1.0  # -v0 keeps its gain (its references unchanged)
