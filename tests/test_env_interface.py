@@ -119,6 +119,15 @@ def test_lean_info_holds_the_full_infos_values_single_and_vector():
         assert vl[k].dtype == vf[k].dtype and vl["_" + k].all()
 
 
+def test_slip_controllers_refuse_a_lean_info_env():
+    from rover_slip_env.controllers import make_controller
+
+    env = gym.make("RoverSlip/FlatTraction-v0", obs_mode="sensors", info="lean")
+    with pytest.raises(ValueError, match="info='lean'"):
+        make_controller("slip_control").bind(env)
+    make_controller("heading").bind(env)  # reads the observation only: fine
+
+
 def test_the_harness_refuses_a_lean_info_scenario():
     from rover_slip_env.tools.evaluate import Scenario, make_env
 
