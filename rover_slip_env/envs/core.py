@@ -312,7 +312,7 @@ class RoverSlipCore:
         call = self._rates_call
         if call is None:  # resolve the overload once (BoundCall): only ``a`` varies between calls
             call = self._rates_call = BoundCall(wheel_rates_rows, args, check=(0,))
-            n_clipped = wheel_rates_rows(*args)
+            n_clipped = call.first
         else:
             n_clipped = call(*args)
         if n_clipped < 0:

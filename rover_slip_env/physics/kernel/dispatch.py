@@ -36,7 +36,7 @@ class BoundCall:
 
     def __init__(self, dispatcher, args, check=()):
         self.dispatcher = dispatcher
-        dispatcher(*args)  # compiles or loads the overload for these types
+        self.first = dispatcher(*args)  # compiles or loads the overload; the first call's result
         sig = tuple(dispatcher.typeof_pyval(a) for a in args)
         self._entry = dispatcher.overloads[sig].entry_point
         self._check = tuple(check)
