@@ -94,11 +94,13 @@ def _levels() -> str:
 
 
 def _task_options() -> str:
-    from rover_slip_env.envs import ENV_TASKS, TASKS, load_env_config
+    from rover_slip_env.envs import ENV_TASKS, TASKS
+    from rover_slip_env.envs.config import resolved_defaults
 
     lines = ["| id | option | default |", "|---|---|---|"]
     for env_id, task in ENV_TASKS.items():
-        defaults = load_env_config(task)["task"]
+        # the id's own version layer (configs/envs/<version>/): -v1 may change a task option
+        defaults = resolved_defaults(task, env_id.rsplit("-", 1)[1])["task_options"]
         for k in (*TASKS[task].allowed_options, "progress"):
             if k == "ranges":
                 d = "see `configs/envs/soil_randomized.toml` `[task.ranges]` (7 parameters)"

@@ -209,17 +209,20 @@ def _episode(env_id, ctrl_spec, seed, **kw):
 @pytest.mark.parametrize("version", ["v0", "v1"])
 def test_reward_threshold_separates_success_from_failure(version):
     """The heading controller's successful FlatTraction episode returns more than the id's
-    reward_threshold; its blocked ObstacleCrossing episode (0.06 m step) less. The FlatTraction
-    episode starts straight at the goal (a draw of the id's ranges; on -v1 the heading
-    controller does not turn the coupled rover enough to correct a start heading error:
-    it leaves the map, see docs/envs.md "Difficulty levels")."""
+    reward_threshold; its blocked ObstacleCrossing episode (the 0.06 m step, difficulty
+    "blocking": the -v0 default; -v1 defaults to the crossable steps) less, and on -v1 its
+    crossing of the default steps more. The FlatTraction episode starts straight at the goal (a
+    draw of the id's ranges)."""
     flat, obst = f"RoverSlip/FlatTraction-{version}", f"RoverSlip/ObstacleCrossing-{version}"
     assert gym.spec(flat).reward_threshold == reward_threshold("flat_traction", version)
     straight = {"start_yaw_deg": [0.0, 0.0], "goal_lateral": [0.0, 0.0]}
     ret, info = _episode(flat, "heading", seed=2, task_options=straight)
     assert info["is_success"] and ret > gym.spec(flat).reward_threshold
-    ret, info = _episode(obst, "heading", seed=2)
+    ret, info = _episode(obst, "heading", seed=2, difficulty="blocking")
     assert not info["is_success"] and ret < gym.spec(obst).reward_threshold
+    if version == "v1":
+        ret, info = _episode(obst, "heading", seed=2)  # the -v1 default: a crossable step
+        assert info["is_success"] and ret > gym.spec(obst).reward_threshold
 
 
 # --- difficulty levels ------------------------------------------------------------------------
