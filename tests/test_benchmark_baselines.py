@@ -20,6 +20,8 @@ def test_normalised_scores():
     assert B.normalised(0.2, 0.2, 0.8) == 0.0 and B.normalised(0.8, 0.2, 0.8) == pytest.approx(1.0)
     assert B.normalised(-1.0, 0.0, -2.0) == pytest.approx(0.5)  # an oracle below open loop
     assert math.isnan(B.normalised(0.5, 0.3, 0.3)) and math.isnan(B.normalised(float("nan"), 0, 1))
+    # a gap under 5 % of the larger magnitude is no scale (ObstacleCrossing's -9.6 vs -9.5)
+    assert math.isnan(B.normalised(-2.0, -9.6, -9.5)) and B.normalised(-8.0, -10.0, -8.0) == 1.0
 
 
 def test_monitor_and_binned_curve_against_hand_counts(tmp_path):

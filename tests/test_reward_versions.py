@@ -293,3 +293,28 @@ def test_vo_goal_estimate_is_the_heading_controllers_dead_reckoning_and_ignores_
     with pytest.raises(ConfigError, match=r"vo_goal_estimate = True needs obs_mode = 'sensors'"):
         RoverSlipEnv("flat_traction", vo_goal_estimate=True)
     assert gym.spec("RoverSlip/FlatTraction-v0").kwargs["vo_goal_estimate"] is False  # 0.1.0 layout
+
+
+@pytest.mark.parametrize("version", ["v0", "v1"])
+def test_the_blocking_step_is_crossed_from_an_oblique_approach(version):
+    """The 0.06 m step (0.6 R) blocks IARES head-on at full rate on both models; from a 15 deg
+    start heading the front wheels climb one after the other and the rover gets all six wheels
+    over (docs/envs.md, "Difficulty levels": a PPO policy found this)."""
+
+    def drive(yaw_deg):
+        env = gym.make(
+            f"RoverSlip/ObstacleCrossing-{version}", difficulty="blocking",
+            task_options={"start_yaw_deg": [yaw_deg, yaw_deg]},
+        )  # fmt: skip
+        env.reset(seed=0)
+        for _ in range(120):
+            *_, term, trunc, info = env.step(np.ones(6, np.float32))
+            if term or trunc:
+                break
+        hubs = env.unwrapped.core.episode.placement.hubs[0]
+        return info, hubs
+
+    info, hubs = drive(0.0)
+    assert info["blocked"] and np.all(hubs[:, 0] < 4.0)  # stopped before the edge at x = 4 m
+    info, hubs = drive(15.0)
+    assert not info["blocked"] and np.all(hubs[:, 0] > 4.2) and np.all(hubs[:, 2] > 0.15)  # all on top

@@ -75,11 +75,18 @@ def parse_budgets(text: str, algos: Sequence[str]) -> dict[str, int]:
 
 
 # --- pure helpers (tested) -------------------------------------------------------------------
+#: the normalised score is n/a where open loop and the oracle differ by less than this fraction
+#: of the larger of their magnitudes (and 1e-12): a near-zero denominator only magnifies noise
+NORMALISE_MIN_GAP = 0.05
+
+
 def normalised(x: float, open_loop: float, oracle: float) -> float:
     """``(x - open_loop) / (oracle - open_loop)``: 0 at open loop, 1 at the oracle (NaN where
-    the two are equal or undefined)."""
+    the two are undefined or nearly equal: :data:`NORMALISE_MIN_GAP`)."""
     d = oracle - open_loop
-    if not (math.isfinite(x) and math.isfinite(d)) or abs(d) < 1e-12:
+    if not (math.isfinite(x) and math.isfinite(d)):
+        return float("nan")
+    if abs(d) < max(1e-12, NORMALISE_MIN_GAP * max(abs(oracle), abs(open_loop))):
         return float("nan")
     return (x - open_loop) / d
 
