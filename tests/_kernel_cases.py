@@ -4,6 +4,8 @@ of poses and wheel rates chosen to reach lift-off, saturation and traction limit
 
 from __future__ import annotations
 
+import zlib
+
 import numpy as np
 
 from rover_slip_env.physics import (
@@ -50,8 +52,10 @@ def scenes(seed=0, n=12, which=None):
             out.append((name, sim, state, om))
 
     iares = ROVERS["iares"]
-    # the shipped terrains, IARES
-    for tname in available_terrains():
+    # the shipped terrains, IARES (terrains shipped after these scenes were drawn come last, each
+    # from its own generator, so that adding one moves none of the other scenes' random poses)
+    late = ("mixed_soil_v1",)
+    for tname in [t for t in available_terrains() if t not in late]:
         ter = load_terrain(tname)
         sim = RoverSim([iares] * n, ter)
         add(
@@ -80,6 +84,12 @@ def scenes(seed=0, n=12, which=None):
             else:
                 xs, ys, yaw = _poses(rng, ter, n)
             add(f"{gname}:{rname}", sim, sim.initial_state(xs, ys, yaw), _rates(rng, n, rov.max_wheel_rate))
+    for tname in late:
+        ter = load_terrain(tname)
+        sim = RoverSim([iares] * n, ter)
+        g = np.random.default_rng([seed, zlib.crc32(tname.encode())])
+        st = sim.initial_state(*_poses(g, ter, n))
+        add(f"terrain:{tname}", sim, st, _rates(g, n, iares.max_wheel_rate))
     # every shipped soil, mixed within one batch, on crater_field (IARES)
     soils = [load_soil(s) for s in available_soils()]
     ter = load_terrain("crater_field")

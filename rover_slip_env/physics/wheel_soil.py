@@ -35,8 +35,6 @@ developed lateral shear ``F_m``.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from ._kernels import sinkage_newton as _sinkage_newton
@@ -59,7 +57,6 @@ __all__ = [
 
 _SQRT2 = np.sqrt(2.0)
 _SQRTPI = np.sqrt(np.pi)
-_lgamma = np.vectorize(math.lgamma, otypes=[float])
 
 
 def _f(x) -> np.ndarray:
@@ -81,9 +78,10 @@ def bekker_k(z, soil, radius, width) -> np.ndarray:
 
 def _shape_factor(n) -> np.ndarray:
     """``sqrt(pi) Gamma(n+1) / (sqrt(2) Gamma(n+3/2))``, the integral of (1-t^2)^n times sqrt(2)."""
+    from scipy.special import gammaln  # (imported where used)
+
     n = _f(n)
-    # math.lgamma per element (as the compiled kernels): scipy.special is not imported for it
-    return _SQRTPI / _SQRT2 * np.exp(_lgamma(n + 1.0) - _lgamma(n + 1.5))
+    return _SQRTPI / _SQRT2 * np.exp(gammaln(n + 1.0) - gammaln(n + 1.5))
 
 
 def normal_force(z, soil, radius, width) -> np.ndarray:

@@ -13,7 +13,7 @@ Departures (rounding only):
   same two Newton steps on ``h(u) = r``, which bring either to full precision: the resultant
   slip agrees to ~1e-15 relative;
 * the sinkage is :func:`.soil_law.sinkage_soil` (shared with the compiled placement), whose
-  shape factor uses ``math.lgamma``, as the numpy reference does.
+  shape factor uses ``math.lgamma`` (numpy: ``scipy.special.gammaln``), equal to an ulp.
 """
 
 from __future__ import annotations
