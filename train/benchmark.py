@@ -339,6 +339,7 @@ def merge_parts(parts: Sequence[Mapping]) -> dict:
             raise SystemExit(f"--merge: the parts differ in {diff}; they cannot share one table")
     merged = {k: parts[0][k] for k in keys}
     merged["wall_s"] = sum(p["wall_s"] for p in parts)
+    merged["part_wall_s"] = [p["wall_s"] for p in parts]
     merged["train_s"] = {
         algo: [t for p in parts for t in p["train_s"].get(algo, [])] for algo in parts[0]["budgets"]
     }
@@ -369,7 +370,13 @@ def document(data: Mapping, plots: Mapping[str, str], cmd: str) -> str:
         f"{data['seeds']}; evaluation: {data['eval_episodes']} episodes per agent on the harness's fixed "
         f"seeds (`episode_seed({data['eval_seed']}, k)`). Agents' spread: the standard deviation over "
         "the seeds of each seed's mean; controllers': over their episodes. Normalised: open loop = 0, "
-        f"oracle (`oracle+heading`) = 1. Wall time {data['wall_s']:.0f} s"
+        "oracle (`oracle+heading`) = 1. "
+        + (
+            f"Wall time of the parts' last runs {', '.join(f'{w:.0f}' for w in data['part_wall_s'])} s "
+            "(a part resumed after an interruption times only the runs it trained itself)"
+            if "part_wall_s" in data
+            else f"Wall time {data['wall_s']:.0f} s"
+        )
         + (f" (training, including start-up: {', '.join(rates)})" if rates else "")
         + ".\n\n"
         + table(data["results"])
