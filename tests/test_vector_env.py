@@ -139,6 +139,9 @@ def test_2000_random_steps_obs_in_space_finite(env_id):
         pytest.param("RoverSlip/Traverse-v1", marks=pytest.mark.slow),
     ],
 )
+@pytest.mark.filterwarnings("ignore:.*outside the model \\(warned once per episode\\):RuntimeWarning")
 def test_random_steps_v1_short(env_id):
-    """A short random run of the coupled model's ids in the default run (the 10,000 are slow)."""
+    """A short random run of the coupled model's ids in the default run (the 10,000 are slow).
+    Random actions can brake a wheel past the dig-in cap (Traverse-v1: a once-per-episode
+    validity warning); the subject here is the observation bounds, as in the long run."""
     _random_steps(env_id, 200)
