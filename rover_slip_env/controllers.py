@@ -547,8 +547,9 @@ class RouteOracle(_Base):
         xy = pose[:2]
         # the closest route point from the last one on (monotone), then the look-ahead point
         d = np.hypot(leg[self.k :, 0] - xy[0], leg[self.k :, 1] - xy[1])
-        self.k += int(np.argmin(d[: max(1, int(4 * self.lookahead / self.cell))]))
-        ahead = np.flatnonzero(np.hypot(leg[self.k :, 0] - xy[0], leg[self.k :, 1] - xy[1]) >= self.lookahead)
+        dk = int(np.argmin(d[: max(1, int(4 * self.lookahead / self.cell))]))
+        self.k += dk
+        ahead = np.flatnonzero(d[dk:] >= self.lookahead)
         target = leg[self.k + ahead[0]] if ahead.size else leg[-1]
         err = _wrap(math.atan2(target[1] - xy[1], target[0] - xy[0]) - pose[2])
         if abs(err) > math.radians(self.turn_in_place_deg):  # turn in place towards the route
@@ -587,8 +588,8 @@ def plan_route(
     ny, nx = X.shape
     idx = np.arange(nx * ny).reshape(ny, nx)
     rows, cols, w = [], [], []
-    for dj, di in ((0, 1), (1, 0), (1, 1), (1, -1)):
-        j0, j1 = (0, ny - dj) if dj >= 0 else (-dj, ny)
+    for dj, di in ((0, 1), (1, 0), (1, 1), (1, -1)):  # each undirected edge once (dj >= 0)
+        j0, j1 = 0, ny - dj
         i0, i1 = (0, nx - di) if di >= 0 else (-di, nx)
         a = idx[j0:j1, i0:i1]
         b = idx[j0 + dj : j1 + dj, i0 + di : i1 + di]
