@@ -11,7 +11,7 @@ import pytest
 from _helpers import deep_equal
 
 import rover_slip_env
-from rover_slip_env.envs import ENV_IDS, RoverSlipEnv, observation_table, randomize_soil
+from rover_slip_env.envs import ENV_IDS, OutsideModelWarning, RoverSlipEnv, observation_table, randomize_soil
 from rover_slip_env.envs.config import REWARD_TERMS, load_env_config
 from rover_slip_env.envs.observations import layout
 from rover_slip_env.physics import SoilError, load_soil
@@ -62,6 +62,9 @@ def test_gymnasium_check_env(env_id):
     env = gym.make(env_id, render_mode="rgb_array")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        # the one warning a user's CI lets through by name: random actions can take a -v1
+        # wheel outside the model (docs/reliability.md); every other warning fails the check
+        warnings.simplefilter("ignore", OutsideModelWarning)
         check_env(env.unwrapped)  # render check included (env has a spec)
     env.close()
 
@@ -74,6 +77,7 @@ def test_sb3_check_env(env_id):
     env = gym.make(env_id)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        warnings.simplefilter("ignore", OutsideModelWarning)  # as above
         check_env(env, warn=True)
     env.close()
 
@@ -98,7 +102,7 @@ def test_check_env_modes(kw):
 @pytest.mark.parametrize("env_id", CHECK_IDS)
 # random actions on the coupled model can brake a wheel past the dig-in law's cap (flagged in
 # info["wheel_invalid"] with a warning): this test's subject is the observation bounds
-@pytest.mark.filterwarnings("ignore:.*outside the model \\(warned once per episode\\):RuntimeWarning")
+@pytest.mark.filterwarnings("ignore::rover_slip_env.envs.OutsideModelWarning")
 def test_random_steps_single(env_id):
     env = gym.make(env_id, max_episode_steps=30)
     env.action_space.seed(3)

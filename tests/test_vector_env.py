@@ -118,7 +118,7 @@ V1_IDS = [i for i in ENV_IDS if i.endswith("-v1")]
 # random spinning on random soils digs a -v1 wheel past 0.8 R (the dig-in state), or brakes one
 # beyond the braking dig-in's cap: the env says so (info["wheel_invalid"], a RuntimeWarning once
 # per episode), which is not this test's subject
-@pytest.mark.filterwarnings("ignore:.*outside the model \\(warned once per episode\\):RuntimeWarning")
+@pytest.mark.filterwarnings("ignore::rover_slip_env.envs.OutsideModelWarning")
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_10000_random_steps_obs_in_space_finite(env_id):
     """10,000 random steps per id, as 200 sub-envs x 50 steps of the batched stepper."""
@@ -139,7 +139,7 @@ def test_2000_random_steps_obs_in_space_finite(env_id):
         pytest.param("RoverSlip/Traverse-v1", marks=pytest.mark.slow),
     ],
 )
-@pytest.mark.filterwarnings("ignore:.*outside the model \\(warned once per episode\\):RuntimeWarning")
+@pytest.mark.filterwarnings("ignore::rover_slip_env.envs.OutsideModelWarning")
 def test_random_steps_v1_short(env_id):
     """A short random run of the coupled model's ids in the default run (the 10,000 are slow).
     Random actions can brake a wheel past the dig-in cap (Traverse-v1: a once-per-episode

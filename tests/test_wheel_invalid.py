@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import rover_slip_env  # noqa: F401  (registers the ids)
+from rover_slip_env.envs import OutsideModelWarning
 from rover_slip_env.physics.sinkage_state import DEFAULT_DIG_IN, dig_in_target
 from rover_slip_env.physics.stepper import SINKAGE_VALIDITY
 
@@ -33,7 +34,7 @@ def _run(dig_in, steps=4):
 
 def test_capped_braking_dig_in_is_flagged_and_warns_once():
     params = DEFAULT_DIG_IN.__class__(**{**DEFAULT_DIG_IN.__dict__, **_LOW_CAP})
-    with pytest.warns(RuntimeWarning, match="dig-in target is capped") as rec:
+    with pytest.warns(OutsideModelWarning, match="dig-in target is capped") as rec:
         core, flags, _info = _run(_LOW_CAP)
     assert len([w for w in rec if "outside the model" in str(w.message)]) == 1
     ep = core.episode

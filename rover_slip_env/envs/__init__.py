@@ -42,6 +42,7 @@ from .config import (
     task_levels,
 )
 from .core import DEFAULT, RoverSlipCore
+from .infos import OutsideModelWarning
 from .observations import observation_table
 from .randomization import randomize_soil
 from .tasks import TASKS, Episode, Task
@@ -57,6 +58,7 @@ __all__ = [
     "ENV_VERSIONS",
     "TASKS",
     "Episode",
+    "OutsideModelWarning",
     "RoverSlipCore",
     "RoverSlipEnv",
     "RoverSlipVectorEnv",

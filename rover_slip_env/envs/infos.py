@@ -20,6 +20,7 @@ from .step_kernel import RESULT_DTYPE, info_values_rows
 
 __all__ = [
     "INFO_KEYS",
+    "OutsideModelWarning",
     "LEAN_INFO_KEYS",
     "info_arrays",
     "lean_info_arrays",
@@ -29,6 +30,15 @@ __all__ = [
     "sinkage_validity",
     "vector_info",
 ]
+
+class OutsideModelWarning(RuntimeWarning):
+    """A wheel of this episode left the contact model's range of validity (``info["wheel_invalid"]``):
+    sunk beyond ``SINKAGE_VALIDITY`` R, or (``-v1``) with a dig-in target capped. Warned once per
+    episode and row. Its own class so that a run with warnings as errors (``-W error``, a CI's
+    ``check_env``) can let it through by name:
+    ``-W ignore::rover_slip_env.envs.OutsideModelWarning``, or
+    ``warnings.simplefilter("ignore", OutsideModelWarning)``."""
+
 
 #: the keys of every info, in order (docs/envs.md, Info); ``reward_terms`` is a dict by term
 INFO_KEYS = (
@@ -229,7 +239,7 @@ def sinkage_validity(core, rows, invalid) -> np.ndarray:
                 warnings.warn(
                     f"{core.rover.name} on {ep.soil_names[r]}: {what} (info['wheel_invalid']); "
                     "results of this episode are outside the model (warned once per episode)",
-                    RuntimeWarning,
+                    OutsideModelWarning,
                     stacklevel=4,  # the env's step / reset
                 )
     return invalid
