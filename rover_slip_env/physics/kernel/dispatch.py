@@ -8,9 +8,10 @@ overload once, for the argument types of a first call through the dispatcher, an
 its compiled entry point directly (which still converts each argument, ~3 us for twenty).
 
 It is only correct while every argument keeps the type of that first call (dtype, ndim,
-layout, writeability, record layout). :meth:`BoundCall.__call__` therefore checks the cheap
-signature of each argument it was told may vary (``check``: positions of per-call arrays)
-and falls back to the dispatcher, which re-resolves, when one differs.
+layout, writeability, alignment, record layout). :meth:`BoundCall.__call__` therefore checks the
+cheap signature of each argument it was told may vary (``check``: positions of per-call
+arrays) unless it is the very object of the first call, and falls back to the dispatcher,
+which re-resolves, when one differs.
 """
 
 from __future__ import annotations
@@ -20,9 +21,14 @@ import numpy as np
 __all__ = ["BoundCall"]
 
 
+#: the array flags numba's type of an array depends on: its layout ('C', 'F' or 'A'), whether
+#: it is read-only, whether it is aligned (numpy's ``flags.num`` bits)
+_TYPE_FLAGS = 0x0001 | 0x0002 | 0x0100 | 0x0400  # C_CONTIGUOUS, F_CONTIGUOUS, ALIGNED, WRITEABLE
+
+
 def _array_key(a):
     if isinstance(a, np.ndarray):
-        return (a.dtype, a.ndim, a.flags.c_contiguous, a.flags.writeable)
+        return (a.dtype, a.ndim, a.flags.num & _TYPE_FLAGS)
     return type(a)
 
 
@@ -39,19 +45,27 @@ class BoundCall:
         self.first = dispatcher(*args)  # compiles or loads the overload; the first call's result
         sig = tuple(dispatcher.typeof_pyval(a) for a in args)
         self._entry = dispatcher.overloads[sig].entry_point
-        self._check = tuple(check)
-        self._keys = tuple(_array_key(args[i]) for i in self._check)
+        # (position, the first call's object there, its type key): an argument that is that very
+        # object again (the envs' persistent buffers) keeps its type and is not examined; numpy
+        # can make an array read-only in place (``a.flags.writeable = False``), which no caller
+        # of this class does to the buffers it passes
+        self._checks = tuple((i, args[i], _array_key(args[i])) for i in check)
+
+    def _same_types(self, args) -> bool:
+        for i, a0, k in self._checks:
+            a = args[i]
+            if a is not a0 and _array_key(a) != k:
+                return False
+        return True
 
     def entry_for(self, args):
         """The compiled entry point for ``args`` (the first call's types, else the dispatcher:
         it re-resolves), for a caller that repeats exactly these argument objects."""
-        for i, k in zip(self._check, self._keys, strict=True):
-            if _array_key(args[i]) != k:
-                return self.dispatcher
-        return self._entry
+        return self._entry if self._same_types(args) else self.dispatcher
 
     def __call__(self, *args):
-        for i, k in zip(self._check, self._keys, strict=True):
-            if _array_key(args[i]) != k:
+        for i, a0, k in self._checks:  # _same_types, inlined: this runs every env step
+            a = args[i]
+            if a is not a0 and _array_key(a) != k:
                 return self.dispatcher(*args)
         return self._entry(*args)
