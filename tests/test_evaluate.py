@@ -232,3 +232,36 @@ def test_bad_env_kwargs_fail_before_running(tmp_path):
     with pytest.raises(ValueError, match=r"scenario 'mud' .*mud"):
         evaluate(load_scenarios([p]), ["open_loop"], tmp_path / "o", episodes=1, progress=False, workers=1)
     assert not (tmp_path / "o" / "episodes.csv").exists()
+
+
+def test_version_moves_every_scenario_to_the_v1_id(tiny, tmp_path):
+    """``--version v1``: each scenario runs on its ``-v1`` id with its own keywords (same
+    episode as that id made directly: the coupled model, the -v1 reward); a non-RoverSlip id is
+    refused with the scenario's name."""
+    import gymnasium as gym
+
+    from rover_slip_env.tools.evaluate import episode_seed, run_episode, with_version
+
+    moved = with_version(tiny, "v1")
+    assert [sc.env_id for sc in moved[0].scenarios] == [
+        sc.env_id.replace("-v0", "-v1") for sc in tiny[0].scenarios
+    ]
+    assert [sc.env_kwargs for sc in moved[0].scenarios] == [sc.env_kwargs for sc in tiny[0].scenarios]
+    assert with_version(moved, "v0")[0].scenarios == tiny[0].scenarios  # round trip
+    sc = moved[0].scenarios[0]
+    row, _ = run_episode(sc, "open_loop", 0, max_steps=4)
+    env = gym.make(sc.env_id, max_episode_steps=4, **sc.env_kwargs)
+    env.reset(seed=episode_seed(sc.seed, 0))
+    ret = 0.0
+    for _ in range(4):
+        _, r, *_ = env.step(np.ones(6, dtype=np.float32))
+        ret += r
+    assert env.unwrapped.core.sim.model == "coupled"
+    assert float(row["return"]) == pytest.approx(ret, rel=1e-3)  # the CSV's 4 significant digits
+    v0_row, _ = run_episode(tiny[0].scenarios[0], "open_loop", 0, max_steps=4)
+    assert float(v0_row["return"]) != pytest.approx(ret, rel=0.05)  # the -v0 episode differs
+    from dataclasses import replace
+
+    odd = replace(tiny[0], scenarios=(replace(sc, name="odd", env_id="CartPole-v1"),))
+    with pytest.raises(ValueError, match="scenario 'odd'"):  # (load_scenarios refuses it already)
+        with_version([odd], "v1")

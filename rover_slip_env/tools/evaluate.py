@@ -1402,7 +1402,39 @@ def build_parser(prog: str = "rover-slip eval") -> argparse.ArgumentParser:
         help="rover model for every scenario (env keyword 'model'; default: each env id's: -v0 EDRES, "
         "-v1 coupled). Use a separate --out folder per model",
     )
+    p.add_argument(
+        "--version",
+        choices=["v0", "v1"],
+        default=None,
+        help="env id version for every scenario: RoverSlip/<Name>-vK becomes -<VERSION> (that version's "
+        "model, reward and rules; --model then overrides only the model; default: each set's ids). "
+        "Use a separate --out folder per version",
+    )
     return p
+
+
+def with_version(sets: Sequence[ScenarioSet], version: str) -> list[ScenarioSet]:
+    """The scenario sets with every scenario's id moved to ``version`` (``RoverSlip/<Name>-v0``
+    -> ``RoverSlip/<Name>-v1``): the scenario's own keywords stay, over that version's defaults."""
+    from ..envs import ENV_IDS, VERSIONS
+
+    if version not in VERSIONS:
+        raise ValueError(f"--version {version!r} is not allowed; allowed: {list(VERSIONS)}")
+    out = []
+    for s in sets:
+        scs = []
+        for sc in s.scenarios:
+            base, sep, v = sc.env_id.rpartition("-")
+            new_id = f"{base}-{version}"
+            if not sep or v not in VERSIONS or new_id not in ENV_IDS:
+                names = sorted({i.rsplit("-", 1)[0] for i in ENV_IDS})
+                raise ValueError(
+                    f"{s.path}: scenario {sc.name!r}: env_id {sc.env_id!r} is not a RoverSlip/<Name>-vK id "
+                    f"(allowed with --version: {names})"
+                )
+            scs.append(replace(sc, env_id=new_id))
+        out.append(replace(s, scenarios=tuple(scs)))
+    return out
 
 
 def with_model(sets: Sequence[ScenarioSet], model: str) -> list[ScenarioSet]:
@@ -1428,6 +1460,8 @@ def main(argv: Sequence[str] | None = None, prog: str = "rover-slip eval") -> in
 
             paths = sorted(str(p) for p in (config_dir() / "scenarios").glob("*.toml"))
         sets = load_scenarios(paths)
+        if a.version is not None:
+            sets = with_version(sets, a.version)
         if a.model is not None:
             sets = with_model(sets, a.model)
         ctrls = split_specs(a.controllers) if a.controllers else ["open_loop", "slip_control"]
