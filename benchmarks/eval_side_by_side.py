@@ -1,6 +1,6 @@
 """Side-by-side table of two `rover-slip eval` runs of the same scenarios (e.g. -v0 and -v1):
 per set (and group), controller and model: episodes, success, energy per metre, mean slip,
-max sinkage, plus each run's paired differences against open_loop (bootstrap CI).
+max sinkage, share of episodes outside the contact model, plus each run's paired differences against open_loop (bootstrap CI).
 
     python benchmarks/eval_side_by_side.py v0=results/eval_v0 v1=results/eval_v1 [--groups]
 """
@@ -26,9 +26,9 @@ def main(argv=None):
         label, _, folder = spec.partition("=")
         runs.append((label, read_rows(Path(folder) / "episodes.csv", repair=False)))
     keys = ["set"] + (["group"] if a.groups else [])
-    cols = "controller | model | episodes | success | energy/m (J/m) | mean slip | max sinkage (mm)"
+    cols = "controller | model | episodes | success | energy/m (J/m) | mean slip | max sinkage (mm) | outside model"
     print("| " + " | ".join(keys) + " | " + cols + " |")
-    print("|---" * (len(keys) + 7) + "|")
+    print("|---" * (len(keys) + 8) + "|")
     allrows = [r for _, rows in runs for r in rows]
     for kv in _ordered(tuple(r[k] for k in keys) for r in allrows):
         ordered = sorted(allrows, key=lambda r: r["controller"] != "open_loop")
@@ -41,7 +41,7 @@ def main(argv=None):
                 print(
                     f"| {' | '.join(kv)} | {c} | {label} | {m['n']} | {_g(m['success'], '.0%')} "
                     f"| {_g(m['energy_per_m'], '.0f')} | {_g(m['mean_slip'], '.3f')} "
-                    f"| {_g(m['max_sinkage_mm'], '.1f')} |"
+                    f"| {_g(m['max_sinkage_mm'], '.1f')} | {_g(m['outside'], '.0%')} |"
                 )
     for label, rows in runs:
         print(f"\n### {label}\n")

@@ -265,3 +265,34 @@ def test_version_moves_every_scenario_to_the_v1_id(tiny, tmp_path):
     odd = replace(tiny[0], scenarios=(replace(sc, name="odd", env_id="CartPole-v1"),))
     with pytest.raises(ValueError, match="scenario 'odd'"):  # (load_scenarios refuses it already)
         with_version([odd], "v1")
+
+
+def test_outside_model_steps_are_counted_not_warned(tiny):
+    """A -v1 episode that sinks a wheel beyond the model's validity (IARES on the DLR Mars
+    simulant at Earth g, full rate): its row counts the steps the env flagged in
+    info["wheel_invalid"], and the env's warning does not reach the console."""
+    import warnings
+    from dataclasses import replace
+
+    import gymnasium as gym
+
+    from rover_slip_env.tools.evaluate import episode_seed, run_episode, with_version
+
+    sc = with_version(tiny, "v1")[0].scenarios[0]
+    sc = replace(sc, env_kwargs={"soil": "dlr_mars_simulant", "g": 9.81})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", ".*out of date", DeprecationWarning)
+        row, _ = run_episode(sc, "open_loop", 0, max_steps=12)
+    env = gym.make(sc.env_id, max_episode_steps=12, **sc.env_kwargs)
+    env.reset(seed=episode_seed(sc.seed, 0))
+    flagged = 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for _ in range(12):
+            _, _, term, trunc, info = env.step(np.ones(6, dtype=np.float32))
+            flagged += bool(info["wheel_invalid"].any())
+            if term or trunc:
+                break
+    assert flagged > 0  # the case is outside the model (else this test shows nothing)
+    assert int(row["outside_model_steps"]) == flagged

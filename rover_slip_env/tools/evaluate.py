@@ -35,7 +35,10 @@ env's flags), the termination reason, steps and simulated time, horizontal path 
 metre ``energy_J / distance_m`` and the cost of transport ``energy_J / (M g distance_m)``,
 mean slip (mean over steps of the env's mean |slip| of the loaded wheels: the TRUE slip) and
 its distance-weighted mean ``mean_slip_dist``,
-max slip (largest |slip| of any loaded wheel), max sinkage, lateral drift (largest
+max slip (largest |slip| of any loaded wheel), max sinkage, ``outside_model_steps`` (steps
+with a wheel outside the contact model's validity, the env's ``info["wheel_invalid"]``; the
+summary's "outside model" column is the share of episodes with one: their figures are outside
+the model, and the env's once-per-episode warning is not repeated on the console), lateral drift (largest
 |cross-track error| from the straight line from the segment start to the current waypoint)
 and drift per metre (final |cross-track error| over the advance along that line), and the
 mean wheel command (mean |action|, fraction of the rate limit).
@@ -52,6 +55,7 @@ import os
 import re
 import shlex
 import sys
+import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field, replace
@@ -109,6 +113,7 @@ COLUMNS = (
     "mean_slip_dist",
     "max_slip",
     "max_sinkage_m",
+    "outside_model_steps",
     "lateral_drift_m",
     "drift_per_m",
     "mean_command",
@@ -517,10 +522,20 @@ def run_episode(
     An SB3 model is loaded once per process (and reused for its next episodes);
     ``trust_pickle`` allows its pickled files (runs code from them)."""
     from ..controllers import make_controller
-    from ..envs.rewards import end_reason
+    from ..envs import OutsideModelWarning
 
     ctrl = make_controller(controller, trust_pickle=trust_pickle, cache=True)
     env = make_env(scenario, ctrl.obs_mode, ctrl.action_mode, getattr(ctrl, "env_kwargs", None))
+    with warnings.catch_warnings():
+        # an episode outside the contact model is counted in its row (outside_model_steps), not
+        # warned once per episode on the console
+        warnings.simplefilter("ignore", OutsideModelWarning)
+        return _run_episode(scenario, controller, episode, max_steps, trace, ctrl, env)
+
+
+def _run_episode(scenario, controller, episode, max_steps, trace, ctrl, env):
+    from ..envs.rewards import end_reason
+
     try:
         core = env.unwrapped.core
         ctrl.bind(env)
@@ -531,6 +546,7 @@ def run_episode(
         xy = np.asarray(info["pose"][:2], dtype=float)
         dist = energy = slip_dist = ret = 0.0
         slips, max_slip, max_sink, cmds = [], 0.0, float(info["max_sinkage"]), []
+        outside = 0  # steps with a wheel outside the contact model (info["wheel_invalid"])
         drift, along_final, e_final = 0.0, 0.0, 0.0
         steps, term, trunc = 0, False, False
         records: list[dict[str, float]] | None = [] if trace else None
@@ -553,6 +569,7 @@ def run_episode(
             if loaded.any():
                 max_slip = max(max_slip, float(np.max(np.abs(ep.slip[0][loaded]))))
             max_sink = max(max_sink, float(info["max_sinkage"]))
+            outside += bool(np.any(info["wheel_invalid"]))
             cmds.append(float(np.mean(np.abs(action))))
             wp = ep.current_waypoint(0) if not info["is_success"] else ep.goal(0)
             d = wp - seg0
@@ -614,6 +631,7 @@ def run_episode(
             "mean_slip_dist": slip_dist / dist if dist > 1e-3 else nan,
             "max_slip": max_slip,
             "max_sinkage_m": max_sink,
+            "outside_model_steps": outside,
             "lateral_drift_m": drift,
             "drift_per_m": abs(e_final) / along_final if along_final > 0.05 else nan,
             "mean_command": float(np.mean(cmds)) if cmds else nan,
@@ -994,6 +1012,8 @@ def _agg(rows: list[dict[str, str]]) -> dict[str, float]:
         if moved
         else float("nan"),
         "max_sinkage_mm": 1000 * mean("max_sinkage_m"),
+        # share of the episodes with a step outside the contact model (a wheel's info["wheel_invalid"])
+        "outside": sum(_f(r, "outside_model_steps") > 0 for r in rows) / n if n else float("nan"),
         "distance": mean("distance_m"),
         "drift": mean("lateral_drift_m"),
         "drift_per_m": mean("drift_per_m"),
@@ -1004,7 +1024,8 @@ def _agg(rows: list[dict[str, str]]) -> dict[str, float]:
 
 _HEAD = (
     "| {first} | controller | episodes | success | blocked | energy/m (J/m) | CoT | mean slip | slip/m "
-    "| max sinkage (mm) | distance (m) | lateral drift (m) | drift/m | time (s) | mean command |"
+    "| max sinkage (mm) | outside model | distance (m) | lateral drift (m) | drift/m | time (s) "
+    "| mean command |"
 )
 
 
@@ -1016,7 +1037,8 @@ def _line(first, ctrl, a):
         f"| {first} | {ctrl} | {a['n']} | {g(a['success'], '.0%')} | {g(a['blocked'], '.0%')} "
         f"| {g(a['energy_per_m'], '.0f')} | {g(a['cot'], '.2f')} | {g(a['mean_slip'], '.3f')} "
         f"| {g(a['mean_slip_dist'], '.3f')} "
-        f"| {g(a['max_sinkage_mm'], '.1f')} | {g(a['distance'], '.2f')} | {g(a['drift'], '.2f')} "
+        f"| {g(a['max_sinkage_mm'], '.1f')} | {g(a['outside'], '.0%')} | {g(a['distance'], '.2f')} "
+        f"| {g(a['drift'], '.2f')} "
         f"| {g(a['drift_per_m'], '.3f')} | {g(a['time'], '.0f')} | {g(a['command'], '.2f')} |"
     )
 
@@ -1036,7 +1058,7 @@ def summary_tables(rows: list[dict[str, str]]) -> str:
     rows = sorted(rows, key=lambda r: (r["set"], r["scenario"], r["controller"], int(r["episode"])))
     ctrls = _ordered(r["controller"] for r in sorted(rows, key=lambda r: r["controller"] != "open_loop"))
     sets = _ordered(r["set"] for r in rows)
-    out = ["## Per scenario set and controller", "", _HEAD.format(first="set"), "|---" * 15 + "|"]
+    out = ["## Per scenario set and controller", "", _HEAD.format(first="set"), "|---" * 16 + "|"]
     for s in sets:
         for c in ctrls:
             sub = [r for r in rows if r["set"] == s and r["controller"] == c]
@@ -1049,7 +1071,7 @@ def summary_tables(rows: list[dict[str, str]]) -> str:
             f"## Set `{s}`: per group and controller",
             "",
             _HEAD.format(first="group"),
-            "|---" * 15 + "|",
+            "|---" * 16 + "|",
         ]
         for gname in _ordered(r["group"] for r in srows):
             for c in ctrls:
