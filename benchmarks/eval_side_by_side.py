@@ -1,6 +1,7 @@
 """Side-by-side table of two `rover-slip eval` runs of the same scenarios (e.g. -v0 and -v1):
 per set (and group), controller and model: episodes, success, energy per metre, mean slip,
-max sinkage, share of episodes outside the contact model, plus each run's paired differences against open_loop (bootstrap CI).
+max sinkage, share of episodes outside the contact model, plus each run's paired differences
+against open_loop (bootstrap CI).
 
     python benchmarks/eval_side_by_side.py v0=results/eval_v0 v1=results/eval_v1 [--groups]
 """
@@ -26,7 +27,8 @@ def main(argv=None):
         label, _, folder = spec.partition("=")
         runs.append((label, read_rows(Path(folder) / "episodes.csv", repair=False)))
     keys = ["set"] + (["group"] if a.groups else [])
-    cols = "controller | model | episodes | success | energy/m (J/m) | mean slip | max sinkage (mm) | outside model"
+    cols = "controller | model | episodes | success | energy/m (J/m) | mean slip | max sinkage (mm)"
+    cols += " | outside model"
     print("| " + " | ".join(keys) + " | " + cols + " |")
     print("|---" * (len(keys) + 8) + "|")
     allrows = [r for _, rows in runs for r in rows]
