@@ -3,6 +3,7 @@ docs/physics.md section 4)::
 
     python benchmarks/blocking_substep_convergence.py                 # the 45 cases, 4 sub-step lengths
     python benchmarks/blocking_substep_convergence.py --substeps 0.002,0.001 --only-mixed
+    python benchmarks/blocking_substep_convergence.py --substeps 0.001,0.0005 --edge-samples 241
 
 For each ``edge_substep`` (with ``edge_max_substeps`` raised so that the cap never lengthens a
 sub-step: 4 x the hub travel of a 1 s step over it), the 45 cases of
@@ -26,6 +27,9 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--substeps", default="0.002,0.001,0.0005,0.00025", help="edge_substep values, m")
     p.add_argument("--only-mixed", action="store_true", help="run only the cases mixed at 2 mm (faster)")
+    p.add_argument(
+        "--edge-samples", type=int, default=None, help="rim samples near an edge (default: the sim's, 61)"
+    )
     a = p.parse_args(argv)
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
     from test_edge_refinement import CONFIGS, _blocking_cases, crossings
@@ -42,10 +46,13 @@ def main(argv: list[str] | None = None) -> None:
         cap = max(64, int(np.ceil(4 * fastest * 1.0 / sub)))
         t = time.process_time()
         opts = {"edge_substep": sub, "edge_max_substeps": cap}
+        if a.edge_samples is not None:
+            opts["edge_samples"] = a.edge_samples
         out = np.array([crossings(cases, dt, rate, **opts) for dt, rate in CONFIGS])
         mixed = np.flatnonzero(out.any(0) & ~out.all(0))
+        samples = "" if a.edge_samples is None else f", {a.edge_samples} edge samples"
         print(
-            f"edge_substep {sub * 1e3:g} mm (cap {cap}): {len(mixed)} of {len(cases)} mixed, "
+            f"edge_substep {sub * 1e3:g} mm (cap {cap}{samples}): {len(mixed)} of {len(cases)} mixed, "
             f"{int(out[0].sum())} cross at (0.5 s, 1.0); {time.process_time() - t:.0f} s CPU"
         )
         for i in mixed:

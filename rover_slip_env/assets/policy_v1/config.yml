@@ -1,4 +1,4 @@
-hyperparams_file: /work/wt/i11/train/hyperparams/ppo.yml
+hyperparams_file: /work/main/train/hyperparams/ppo.yml
 hyperparams_entry: RoverSlip/SlopeClimb-v1
 algo: ppo
 env_id: RoverSlip/SlopeClimb-v1
@@ -26,24 +26,24 @@ hyperparams:
     log_std_init: -0.5
 run: {vec_env: auto, eval_freq: 25000, eval_episodes: 14, n_eval_envs: 7, eval_seed: 10000, save_freq: 50000,
   device: cpu, n_threads: 1, tensorboard: true, vec_env_resolved: native}
-command: python train/train.py --algo ppo --env RoverSlip/SlopeClimb-v1 --seed 0 --log-folder /work/notes/i11_logs
-  --max-minutes 82 --eval-freq 25000 --save-freq 50000 --no-progress-bar --n-threads 1
-argv: [train/train.py, --algo, ppo, --env, RoverSlip/SlopeClimb-v1, --seed, '0', --log-folder, /work/notes/i11_logs,
-  --max-minutes, '82', --eval-freq, '25000', --save-freq, '50000', --no-progress-bar, --n-threads, '1']
-cwd: /work/wt/i11
+command: python train/train.py --algo ppo --env RoverSlip/SlopeClimb-v1 --seed 0 --log-folder /work/train_v1r
+  --max-minutes 95 --eval-freq 25000 --save-freq 50000 --no-progress-bar --n-threads 1
+argv: [train/train.py, --algo, ppo, --env, RoverSlip/SlopeClimb-v1, --seed, '0', --log-folder, /work/train_v1r,
+  --max-minutes, '95', --eval-freq, '25000', --save-freq, '50000', --no-progress-bar, --n-threads, '1']
+cwd: /work/main
 versions: {python: 3.11.7, platform: Linux-6.18.44-fc-v2771-x86_64-with-glibc2.36, rover_slip_env: 0.1.0,
   gymnasium: 1.4.0, stable_baselines3: 2.9.2, torch: 2.13.0+cpu, numpy: 2.4.6}
-git_commit: d5f5132276b14841d7e4d85b92f3b7a9170a8d19
+git_commit: 499201a96483e239a2aa6ed7a23169bb8a86e738
 history:
-- start: '2026-12-16T22:52:20'
+- start: '2026-12-17T05:11:02'
   from_step: 0
-  argv: [train/train.py, --algo, ppo, --env, RoverSlip/SlopeClimb-v1, --seed, '0', --log-folder, /work/notes/i11_logs,
-    --max-minutes, '82', --eval-freq, '25000', --save-freq, '50000', --no-progress-bar, --n-threads, '1']
-  end: '2026-12-17T00:14:23'
-  to_step: 1093728
-  wall_s: 4920.1
-created: '2026-12-16T22:52:20'
-num_timesteps: 1093728
-status: stopped at --max-minutes 82.0
-train_wall_s: 4920.1
-last_eval: {timesteps: 1074656, mean_reward: 5.686399936676025, success_rate: 0.7857142857142857, best_mean_reward: 6.329481601715088}
+  argv: [train/train.py, --algo, ppo, --env, RoverSlip/SlopeClimb-v1, --seed, '0', --log-folder, /work/train_v1r,
+    --max-minutes, '95', --eval-freq, '25000', --save-freq, '50000', --no-progress-bar, --n-threads, '1']
+  end: '2026-12-17T05:53:31'
+  to_step: 1400000
+  wall_s: 2541.9
+created: '2026-12-17T05:11:02'
+num_timesteps: 1400000
+status: finished
+train_wall_s: 2541.9
+last_eval: {timesteps: 1399552, mean_reward: -0.08232797682285309, success_rate: 0.6428571428571429, best_mean_reward: 2.3116672039031982}
