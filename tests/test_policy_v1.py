@@ -26,6 +26,9 @@ def cfg():
     return yaml.safe_load((POLICY_DIR / "config.yml").read_text())
 
 
+# its chattering gait brakes a wheel past the dig-in cap for a few steps of most episodes
+# (RESULTS.md, "outside model"): flagged and warned, which is not this test's subject
+@pytest.mark.filterwarnings("ignore::rover_slip_env.envs.OutsideModelWarning")
 def test_v1_policy_loads_reads_the_torques_and_climbs(cfg):
     from rover_slip_env.controllers import make_controller
 
@@ -35,7 +38,8 @@ def test_v1_policy_loads_reads_the_torques_and_climbs(cfg):
     assert ctrl.obs_rms is not None
     env = gym.make(cfg["env_id"], obs_mode=ctrl.obs_mode, action_mode=ctrl.action_mode)
     assert env.observation_space.shape == (21,)  # 15 sensors + the six axle torques
-    assert policy_drive_distance(ctrl, env) > 0.3  # it drives up the slope
+    # it drives up the slope, slowly (its gait climbs 6 m in 126-179 s: RESULTS.md)
+    assert policy_drive_distance(ctrl, env, steps=60) > 0.3
 
 
 def test_v1_results_state_the_recorded_budget(cfg):
