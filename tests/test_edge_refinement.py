@@ -112,7 +112,8 @@ CONFIGS = ((0.5, 1.0), (0.25, 1.0), (1.0, 1.0), (0.5, 0.6), (0.5, 0.8))
     strict=True,
     reason="2 of the 45 cases still change outcome with dt / rate at the default options "
     "(iares wong_lete_sand 0.5 R, exomader marssim_sand 0.5 R; 8 of 45 with edge refinement off): "
-    "issue 11 item 3 is only partly met (see docs/physics.md section 4)",
+    "issue 11 item 3 is only partly met; finer sub-steps and rim searches move the mixed set "
+    "instead of shrinking it (1 of 45 at 1 mm, 3 at 0.5 mm, 5 with 241 samples: docs/physics.md section 4)",
 )
 def test_default_blocking_outcome_independent_of_dt_and_rate_on_the_blocking_set():
     """Issue 11 item 3: the 45 cases of configs/scenarios/blocking.toml, dt 0.25 / 0.5 /
