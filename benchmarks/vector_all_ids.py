@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import warnings
 
 import gymnasium as gym
 
@@ -24,6 +25,9 @@ def main() -> None:
     p.add_argument("--backend", default="numba", choices=("numba", "numpy"))
     p.add_argument("--json", default=None)
     a = p.parse_args()
+    from rover_slip_env.envs import OutsideModelWarning
+
+    warnings.simplefilter("ignore", OutsideModelWarning)  # random-free, full-rate runs; not the subject
     hc0 = bench._gym_env_rate(gym.make("HalfCheetah-v5"), 2000, 3, 50)
     out = {}
     print("| id | env-steps/s | ratio to HalfCheetah (start) | per core |")
