@@ -27,7 +27,7 @@ def main() -> None:
     a = p.parse_args()
     from rover_slip_env.envs import OutsideModelWarning
 
-    warnings.simplefilter("ignore", OutsideModelWarning)  # random-free, full-rate runs; not the subject
+    warnings.simplefilter("ignore", OutsideModelWarning)  # random actions brake -v1 wheels past the cap
     hc0 = bench._gym_env_rate(gym.make("HalfCheetah-v5"), 2000, 3, 50)
     out = {}
     print("| id | env-steps/s | ratio to HalfCheetah (start) | per core |")
