@@ -257,7 +257,8 @@ def test_version_moves_every_scenario_to_the_v1_id(tiny, tmp_path):
         _, r, *_ = env.step(np.ones(6, dtype=np.float32))
         ret += r
     assert env.unwrapped.core.sim.model == "coupled"
-    assert float(row["return"]) == pytest.approx(ret, rel=1e-3)  # the CSV's 4 significant digits
+    env.close()
+    assert float(row["return"]) == pytest.approx(ret, rel=1e-5)  # the CSV's 6 significant digits
     v0_row, _ = run_episode(tiny[0].scenarios[0], "open_loop", 0, max_steps=4)
     assert float(v0_row["return"]) != pytest.approx(ret, rel=0.05)  # the -v0 episode differs
     from dataclasses import replace
@@ -276,23 +277,39 @@ def test_outside_model_steps_are_counted_not_warned(tiny):
 
     import gymnasium as gym
 
+    from rover_slip_env.envs import OutsideModelWarning
     from rover_slip_env.tools.evaluate import episode_seed, run_episode, with_version
 
     sc = with_version(tiny, "v1")[0].scenarios[0]
     sc = replace(sc, env_kwargs={"soil": "dlr_mars_simulant", "g": 9.81})
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        warnings.filterwarnings("ignore", ".*out of date", DeprecationWarning)
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
         row, _ = run_episode(sc, "open_loop", 0, max_steps=12)
+    assert not [w for w in rec if issubclass(w.category, OutsideModelWarning)]
     env = gym.make(sc.env_id, max_episode_steps=12, **sc.env_kwargs)
-    env.reset(seed=episode_seed(sc.seed, 0))
-    flagged = 0
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
+    with pytest.warns(OutsideModelWarning):  # the env itself warns (and run_episode left no filter)
+        _, info = env.reset(seed=episode_seed(sc.seed, 0))
+        flagged = int(info["wheel_invalid"].any())
         for _ in range(12):
             _, _, term, trunc, info = env.step(np.ones(6, dtype=np.float32))
             flagged += bool(info["wheel_invalid"].any())
             if term or trunc:
                 break
+    env.close()
     assert flagged > 0  # the case is outside the model (else this test shows nothing)
     assert int(row["outside_model_steps"]) == flagged
+
+
+def test_writer_refuses_a_row_of_other_columns(tmp_path):
+    """A row that lacks a column (a Ray worker on an older version) or has an unknown one is
+    refused, not written with an empty field."""
+    from rover_slip_env.tools.evaluate import COLUMNS, append_row
+
+    row = {k: "1" for k in COLUMNS}
+    append_row(tmp_path / "ok.csv", row)
+    assert len(read_rows(tmp_path / "ok.csv")) == 1
+    short = {k: v for k, v in row.items() if k != "outside_model_steps"}
+    with pytest.raises(ValueError, match="missing \\['outside_model_steps'\\]"):
+        append_row(tmp_path / "bad.csv", short)
+    with pytest.raises(ValueError, match="unknown \\['colour'\\]"):
+        append_row(tmp_path / "bad.csv", {**row, "colour": "red"})

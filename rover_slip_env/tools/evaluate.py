@@ -526,121 +526,122 @@ def run_episode(
 
     ctrl = make_controller(controller, trust_pickle=trust_pickle, cache=True)
     env = make_env(scenario, ctrl.obs_mode, ctrl.action_mode, getattr(ctrl, "env_kwargs", None))
-    with warnings.catch_warnings():
-        # an episode outside the contact model is counted in its row (outside_model_steps), not
-        # warned once per episode on the console
-        warnings.simplefilter("ignore", OutsideModelWarning)
-        return _run_episode(scenario, controller, episode, max_steps, trace, ctrl, env)
+    try:
+        with warnings.catch_warnings():
+            # an episode outside the contact model is counted in its row (outside_model_steps),
+            # not warned once per episode on the console
+            warnings.simplefilter("ignore", OutsideModelWarning)
+            return _run_episode(scenario, controller, episode, max_steps, trace, ctrl, env)
+    finally:
+        env.close()
 
 
 def _run_episode(scenario, controller, episode, max_steps, trace, ctrl, env):
     from ..envs.rewards import end_reason
 
-    try:
-        core = env.unwrapped.core
-        ctrl.bind(env)
-        seed = episode_seed(scenario.seed, episode)
-        obs, info = env.reset(seed=seed)
-        ctrl.reset(info, obs)
-        mass_g = core.rover.mass * float(info["g"])
-        xy = np.asarray(info["pose"][:2], dtype=float)
-        dist = energy = slip_dist = ret = 0.0
-        slips, max_slip, max_sink, cmds = [], 0.0, float(info["max_sinkage"]), []
-        outside = 0  # steps with a wheel outside the contact model (info["wheel_invalid"])
-        drift, along_final, e_final = 0.0, 0.0, 0.0
-        steps, term, trunc = 0, False, False
-        records: list[dict[str, float]] | None = [] if trace else None
-        limit = max_steps if max_steps is not None else None
-        while True:
-            seg0 = core.episode.segment_start[0].copy()
-            action = ctrl.act(obs)
-            obs, r, term, trunc, info = env.step(action)
-            steps += 1
-            ret += float(r)
-            new = np.asarray(info["pose"][:2], dtype=float)
-            dd = float(np.linalg.norm(new - xy))
-            dist += dd
-            slip_dist += dd * float(info["mean_slip"])
-            xy = new
-            energy += float(info["energy"])
-            slips.append(float(info["mean_slip"]))
-            ep = core.episode  # read-only view of the per-row episode state
-            loaded = ep.loaded[0]
-            if loaded.any():
-                max_slip = max(max_slip, float(np.max(np.abs(ep.slip[0][loaded]))))
-            max_sink = max(max_sink, float(info["max_sinkage"]))
-            outside += bool(np.any(info["wheel_invalid"]))
-            cmds.append(float(np.mean(np.abs(action))))
-            wp = ep.current_waypoint(0) if not info["is_success"] else ep.goal(0)
-            d = wp - seg0
-            n = float(np.linalg.norm(d))
-            if n > 1e-9:
-                u = d / n
-                rel = xy - seg0
-                e_final = float(u[0] * rel[1] - u[1] * rel[0])
-                along_final = float(u @ rel)
-                drift = max(drift, abs(e_final))
-            if records is not None:
-                rec = {
-                    "step": steps,
-                    "time_s": float(info["sim_time"]),
-                    "x": float(xy[0]),
-                    "y": float(xy[1]),
-                    "mean_slip": float(info["mean_slip"]),
-                    "max_slip": float(np.max(np.abs(ep.slip[0]))),
-                    "command": float(np.mean(np.abs(action))),
-                    "command_left": float(np.mean(np.abs(action[[0, 2, 4]])))
-                    if action.shape == (6,)
-                    else 0.0,
-                    "command_right": float(np.mean(np.abs(action[[1, 3, 5]])))
-                    if action.shape == (6,)
-                    else 0.0,
-                    "speed": float(np.hypot(*ep.v_body[0, :2])),
-                    "cross_track": e_final,
-                }
-                rec.update(_controller_state(ctrl))
-                records.append(rec)
-            if term or trunc or (limit is not None and steps >= limit):
-                break
-        reason = end_reason(info, trunc) or "max_steps"  # max_steps: this run's own step cap
-        nan = float("nan")
-        row = {
-            "set": scenario.set,
-            "scenario": scenario.name,
-            "group": scenario.group,
-            "env_id": scenario.env_id,
-            "controller": controller,
-            "episode": episode,
-            "seed": seed,
-            "rover": core.rover.name,
-            "soil": info["soil"],
-            "terrain": info["terrain"],
-            "params": json.dumps(dict(scenario.params), sort_keys=True),
-            "success": bool(info["is_success"]),
-            "blocked": bool(info["blocked"]),
-            "tipped": bool(info["tipped"]),
-            "out_of_map": bool(info["out_of_map"]),
-            "termination": reason,
-            "steps": steps,
-            "time_s": float(info["sim_time"]),
-            "distance_m": dist,
-            "energy_J": energy,
-            "energy_per_m": energy / dist if dist > 1e-3 else nan,
-            "cost_of_transport": energy / (mass_g * dist) if dist > 1e-3 else nan,
-            "mean_slip": float(np.mean(slips)) if slips else nan,
-            "mean_slip_dist": slip_dist / dist if dist > 1e-3 else nan,
-            "max_slip": max_slip,
-            "max_sinkage_m": max_sink,
-            "outside_model_steps": outside,
-            "lateral_drift_m": drift,
-            "drift_per_m": abs(e_final) / along_final if along_final > 0.05 else nan,
-            "mean_command": float(np.mean(cmds)) if cmds else nan,
-            "return": ret,
-            "scenario_hash": scenario.key(),
-        }
-        return {k: _fmt(row[k]) for k in COLUMNS}, records
-    finally:
-        env.close()
+    core = env.unwrapped.core
+    ctrl.bind(env)
+    seed = episode_seed(scenario.seed, episode)
+    obs, info = env.reset(seed=seed)
+    ctrl.reset(info, obs)
+    mass_g = core.rover.mass * float(info["g"])
+    xy = np.asarray(info["pose"][:2], dtype=float)
+    dist = energy = slip_dist = ret = 0.0
+    slips, max_slip, max_sink, cmds = [], 0.0, float(info["max_sinkage"]), []
+    # steps with a wheel outside the contact model (info["wheel_invalid"]), the reset's included
+    outside = int(np.any(info["wheel_invalid"]))
+    drift, along_final, e_final = 0.0, 0.0, 0.0
+    steps, term, trunc = 0, False, False
+    records: list[dict[str, float]] | None = [] if trace else None
+    limit = max_steps if max_steps is not None else None
+    while True:
+        seg0 = core.episode.segment_start[0].copy()
+        action = ctrl.act(obs)
+        obs, r, term, trunc, info = env.step(action)
+        steps += 1
+        ret += float(r)
+        new = np.asarray(info["pose"][:2], dtype=float)
+        dd = float(np.linalg.norm(new - xy))
+        dist += dd
+        slip_dist += dd * float(info["mean_slip"])
+        xy = new
+        energy += float(info["energy"])
+        slips.append(float(info["mean_slip"]))
+        ep = core.episode  # read-only view of the per-row episode state
+        loaded = ep.loaded[0]
+        if loaded.any():
+            max_slip = max(max_slip, float(np.max(np.abs(ep.slip[0][loaded]))))
+        max_sink = max(max_sink, float(info["max_sinkage"]))
+        outside += bool(np.any(info["wheel_invalid"]))
+        cmds.append(float(np.mean(np.abs(action))))
+        wp = ep.current_waypoint(0) if not info["is_success"] else ep.goal(0)
+        d = wp - seg0
+        n = float(np.linalg.norm(d))
+        if n > 1e-9:
+            u = d / n
+            rel = xy - seg0
+            e_final = float(u[0] * rel[1] - u[1] * rel[0])
+            along_final = float(u @ rel)
+            drift = max(drift, abs(e_final))
+        if records is not None:
+            rec = {
+                "step": steps,
+                "time_s": float(info["sim_time"]),
+                "x": float(xy[0]),
+                "y": float(xy[1]),
+                "mean_slip": float(info["mean_slip"]),
+                "max_slip": float(np.max(np.abs(ep.slip[0]))),
+                "command": float(np.mean(np.abs(action))),
+                "command_left": float(np.mean(np.abs(action[[0, 2, 4]])))
+                if action.shape == (6,)
+                else 0.0,
+                "command_right": float(np.mean(np.abs(action[[1, 3, 5]])))
+                if action.shape == (6,)
+                else 0.0,
+                "speed": float(np.hypot(*ep.v_body[0, :2])),
+                "cross_track": e_final,
+            }
+            rec.update(_controller_state(ctrl))
+            records.append(rec)
+        if term or trunc or (limit is not None and steps >= limit):
+            break
+    reason = end_reason(info, trunc) or "max_steps"  # max_steps: this run's own step cap
+    nan = float("nan")
+    row = {
+        "set": scenario.set,
+        "scenario": scenario.name,
+        "group": scenario.group,
+        "env_id": scenario.env_id,
+        "controller": controller,
+        "episode": episode,
+        "seed": seed,
+        "rover": core.rover.name,
+        "soil": info["soil"],
+        "terrain": info["terrain"],
+        "params": json.dumps(dict(scenario.params), sort_keys=True),
+        "success": bool(info["is_success"]),
+        "blocked": bool(info["blocked"]),
+        "tipped": bool(info["tipped"]),
+        "out_of_map": bool(info["out_of_map"]),
+        "termination": reason,
+        "steps": steps,
+        "time_s": float(info["sim_time"]),
+        "distance_m": dist,
+        "energy_J": energy,
+        "energy_per_m": energy / dist if dist > 1e-3 else nan,
+        "cost_of_transport": energy / (mass_g * dist) if dist > 1e-3 else nan,
+        "mean_slip": float(np.mean(slips)) if slips else nan,
+        "mean_slip_dist": slip_dist / dist if dist > 1e-3 else nan,
+        "max_slip": max_slip,
+        "max_sinkage_m": max_sink,
+        "outside_model_steps": outside,
+        "lateral_drift_m": drift,
+        "drift_per_m": abs(e_final) / along_final if along_final > 0.05 else nan,
+        "mean_command": float(np.mean(cmds)) if cmds else nan,
+        "return": ret,
+        "scenario_hash": scenario.key(),
+    }
+    return {k: _fmt(row[k]) for k in COLUMNS}, records
 
 
 def _job(args):
@@ -793,6 +794,11 @@ class EpisodeWriter:
         self._w = csv.DictWriter(self._fh, fieldnames=COLUMNS, lineterminator="\n")
 
     def write(self, row: Mapping[str, str]) -> None:
+        if set(row) != set(COLUMNS):  # e.g. a Ray worker on another version of the package
+            missing, extra = sorted(set(COLUMNS) - set(row)), sorted(set(row) - set(COLUMNS))
+            raise ValueError(
+                f"episode row: columns missing {missing}, unknown {extra} (a worker on another version?)"
+            )
         _check_row(row)
         self._w.writerow(row)
         self._fh.flush()
@@ -983,6 +989,14 @@ def _f(r, k):
 MIN_MEAN_DISTANCE = 0.01
 
 
+def _share_outside(rows) -> float:
+    """Share of ``rows`` with ``outside_model_steps`` > 0; NaN when a row lacks the value."""
+    v = [_f(r, "outside_model_steps") for r in rows]
+    if not v or not all(math.isfinite(x) for x in v):
+        return float("nan")
+    return sum(x > 0 for x in v) / len(v)
+
+
 def _agg(rows: list[dict[str, str]]) -> dict[str, float]:
     n = len(rows)
     E = sum(_f(r, "energy_J") for r in rows)
@@ -1013,7 +1027,7 @@ def _agg(rows: list[dict[str, str]]) -> dict[str, float]:
         else float("nan"),
         "max_sinkage_mm": 1000 * mean("max_sinkage_m"),
         # share of the episodes with a step outside the contact model (a wheel's info["wheel_invalid"])
-        "outside": sum(_f(r, "outside_model_steps") > 0 for r in rows) / n if n else float("nan"),
+        "outside": _share_outside(rows),
         "distance": mean("distance_m"),
         "drift": mean("lateral_drift_m"),
         "drift_per_m": mean("drift_per_m"),
@@ -1211,7 +1225,9 @@ def write_summary(rows: list[dict[str, str]], path: str | Path, command: str | N
         "same slip weighted by the distance covered in each step (over all episodes); lateral "
         "drift: largest |cross-track error| from the start-to-waypoint line; drift/m: final "
         "|cross-track error| per metre of advance along it; mean command: mean |wheel command| "
-        "(fraction of the rate limit). A '-' is undefined: e.g. energy/m and slip/m when the "
+        "(fraction of the rate limit); outside model: share of episodes with a step (or the reset) "
+        "in which a wheel left the contact model's validity (info['wheel_invalid']: their figures "
+        "are outside the model). A '-' is undefined: e.g. energy/m and slip/m when the "
         "episodes moved less than 1 cm each on average (no energy per metre without metres).",
         "",
         summary_tables(rows),

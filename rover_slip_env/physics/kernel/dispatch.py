@@ -8,7 +8,7 @@ overload once, for the argument types of a first call through the dispatcher, an
 its compiled entry point directly (which still converts each argument, ~3 us for twenty).
 
 It is only correct while every argument keeps the type of that first call (dtype, ndim,
-layout, writeability, alignment, record layout). :meth:`BoundCall.__call__` therefore checks the
+layout, writeability, record layout). :meth:`BoundCall.__call__` therefore checks the
 cheap signature of each argument it was told may vary (``check``: positions of per-call
 arrays) unless it is the very object of the first call, and falls back to the dispatcher,
 which re-resolves, when one differs.
@@ -21,14 +21,14 @@ import numpy as np
 __all__ = ["BoundCall"]
 
 
-#: the array flags numba's type of an array depends on: its layout ('C', 'F' or 'A'), whether
-#: it is read-only, whether it is aligned (numpy's ``flags.num`` bits)
-_TYPE_FLAGS = 0x0001 | 0x0002 | 0x0100 | 0x0400  # C_CONTIGUOUS, F_CONTIGUOUS, ALIGNED, WRITEABLE
-
-
 def _array_key(a):
+    """What numba's type of ``a`` depends on: for an array its dtype, ndim, layout ('C' when
+    C-contiguous, else 'F' when F-contiguous, else 'A', as ``numba.typeof`` decides) and
+    writeability."""
     if isinstance(a, np.ndarray):
-        return (a.dtype, a.ndim, a.flags.num & _TYPE_FLAGS)
+        f = a.flags
+        layout = "C" if f.c_contiguous else "F" if f.f_contiguous else "A"
+        return (a.dtype, a.ndim, layout, f.writeable)
     return type(a)
 
 
