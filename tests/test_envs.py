@@ -157,9 +157,12 @@ def test_observations_fresh_float32():
 
 
 @pytest.mark.parametrize("env_id", CHECK_IDS)
+# random actions can brake a -v1 wheel past the dig-in cap (flagged and warned); not the subject
+@pytest.mark.filterwarnings("ignore::rover_slip_env.envs.OutsideModelWarning")
 def test_reward_is_sum_of_weighted_terms(env_id):
     weights = {"progress": 2.0, "energy": 0.3, "slip": 0.7, "sinkage": 0.11, "terminal": 5.0}
     env = gym.make(env_id, reward_weights=weights)
+    env.action_space.seed(1)  # (it was unseeded: CI drew actions that this machine never had)
     env.reset(seed=1)
     core = env.unwrapped.core
     assert core.weights == weights
