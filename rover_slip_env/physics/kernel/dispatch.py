@@ -64,8 +64,4 @@ class BoundCall:
         return self._entry if self._same_types(args) else self.dispatcher
 
     def __call__(self, *args):
-        for i, a0, k in self._checks:  # _same_types, inlined: this runs every env step
-            a = args[i]
-            if a is not a0 and _array_key(a) != k:
-                return self.dispatcher(*args)
-        return self._entry(*args)
+        return (self._entry if self._same_types(args) else self.dispatcher)(*args)
