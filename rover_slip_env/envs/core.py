@@ -341,13 +341,14 @@ class RoverSlipCore:
         self.sim.set_terrain_index(rows, [e.terrain_index for e in eps])
         self.sim.set_soils([e.soil for e in eps], rows)
         pose = np.empty((len(rows), 3))
+        g = np.empty(len(rows))
         for j, (r, e) in enumerate(zip(rows, eps, strict=True)):
             pose[j] = e.start
             ep.set_waypoints(r, e.waypoints)
             terrain = self.terrains[e.terrain_index]
-            soil_g = e.soil.g if e.soil is not None else terrain.soils[0].g
-            self.sim.set_gravity(soil_g if self.g_fixed is None else self.g_fixed, r)
+            g[j] = e.soil.g if e.soil is not None else terrain.soils[0].g
             ep.soil_names[r] = e.soil.name if e.soil is not None else "+".join(s.name for s in terrain.soils)
+        self.sim.set_gravity(g if self.g_fixed is None else self.g_fixed, rows)
         # a new episode starts at static sinkage (no dig-in)
         self._set_state_rows(rows, pose, np.zeros(len(rows)), None)
         ep.put(rows, steps=0, stall=0.0, waypoint=0, wheel_rates=0.0, v_body=0.0, validity_warned=False)

@@ -311,6 +311,20 @@ class SoilBatch:
         soils = list(soils)
         return cls(**{p: np.array([getattr(s, p) for s in soils]) for p in _BATCH_FIELDS})
 
+    def replaced(self, index, other: SoilBatch) -> SoilBatch:
+        """A copy with entries ``index`` (1-D indices into this (S,) batch) set to those of
+        ``other`` (shape (len(index),)); ``law`` keeps the longer string dtype of the two."""
+        index = np.asarray(index, dtype=np.int64)
+        if self.c.ndim != 1 or other.shape != index.shape:
+            raise ValueError(f"SoilBatch.replaced: {other.shape} entries for indices of shape {index.shape}")
+        arrays = {}
+        for p in _BATCH_FIELDS:
+            a, b = getattr(self, p), getattr(other, p)
+            out = np.array(a, dtype=np.result_type(a, b))
+            out[index] = b
+            arrays[p] = out
+        return SoilBatch(**arrays)
+
     def take(self, labels: np.ndarray) -> SoilBatch:
         labels = np.asarray(labels)
         return SoilBatch(

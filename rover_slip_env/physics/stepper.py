@@ -420,6 +420,7 @@ class RoverSim:
         self._warm_cmd = np.zeros((N, 6))
         self._warm_mlim = np.zeros((N, 6), dtype=bool)
         self._compiled = None
+        self._soil_batch: SoilBatch | None = None  # the table of self.soils (set_soils)
         self.set_soils(soils)
         self.backend = backend
         self.backend_note: str | None = None  # why backend="numba" runs on numpy (None: it does not)
@@ -471,11 +472,15 @@ class RoverSim:
             new_override[i] = s is not None
             if s is not None:
                 new_soils[i] = s
-        self._override, self._override_soils = new_override, new_soils
-        self._soil_batch = SoilBatch.stack(self.soils)
+        nt = len(self.world.soils)
+        if self._soil_batch is None or len(idx) >= self.n:
+            batch = SoilBatch.stack(self.world.soils + tuple(new_soils))
+        else:  # the rows' slots only (a partial reset: O(rows), not O(N))
+            batch = self._soil_batch.replaced(nt + idx, SoilBatch.stack([new_soils[i] for i in idx]))
+        self._override, self._override_soils, self._soil_batch = new_override, new_soils, batch
         self._place_cache = None
         self._warm_ok[idx] = False
-        self._repack()
+        self._repack(idx)
 
     def set_terrain_index(self, rovers, k) -> None:
         k = np.broadcast_to(np.asarray(k, dtype=np.int64), np.shape(np.atleast_1d(rovers)))
@@ -484,7 +489,7 @@ class RoverSim:
         self.terrain_index[np.atleast_1d(rovers)] = k
         self._place_cache = None
         self._warm_ok[np.atleast_1d(rovers)] = False
-        self._repack()
+        self._repack(np.atleast_1d(rovers))
 
     def set_gravity(self, g, rovers=None) -> None:
         """Gravity [m/s^2] of some rovers (default all), e.g. the body of a newly drawn soil."""
@@ -495,12 +500,12 @@ class RoverSim:
         self._g[idx] = g
         self._place_cache = None
         self._warm_ok[idx] = False
-        self._repack()
+        self._repack(idx)
 
-    def _repack(self) -> None:
-        """After a change of soils, gravity or terrain index: whether the compiled step covers
-        the sim now (a soil override may bring a stress-law soil to a coupled sim), and its
-        records re-packed before its next step."""
+    def _repack(self, rows=None) -> None:
+        """After a change of soils, gravity or terrain index of rows ``rows`` (None: any):
+        whether the compiled step covers the sim now (a soil override may bring a stress-law
+        soil to a coupled sim), and its records of those rows re-packed."""
         if getattr(self, "backend", "numpy") != "numba":
             return
         from .kernel.sim import CompiledStepper, unsupported_reason
@@ -510,7 +515,7 @@ class RoverSim:
         if self._use_compiled and self._compiled is None:
             self._compiled = CompiledStepper(self)
         elif self._compiled is not None:
-            self._compiled.invalidate()
+            self._compiled.invalidate(rows)
 
     def initial_state(self, x=0.0, y=0.0, yaw=0.0) -> RoverState:
         pose = np.stack(np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (x, y, yaw))), -1)

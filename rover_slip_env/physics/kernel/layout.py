@@ -89,6 +89,7 @@ SOIL_DTYPE = np.dtype(
         ("phi", "f8"),  # rad
         ("tan_phi", "f8"),  # -
         ("K_p", "f8"),  # -, passive earth pressure coefficient
+        ("shape_factor", "f8"),  # -, the Bekker wheel's sqrt(pi) G(n+1) / (sqrt(2) G(n+3/2)) (soil_law)
         ("side_wall", "?"),
         ("law", "i8"),  # LAW_BEKKER_JANOSI or LAW_WONG_REECE
     ]
@@ -162,21 +163,23 @@ EVAL_DTYPE = np.dtype(
 )
 
 
-def pack_rovers(sim) -> np.ndarray:
-    """ROVER_DTYPE records of a :class:`..stepper.RoverSim`'s rovers (copied: later changes of
-    the sim's soils, gravity or terrain index need a new pack)."""
+def pack_rovers(sim, rows=None) -> np.ndarray:
+    """ROVER_DTYPE records of a :class:`..stepper.RoverSim`'s rovers, or of rows ``rows``
+    (indices) only (copied: later changes of the sim's soils, gravity or terrain index need a
+    new pack of the rows they touch, :meth:`.sim.CompiledStepper.invalidate`)."""
     rb = sim.rover
-    out = np.zeros(sim.n, ROVER_DTYPE)
+    idx = np.arange(sim.n) if rows is None else np.asarray(rows, dtype=np.int64)
+    out = np.zeros(len(idx), ROVER_DTYPE)
     for f in ("mass", "com", "radius", "width", "hub_xy", "max_wheel_rate", "travel"):
-        out[f] = getattr(rb, f)
-    out["stall_torque"] = rb.stall_torque
-    out["no_load_speed"] = rb.no_load_speed
-    out["motor_power"] = rb.motor_power
-    out["g"] = sim.g
-    out["terrain"] = sim.terrain_index
+        out[f] = getattr(rb, f)[idx]
+    out["stall_torque"] = rb.stall_torque[idx]
+    out["no_load_speed"] = rb.no_load_speed[idx]
+    out["motor_power"] = rb.motor_power[idx]
+    out["g"] = sim.g[idx]
+    out["terrain"] = sim.terrain_index[idx]
     nt = len(sim.world.soils)
-    out["soil_override"] = np.where(sim._override, nt + np.arange(sim.n), -1)
-    out["coarse_substep"] = rb.radius / 4 if sim.max_substep is None else sim.max_substep
+    out["soil_override"] = np.where(sim._override[idx], nt + idx, -1)
+    out["coarse_substep"] = rb.radius[idx] / 4 if sim.max_substep is None else sim.max_substep
     return out
 
 
@@ -214,6 +217,10 @@ def pack_soils(soils) -> np.ndarray:
     for name in SOIL_DTYPE.names:
         if name == "law":
             out[name] = [LAWS.index(str(v)) for v in b.law]
+        elif name == "shape_factor":
+            from .soil_law import shape_factors
+
+            out[name] = shape_factors(np.ascontiguousarray(b.n, dtype=np.float64))
         else:
             out[name] = getattr(b, name)
     return out

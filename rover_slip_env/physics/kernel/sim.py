@@ -42,9 +42,12 @@ def unsupported_reason(sim) -> str | None:
     except ImportError as e:
         return f"the compiled placement is not available ({e}): the step runs on numpy"
     if sim.model == "coupled":
-        over = [s for s, o in zip(sim._override_soils, sim._override, strict=True) if o]
-        used = list(sim.world.soils) + over
-        stress = sorted({s.name for s in used if getattr(s, "law", "bekker_janosi") == "wong_reece"})
+        # the soils in use: the terrains' and the rovers' overrides (sim._soil_batch is the
+        # table of sim.soils: the terrains' soils, then one slot per rover)
+        nt = len(sim.world.soils)
+        used = sim._soil_batch.law == "wong_reece"
+        used[nt:] &= sim._override
+        stress = sorted({sim.soils[i].name for i in np.flatnonzero(used)})
         if stress:
             return (
                 f"model='coupled' with stress-law soils {stress} runs on numpy: the compiled "
@@ -80,10 +83,22 @@ class CompiledStepper:
         """(rovers, options, soils, placement work, placement scratch), packed if stale."""
         return self._params if self._params is not None else self._pack()
 
-    def invalidate(self) -> None:
-        """Re-pack the rovers, options and soils at the next step (after set_soils,
-        set_gravity, set_terrain_index)."""
-        self._params = None
+    def invalidate(self, rows=None) -> None:
+        """After set_soils, set_gravity or set_terrain_index: re-pack the rovers, options and
+        soils at the next step (``rows`` None), or re-pack now, in place, the records of rows
+        ``rows`` only (their rover records and override soils: an env's partial reset costs
+        O(rows), not O(N)). In place keeps the packed arrays the objects that the bound step
+        calls hold; the result is the full pack's, field for field (tests/test_kernel_inplace.py)."""
+        if rows is None or self._params is None:
+            self._params = None
+            return
+        rows = np.unique(np.asarray(rows, dtype=np.int64))
+        if rows.size == 0:
+            return
+        sim = self.sim
+        rovers, _, soils = self._params[:3]
+        rovers[rows] = pack_rovers(sim, rows)
+        soils[len(sim.world.soils) + rows] = pack_soils([sim._override_soils[i] for i in rows])
 
     def _pack(self):
         from .placement import placement_scratch

@@ -14,10 +14,11 @@ from __future__ import annotations
 import math
 
 import numba as nb
+import numpy as np
 
 from .._kernels import sinkage_newton1
 
-__all__ = ["shape_factor", "sinkage_bekker", "sinkage_soil"]
+__all__ = ["shape_factor", "shape_factors", "sinkage_bekker", "sinkage_bekker_c", "sinkage_soil"]
 
 _SQRT2 = math.sqrt(2.0)
 _SQRTPI = math.sqrt(math.pi)
@@ -34,9 +35,26 @@ def sinkage_bekker(Fn, R, b, n, k_c, k_phi):
     """Sinkage z [m] of a rigid wheel (radius R [m], width b [m]) under the normal force Fn [N]
     on a Bekker soil (n [-], k_c [N/m^(n+1)], k_phi [N/m^(n+2)]); Fn <= 0 gives 0.
     Scalar form of :func:`..wheel_soil.sinkage` (same branches, same Newton iteration)."""
+    return sinkage_bekker_c(Fn, R, b, n, k_c, k_phi, shape_factor(n))
+
+
+@nb.njit(cache=True)
+def shape_factors(n):
+    """:func:`shape_factor` of each element of ``n`` (the soil table's ``shape_factor`` field:
+    the same compiled expression, so a packed table gives bit for bit the sinkage that
+    :func:`sinkage_bekker` computes)."""
+    out = np.empty(n.shape[0])
+    for i in range(n.shape[0]):
+        out[i] = shape_factor(n[i])
+    return out
+
+
+@nb.njit(cache=True)
+def sinkage_bekker_c(Fn, R, b, n, k_c, k_phi, C):
+    """:func:`sinkage_bekker` with its shape factor ``C`` = :func:`shape_factor` ``(n)`` given
+    (two ``lgamma`` and an ``exp``, a fifth of the sinkage's cost, saved per call)."""
     if not Fn > 0.0:
         return 0.0
-    C = shape_factor(n)
     # branch l_c >= b: k = k_c / b + k_phi is constant -> closed form
     k_wide = k_c / b + k_phi
     z_wide = (Fn / (C * b * math.sqrt(R) * k_wide)) ** (1.0 / (n + 0.5))
@@ -58,4 +76,4 @@ def sinkage_bekker(Fn, R, b, n, k_c, k_phi):
 @nb.njit(cache=True)
 def sinkage_soil(Fn, soil, R, b):
     """:func:`sinkage_bekker` with the soil given as a :data:`.layout.SOIL_DTYPE` record."""
-    return sinkage_bekker(Fn, R, b, soil.n, soil.k_c, soil.k_phi)
+    return sinkage_bekker_c(Fn, R, b, soil.n, soil.k_c, soil.k_phi, soil.shape_factor)

@@ -26,8 +26,9 @@ from ..statics import FN_TOL
 
 __all__ = ["STATICS_WORK", "solve_contact_forces", "chol_solve6"]
 
-#: float64 scratch that :func:`solve_contact_forces` needs (A 6x18, M 6x6, rhs, lam, imposed, f).
-STATICS_WORK = 6 * 18 + 36 + 6 + 6 + 18 + 18
+#: float64 scratch that :func:`solve_contact_forces` needs (A 6x18, M 6x6, rhs, lam, imposed, f, the
+#: free-column list).
+STATICS_WORK = 6 * 18 + 36 + 6 + 6 + 18 + 18 + 18
 
 
 @nb.njit(cache=True)
@@ -73,6 +74,7 @@ def solve_contact_forces(contacts, com, frames, wrench, active, fmask, fval, for
     lam = work[150:156]
     imposed = work[156:174]
     f = work[174:192]
+    free = work[192:210]  # the free columns of the current active set, in order (as floats)
     for i in range(6):
         p0 = contacts[i, 0] - com[0]
         p1 = contacts[i, 1] - com[1]
@@ -91,21 +93,26 @@ def solve_contact_forces(contacts, com, frames, wrench, active, fmask, fval, for
         wn += wrench[r] * wrench[r]
     wn = math.sqrt(wn)
     for _ in range(7):
+        nfree = 0
         for c in range(18):
             i = c // 3
             imposed[c] = fval[i, c % 3] if (active[i] and fmask[i, c % 3]) else 0.0
+            if active[i] and not fmask[i, c % 3]:
+                free[nfree] = c
+                nfree += 1
         for r in range(6):
             acc = 0.0
             for c in range(18):
                 acc += A[r, c] * imposed[c]
             rhs[r] = wrench[r] - acc
+        # M = Am Am^T over the free columns, summed in column order (the reference's sum,
+        # its skipped terms never visited)
         for r in range(6):
             for s in range(r + 1):
                 acc = 0.0
-                for c in range(18):
-                    i = c // 3
-                    if active[i] and not fmask[i, c % 3]:
-                        acc += A[r, c] * A[s, c]
+                for k in range(nfree):
+                    c = int(free[k])
+                    acc += A[r, c] * A[s, c]
                 M[r, s] = acc
                 M[s, r] = acc
         tr = 0.0
