@@ -49,6 +49,7 @@ from .wheel_forward import (
     W_TAU,
     W_Z,
     dig_in_target,
+    kinematic_forces,
     kinematic_part,
     load_part,
     motor_torque_limit,
@@ -272,11 +273,12 @@ def _evaluate(c, soils, it, active, wk, dF):
         dig = c.dig[w]
         Fp, z, Rr, Rb, Fm, lc = load_part(Fs0, soil, R, c.b, g, dig, kappa)
         kinematic_part(Fp, z, Rr, Rb, Fm, lc, soil, R, vt, vl, rim, v_eps, wk[0])
-        Fp1, z1, Rr1, Rb1, Fm1, lc1 = load_part(Fs1, soil, R, c.b, g, dig, kappa)
-        kinematic_part(Fp1, z1, Rr1, Rb1, Fm1, lc1, soil, R, vt, vl, rim, v_eps, wk[1])
-        kinematic_part(Fp, z, Rr, Rb, Fm, lc, soil, R, vt + _FD_V, vl, rim, v_eps, wk[2])
-        kinematic_part(Fp, z, Rr, Rb, Fm, lc, soil, R, vt, vl + _FD_V, rim, v_eps, wk[3])
-        kinematic_part(Fp, z, Rr, Rb, Fm, lc, soil, R, vt, vl, rim + _FD_V, v_eps, wk[4])
+        # the finite differences read Ft, Fl and the torque only
+        Fp1, _, Rr1, Rb1, Fm1, lc1 = load_part(Fs1, soil, R, c.b, g, dig, kappa)
+        kinematic_forces(Fp1, Rr1, Rb1, Fm1, lc1, soil, R, vt, vl, rim, v_eps, wk[1])
+        kinematic_forces(Fp, Rr, Rb, Fm, lc, soil, R, vt + _FD_V, vl, rim, v_eps, wk[2])
+        kinematic_forces(Fp, Rr, Rb, Fm, lc, soil, R, vt, vl + _FD_V, rim, v_eps, wk[3])
+        kinematic_forces(Fp, Rr, Rb, Fm, lc, soil, R, vt, vl, rim + _FD_V, v_eps, wk[4])
         for k in range(NW_FORCES):
             it.W[k, w] = wk[0, k]
         it.Fn[w] = Fn

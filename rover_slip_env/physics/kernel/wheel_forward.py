@@ -90,20 +90,16 @@ def load_part(Fn, soil, R, b, g, dig, kappa):
     return Fp, z, Rr, Rb, Fm, lc
 
 
-@nb.njit(cache=True, error_model="numpy")
-def kinematic_part(Fp, z, Rr, Rb, Fm, lc, soil, R, v_t, v_l, rim, v_eps, out):
-    """The forward law at the load part ``(Fp, z, Rr, Rb, Fm, lc)`` of :func:`load_part` and
-    the kinematics ``(v_t, v_l, rim = R omega)`` [m/s]: writes the NW_FORCES results (indices
-    ``W_*``: Ft, Fl, Ft_shear, Fl_shear, torque, sinkage, slip, slip_angle, lateral_slip,
-    sigma, saturated (0/1), R_r, R_b) into ``out`` (a float array of length >= NW_FORCES)."""
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def _shear(Fp, Rr, Rb, Fm, lc, soil, v_t, v_l, rim, v_eps):
+    """The forces of :func:`kinematic_part`: ``(Ft, Fl, Ft_shear, Fl_shear, ref, dt, dl, dn,
+    rr, rb)`` (the net forces, the shear, and the intermediates the rest of its results use)."""
     loaded = Fp > 0
     ref = max(max(abs(rim), abs(v_t)), v_eps)
     dt_ = rim - v_t
     dl_ = -v_l
     dn = math.hypot(dt_, dl_)
     sig = min(dn / ref, 1.0)
-    lat = min(max(dl_ / ref, -1.0), 1.0)
-    beta = math.atan(v_l / max(abs(v_t), v_eps))
     # shear_force(sigma, 0, Fn): sign(s) F_m h(|s| l_c / K), s = sigma >= 0
     if sig > 0:
         F = Fm * shear_ratio(sig * lc / soil.K)
@@ -116,8 +112,34 @@ def kinematic_part(Fp, z, Rr, Rb, Fm, lc, soil, R, v_t, v_l, rim, v_eps, out):
         rr, rb = Rr, Rb
     else:
         Fts = Fls = rr = rb = 0.0
-    out[W_FT] = Fts - rr * smooth_sign(v_t / v_eps)
-    out[W_FL] = Fls - rb * smooth_sign(v_l / v_eps)
+    Ft = Fts - rr * smooth_sign(v_t / v_eps)
+    Fl = Fls - rb * smooth_sign(v_l / v_eps)
+    return Ft, Fl, Fts, Fls, ref, dt_, dl_, dn, rr, rb
+
+
+@nb.njit(cache=True, error_model="numpy")
+def kinematic_forces(Fp, Rr, Rb, Fm, lc, soil, R, v_t, v_l, rim, v_eps, out):
+    """Only ``out[W_FT]``, ``out[W_FL]``, ``out[W_TAU]`` of :func:`kinematic_part` (the same
+    expressions: the coupled solver's finite-difference evaluations read nothing else)."""
+    Ft, Fl, Fts, _, _, _, _, _, _, _ = _shear(Fp, Rr, Rb, Fm, lc, soil, v_t, v_l, rim, v_eps)
+    out[W_FT] = Ft
+    out[W_FL] = Fl
+    out[W_TAU] = R * Fts
+
+
+@nb.njit(cache=True, error_model="numpy")
+def kinematic_part(Fp, z, Rr, Rb, Fm, lc, soil, R, v_t, v_l, rim, v_eps, out):
+    """The forward law at the load part ``(Fp, z, Rr, Rb, Fm, lc)`` of :func:`load_part` and
+    the kinematics ``(v_t, v_l, rim = R omega)`` [m/s]: writes the NW_FORCES results (indices
+    ``W_*``: Ft, Fl, Ft_shear, Fl_shear, torque, sinkage, slip, slip_angle, lateral_slip,
+    sigma, saturated (0/1), R_r, R_b) into ``out`` (a float array of length >= NW_FORCES)."""
+    Ft, Fl, Fts, Fls, ref, dt_, dl_, dn, rr, rb = _shear(Fp, Rr, Rb, Fm, lc, soil, v_t, v_l, rim, v_eps)
+    loaded = Fp > 0
+    sig = min(dn / ref, 1.0)
+    lat = min(max(dl_ / ref, -1.0), 1.0)
+    beta = math.atan(v_l / max(abs(v_t), v_eps))
+    out[W_FT] = Ft
+    out[W_FL] = Fl
     out[W_FTS] = Fts
     out[W_FLS] = Fls
     out[W_TAU] = R * Fts
