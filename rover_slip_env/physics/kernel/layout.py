@@ -210,19 +210,28 @@ def pack_options(sim) -> np.ndarray:
 def pack_soils(soils) -> np.ndarray:
     """SOIL_DTYPE records of a sequence of Soil (e.g. ``RoverSim.soils``: the terrains' soils
     then the per-rover overrides, the table ``Placement.soil_index`` indexes)."""
-    from ..soil import LAWS, SoilBatch
+    from ..soil import SoilBatch
 
-    b = SoilBatch.stack(soils)
-    out = np.zeros(len(soils), SOIL_DTYPE)
+    return pack_soil_table(SoilBatch.stack(soils))
+
+
+def pack_soil_table(batch, index=None) -> np.ndarray:
+    """SOIL_DTYPE records of a (S,) :class:`..soil.SoilBatch` (``RoverSim._soil_batch``, the
+    table of ``RoverSim.soils``), or of its entries ``index`` only: array operations, no
+    Python per soil."""
+    from ..soil import LAWS
+    from .soil_law import shape_factors
+
+    idx = np.arange(batch.shape[0]) if index is None else np.asarray(index, dtype=np.int64)
+    out = np.zeros(len(idx), SOIL_DTYPE)
     for name in SOIL_DTYPE.names:
         if name == "law":
-            out[name] = [LAWS.index(str(v)) for v in b.law]
+            names, inv = np.unique(batch.law[idx], return_inverse=True)
+            out[name] = np.array([LAWS.index(str(v)) for v in names], dtype=np.int64)[inv.ravel()]
         elif name == "shape_factor":
-            from .soil_law import shape_factors
-
-            out[name] = shape_factors(np.ascontiguousarray(b.n, dtype=np.float64))
+            out[name] = shape_factors(np.ascontiguousarray(batch.n[idx], dtype=np.float64))
         else:
-            out[name] = getattr(b, name)
+            out[name] = getattr(batch, name)[idx]
     return out
 
 

@@ -28,7 +28,7 @@ from .layout import (
     STATE_DTYPE,
     pack_options,
     pack_rovers,
-    pack_soils,
+    pack_soil_table,
     state_records,
 )
 
@@ -76,39 +76,53 @@ class CompiledStepper:
         T = self._threads = max(int(nb.config.NUMBA_NUM_THREADS), 1)  # scratch: one per thread
         self._scratch = (np.zeros(T, EVAL_DTYPE), np.zeros(T, CTX_DTYPE), np.zeros((T, 4), ITER_DTYPE))
         self._params = None
+        self._pending: list[np.ndarray] = []  # rows changed since the last pack (invalidate)
         self._cache = None  # (the Placement handed to sim._place_cache, its records)
         self._active_all = np.ones(sim.n, dtype=bool)  # every row steps (RoverSim.step)
 
     def params(self):
-        """(rovers, options, soils, placement work, placement scratch), packed if stale."""
-        return self._params if self._params is not None else self._pack()
+        """(rovers, options, soils, placement work, placement scratch), packed if stale (the
+        rows changed since the last call re-packed in place, :meth:`invalidate`)."""
+        if self._params is None:
+            return self._pack()
+        if self._pending:
+            self._repack_rows()
+        return self._params
 
     def invalidate(self, rows=None) -> None:
         """After set_soils, set_gravity or set_terrain_index: re-pack the rovers, options and
-        soils at the next step (``rows`` None), or re-pack now, in place, the records of rows
-        ``rows`` only (their rover records and override soils: an env's partial reset costs
-        O(rows), not O(N)). In place keeps the packed arrays the objects that the bound step
-        calls hold; the result is the full pack's, field for field (tests/test_kernel_inplace.py)."""
+        soils at the next step (``rows`` None), or only the records of rows ``rows`` (their
+        rover records and override soils), in place, at the next :meth:`params`: an env's
+        partial reset costs O(rows), not O(N), and its three calls (terrain, soil, gravity)
+        one re-pack. In place keeps the packed arrays the objects that the bound step calls
+        hold; the result is the full pack's, field for field (tests/test_kernel_repack.py)."""
         if rows is None or self._params is None:
             self._params = None
+            self._pending = []
             return
-        rows = np.unique(np.asarray(rows, dtype=np.int64))
+        self._pending.append(np.asarray(rows, dtype=np.int64).ravel())
+
+    def _repack_rows(self) -> None:
+        rows = np.unique(np.concatenate(self._pending))
+        self._pending = []
         if rows.size == 0:
             return
         sim = self.sim
         rovers, _, soils = self._params[:3]
+        nt = len(sim.world.soils)
         rovers[rows] = pack_rovers(sim, rows)
-        soils[len(sim.world.soils) + rows] = pack_soils([sim._override_soils[i] for i in rows])
+        soils[nt + rows] = pack_soil_table(sim._soil_batch, nt + rows)
 
     def _pack(self):
         from .placement import placement_scratch
 
         sim = self.sim
         opts = pack_options(sim).reshape(1)
+        self._pending = []
         self._params = (
             pack_rovers(sim),
             opts,
-            pack_soils(sim.soils),
+            pack_soil_table(sim._soil_batch),
             np.zeros(self._threads, PLACEMENT_DTYPE),  # scratch per thread (~130 kB each), not per row
             placement_scratch(self._threads),
         )
@@ -120,7 +134,7 @@ class CompiledStepper:
 
         sim = self.sim
         N = sim.n
-        rovers, opts, soils, pl_work, pscr = self._params if self._params is not None else self._pack()
+        rovers, opts, soils, pl_work, pscr = self.params()
         if len(state.time) != N or np.shape(state.pose) != (N, 3):
             raise ValueError(
                 f"state must hold N = {N} rovers (pose (N, 3), time (N,)), got pose {np.shape(state.pose)}"
