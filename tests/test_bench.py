@@ -3,7 +3,7 @@
 import json
 
 from rover_slip_env import cli
-from rover_slip_env.tools.bench import format_table, run_benchmark
+from rover_slip_env.tools.bench import format_table, run_benchmark, vector_autoreset_rate
 
 
 def test_benchmark_tiny_configuration(tmp_path):
@@ -28,8 +28,18 @@ def test_benchmark_tiny_configuration(tmp_path):
     assert set(res["env_layer_s_per_step"]) == {"single_N1", "vector_N4"}
     assert all(v > 0 for v in res["env_layer_s_per_step"].values())
     assert res["single_env_threads"] == 1 and res["vector_env_steps_per_s_per_core"]["4"] > 0
+    a = res["vector_env_autoreset"]
+    assert a["n_envs"] == 4 and a["episode_steps"] == 50 and a["env_steps_per_s"] > 0
     table = format_table(res)
     assert "vector env, N = 4" in table and "kB per sub-env" in table and "per core" in table
+    assert "episodes of 50 steps" in table
+
+
+def test_autoreset_rate_counts_the_episode_ends():
+    # 4 envs truncated every 3 steps: about 4 / 3 episode ends per step (fewer with the
+    # reset step of Gymnasium's next-step autoreset), never none
+    a = vector_autoreset_rate("RoverSlip/FlatTraction-v0", 4, 6, 1, episode_steps=3)
+    assert 0.5 <= a["episode_ends_per_step"] <= 4 / 3 + 1e-12 and a["env_steps_per_s"] > 0
 
 
 def test_benchmark_cli_writes_json(tmp_path):

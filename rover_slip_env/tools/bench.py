@@ -5,6 +5,9 @@ Measures, in one run, with warm-up and the median over repeats:
 * single-env ``step()`` throughput through ``gymnasium.make`` for every env id;
 * vector-env throughput (env-steps/s) for several N (default 1, 64, 1024, 4096), through
   ``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")`` (one batched stepper);
+* the vector env in a training-like steady state at the largest N up to 1024: episodes
+  truncated at 50 steps, so ~N/50 rows start a new episode in every step (the figures above
+  time a few steps without resets);
 * the raw batched stepper (:class:`~rover_slip_env.physics.RoverSim`) without Gymnasium;
 * peak memory per sub-env (tracemalloc while building and stepping the vector env, over N,
   the terrains it shares excluded), and, in a fresh interpreter, the bytes of every per-row
@@ -167,6 +170,49 @@ def vector_env_rate(
     rate = n_envs * _median_rate(run, steps, repeats)
     env.close()
     return rate
+
+
+def vector_autoreset_rate(
+    env_id: str,
+    n_envs: int,
+    steps: int,
+    repeats: int,
+    episode_steps: int = 50,
+    backend: str | None = None,
+    info: str = "full",
+) -> dict:
+    """Env-steps/s of the vector env in a training-like steady state: episodes truncated at
+    ``episode_steps`` steps, so about ``n_envs / episode_steps`` rows start a new episode in
+    every step (Gymnasium's autoreset), after a warm-up past the first wave of truncations."""
+    import gymnasium as gym
+
+    import rover_slip_env  # noqa: F401
+
+    kw = _env_kwargs(backend, info)
+    env = gym.make_vec(
+        env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", max_episode_steps=episode_steps, **kw
+    )
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = [rng.uniform(-1, 1, env.action_space.shape).astype(np.float32) for _ in range(8)]
+    ends = [0, 0]
+
+    def run(n):
+        for i in range(n):
+            _, _, term, trunc, _ = env.step(actions[i % 8])
+            ends[0] += int(np.count_nonzero(term | trunc))
+            ends[1] += 1
+
+    run(episode_steps + 10)
+    ends[:] = [0, 0]
+    rate = n_envs * _median_rate(run, steps, repeats)
+    env.close()
+    return {
+        "n_envs": n_envs,
+        "episode_steps": episode_steps,
+        "env_steps_per_s": rate,
+        "episode_ends_per_step": ends[0] / max(ends[1], 1),
+    }
 
 
 def raw_stepper_rate(
@@ -390,7 +436,7 @@ def run_benchmark(
 
     check_backend(backend)
     ids = list(rover_slip_env.ENV_IDS if env_ids is None else env_ids)
-    jobs = 2 * len(vector_sizes) + 6 + int(compile_time)
+    jobs = 2 * len(vector_sizes) + 7 + int(compile_time)
     bar = tqdm(total=jobs, desc="bench", disable=not progress)
     n_cores = cores()
     res: dict = {
@@ -415,11 +461,15 @@ def run_benchmark(
         bar.update()
         res["raw_stepper_steps_per_s"][str(n)] = raw_stepper_rate(n, steps, repeats, backend=backend)
         bar.update()
+    n_layer = max([n for n in vector_sizes if n <= 1024] or [min(vector_sizes)])
+    res["vector_env_autoreset"] = vector_autoreset_rate(
+        DEFAULT_ENV, n_layer, max(5, 4 * vector_steps), repeats, backend=backend, info=info
+    )
+    bar.update()
     n_big = max(vector_sizes)
     res["memory"] = memory_per_env(DEFAULT_ENV, n_big)
     res["memory_rss"] = memory_rss(DEFAULT_ENV, n_big, backend=backend)
     bar.update()
-    n_layer = max([n for n in vector_sizes if n <= 1024] or [min(vector_sizes)])
     res["env_layer_s_per_step"] = {
         "single_N1": env_layer_seconds(DEFAULT_ENV, 0, max(20, single_steps)),
         f"vector_N{n_layer}": env_layer_seconds(DEFAULT_ENV, n_layer, max(5, 2 * vector_steps)),
@@ -435,6 +485,8 @@ def run_benchmark(
         res["ratios_to_halfcheetah"] = {
             "single_env_" + k: v / hc for k, v in res["single_env_steps_per_s"].items()
         } | {"vector_env_N" + k: v / hc for k, v in res["vector_env_steps_per_s"].items()}
+        a = res["vector_env_autoreset"]
+        res["ratios_to_halfcheetah"][f"vector_env_autoreset_N{a['n_envs']}"] = a["env_steps_per_s"] / hc
     return res
 
 
@@ -457,6 +509,13 @@ def format_table(res: dict) -> str:
         row(f"{DEFAULT_ENV} vector env, N = {k} (env-steps/s, {n_cores} cores{lean})", v)
         if k in per_core:
             row(f"{DEFAULT_ENV} vector env, N = {k} (env-steps/s per core)", per_core[k])
+    if "vector_env_autoreset" in res:
+        a = res["vector_env_autoreset"]
+        row(
+            f"{DEFAULT_ENV} vector env, N = {a['n_envs']}, episodes of {a['episode_steps']} steps "
+            f"({a['episode_ends_per_step']:.1f} resets per step; env-steps/s, {n_cores} cores{lean})",
+            a["env_steps_per_s"],
+        )
     for k, v in res["raw_stepper_steps_per_s"].items():
         row(f"raw RoverSim.step, N = {k} (rover-steps/s)", v)
     m = res["memory"]
