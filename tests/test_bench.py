@@ -2,6 +2,8 @@
 
 import json
 
+import numpy as np
+
 from rover_slip_env import cli
 from rover_slip_env.tools.bench import format_table, run_benchmark, vector_autoreset_rate
 
@@ -25,6 +27,7 @@ def test_benchmark_tiny_configuration(tmp_path):
     r = res["memory_rss"]
     # the episode arrays alone hold more than 1 kB per row (forces, waypoints, diagnostics)
     assert r["n_envs"] == 4 and r["row_buffer_bytes_per_env"] > 1000
+    assert r["rss_marginal_from"] == 2 and np.isfinite(r["rss_marginal_bytes_per_env"])
     assert set(res["env_layer_s_per_step"]) == {"single_N1", "vector_N4"}
     assert all(v > 0 for v in res["env_layer_s_per_step"].values())
     assert res["single_env_threads"] == 1 and res["vector_env_steps_per_s_per_core"]["4"] > 0
@@ -32,7 +35,7 @@ def test_benchmark_tiny_configuration(tmp_path):
     assert a["n_envs"] == 4 and a["episode_steps"] == 50 and a["env_steps_per_s"] > 0
     table = format_table(res)
     assert "vector env, N = 4" in table and "kB per sub-env" in table and "per core" in table
-    assert "episodes of 50 steps" in table
+    assert "episodes of 50 steps" in table and "marginal resident growth" in table
 
 
 def test_autoreset_rate_counts_the_episode_ends():

@@ -147,7 +147,12 @@ class RoverSlipCore:
         # --- per-row episode state (one dataclass, read-only outside: core.episode) ------------
         self._state = self.sim.initial_state()  # the state while the sim runs on numpy
         # the placement records the compiled step writes in place, held by the episode state
-        self._pl_rec = placement_to_records(self.sim.place(self._state))
+        if self.sim._use_compiled:  # (no (N, 6, K) temporaries of the numpy search, ~20x faster)
+            from ..physics.kernel.placement import place as place_records
+
+            self._pl_rec = place_records(self.sim, self._state, self.sim._compiled.terrain)
+        else:
+            self._pl_rec = placement_to_records(self.sim.place(self._state))
         pl_views = placement_views(self._pl_rec)
         self._ep = EpisodeState.zeros(self.n, self.task.max_waypoints, pl_views, copy=False)
         self._inplace: InPlaceStepper | None = None  # the compiled step's records (the state in them)

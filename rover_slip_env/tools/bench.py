@@ -189,9 +189,9 @@ def vector_autoreset_rate(
     import rover_slip_env  # noqa: F401
 
     kw = _env_kwargs(backend, info)
-    env = gym.make_vec(
-        env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", max_episode_steps=episode_steps, **kw
-    )
+    mode = "vector_entry_point"
+    kw["max_episode_steps"] = episode_steps
+    env = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode=mode, **kw)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     actions = [rng.uniform(-1, 1, env.action_space.shape).astype(np.float32) for _ in range(8)]
@@ -307,15 +307,19 @@ def row_buffer_bytes(core) -> int:
     return total
 
 
-def memory_rss(env_id: str, n_envs: int, steps: int = 3, backend: str | None = None) -> dict:
-    """In a fresh interpreter: the vector env's per-row buffer bytes and the resident-memory
-    growth of building, resetting and stepping it, each over ``n_envs`` (the terrains it
-    shares excluded from the growth)."""
+def _rss_run(env_id: str, n_envs: int, steps: int, backend: str | None) -> dict:
+    """One fresh interpreter: warm up a vector env of ``min(n_envs, PARALLEL_MIN_ROWS)`` rows
+    (the compiled entry points the measured env runs, serial or threaded, loaded and the
+    threading layer started: a fixed cost, not a per-row one), then the resident-memory growth
+    of building, resetting and stepping ``n_envs`` rows, and their per-row buffer bytes."""
+    from ..physics.kernel.step import PARALLEL_MIN_ROWS
+
     code = (
         "import json, sys; import numpy as np, gymnasium as gym, rover_slip_env; "
         "from rover_slip_env.tools import bench as b; a = json.loads(sys.argv[1]); "
-        "e0 = gym.make_vec(a['id'], num_envs=1, vectorization_mode='vector_entry_point', **a['kw']); "
-        "e0.reset(seed=0); e0.step(np.zeros(e0.action_space.shape, np.float32)); e0.close(); "
+        "e0 = gym.make_vec(a['id'], num_envs=a['warm'], vectorization_mode='vector_entry_point', **a['kw']); "
+        "e0.reset(seed=0); z0 = np.zeros(e0.action_space.shape, np.float32); e0.step(z0); e0.step(z0); "
+        "e0.close(); del e0; import gc; gc.collect(); "
         "r0 = b._rss_bytes(); "
         "e = gym.make_vec(a['id'], num_envs=a['n'], vectorization_mode='vector_entry_point', **a['kw']); "
         "e.reset(seed=0); z = np.zeros(e.action_space.shape, np.float32)\n"
@@ -325,19 +329,35 @@ def memory_rss(env_id: str, n_envs: int, steps: int = 3, backend: str | None = N
         "'row_buffer_bytes': b.row_buffer_bytes(c), "
         "'shared_terrain_bytes': int(w.heights.nbytes + w.labels.nbytes)}))"
     )
-    args = {"id": env_id, "n": n_envs, "steps": steps, "kw": _env_kwargs(backend)}
+    warm = min(n_envs, PARALLEL_MIN_ROWS)
+    args = {"id": env_id, "n": n_envs, "warm": warm, "steps": steps, "kw": _env_kwargs(backend)}
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
     out = subprocess.run(
         [sys.executable, "-c", code, json.dumps(args)], check=True, capture_output=True, text=True, env=env
     )
-    m = json.loads(out.stdout.strip().splitlines()[-1])
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def memory_rss(env_id: str, n_envs: int, steps: int = 3, backend: str | None = None) -> dict:
+    """In fresh interpreters: the vector env's per-row buffer bytes and the resident-memory
+    growth of building, resetting and stepping it, each over ``n_envs`` (the terrains it
+    shares excluded from the growth; the compiled code and the threading layer loaded by a
+    warm-up first, :func:`_rss_run`), and the marginal growth per sub-env between
+    ``n_envs // 2`` and ``n_envs`` rows (what one more sub-env costs, the fixed part gone)."""
+    m = _rss_run(env_id, n_envs, steps, backend)
     growth = m["rss_growth_bytes"] - m["shared_terrain_bytes"]
-    return {
+    out = {
         "n_envs": n_envs,
         **m,
         "row_buffer_bytes_per_env": m["row_buffer_bytes"] / n_envs,
         "rss_growth_bytes_per_env": growth / n_envs,
     }
+    half = n_envs // 2
+    if half >= 1 and n_envs - half >= 1:
+        h = _rss_run(env_id, half, steps, backend)
+        out["rss_marginal_bytes_per_env"] = (m["rss_growth_bytes"] - h["rss_growth_bytes"]) / (n_envs - half)
+        out["rss_marginal_from"] = half
+    return out
 
 
 def _startup_code(env_id: str, backend: str | None) -> str:
@@ -532,6 +552,11 @@ def format_table(res: dict) -> str:
             f"resident-memory growth {r['rss_growth_bytes_per_env'] / 1024:.2f} kB per sub-env "
             f"at N = {r['n_envs']} (/proc/self/statm, shared terrain excluded)"
         )
+        if "rss_marginal_bytes_per_env" in r:
+            lines.append(
+                f"memory: marginal resident growth {r['rss_marginal_bytes_per_env'] / 1024:.2f} kB per "
+                f"sub-env from N = {r['rss_marginal_from']} to {r['n_envs']}"
+            )
     if "env_layer_s_per_step" in res:
         parts = [f"{k}: {1e6 * v:,.0f} us" for k, v in res["env_layer_s_per_step"].items()]
         lines.append("env layer per step (RoverSim.step excluded): " + ", ".join(parts))

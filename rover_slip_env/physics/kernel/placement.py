@@ -390,7 +390,7 @@ def place(sim, state, terrain=None) -> np.ndarray:
     """PLACEMENT_DTYPE records of ``sim.place(state)`` computed by :func:`place_batch`
     (a convenience for tests and comparisons; ``terrain`` defaults to
     ``CompiledTerrain.from_sim(sim)``)."""
-    from .layout import pack_options, pack_rovers, pack_soils
+    from .layout import pack_options, pack_rovers, pack_soil_table
     from .terrain import CompiledTerrain
 
     T = CompiledTerrain.from_sim(sim) if terrain is None else terrain
@@ -400,8 +400,7 @@ def place(sim, state, terrain=None) -> np.ndarray:
     if state.dig_in is not None and sim.model == "coupled":
         dig = np.asarray(state.dig_in, dtype=float)
     out = np.zeros(n, PLACEMENT_DTYPE)
-    place_batch(
-        T, pack_rovers(sim), opts, pack_soils(sim.soils), np.ascontiguousarray(state.pose, dtype=float),
-        np.ascontiguousarray(dig), out, placement_scratch(1),
-    )
+    soils = pack_soil_table(sim._soil_batch)
+    pose = np.ascontiguousarray(state.pose, dtype=float)
+    place_batch(T, pack_rovers(sim), opts, soils, pose, np.ascontiguousarray(dig), out, placement_scratch(1))
     return out
