@@ -148,28 +148,41 @@ def single_thread_rates(
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def vector_env_rate(
-    env_id: str, n_envs: int, steps: int, repeats: int, backend: str | None = None, info: str = "full"
-) -> float:
+def _vector_rate(env_id, n_envs, steps, repeats, backend, info, episode_steps=None):
+    """(env-steps/s, episode ends per timed step) of the native vector env with seeded random
+    actions; ``episode_steps``: truncate episodes there and warm up past the first wave of
+    truncations (else one warm-up step)."""
     import gymnasium as gym
 
     import rover_slip_env  # noqa: F401
 
     kw = _env_kwargs(backend, info)
+    if episode_steps is not None:
+        kw["max_episode_steps"] = episode_steps
     env = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", **kw)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     shape = env.action_space.shape
     actions = [rng.uniform(-1, 1, shape).astype(np.float32) for _ in range(8)]
+    ends = [0, 0]  # episode ends, steps
 
     def run(n):
         for i in range(n):
-            env.step(actions[i % 8])
+            _, _, term, trunc, _ = env.step(actions[i % 8])
+            ends[0] += int(np.count_nonzero(term | trunc))
+            ends[1] += 1
 
-    run(1)
+    run(1 if episode_steps is None else episode_steps + 10)
+    ends[:] = [0, 0]
     rate = n_envs * _median_rate(run, steps, repeats)
     env.close()
-    return rate
+    return rate, ends[0] / max(ends[1], 1)
+
+
+def vector_env_rate(
+    env_id: str, n_envs: int, steps: int, repeats: int, backend: str | None = None, info: str = "full"
+) -> float:
+    return _vector_rate(env_id, n_envs, steps, repeats, backend, info)[0]
 
 
 def vector_autoreset_rate(
@@ -184,34 +197,12 @@ def vector_autoreset_rate(
     """Env-steps/s of the vector env in a training-like steady state: episodes truncated at
     ``episode_steps`` steps, so about ``n_envs / episode_steps`` rows start a new episode in
     every step (Gymnasium's autoreset), after a warm-up past the first wave of truncations."""
-    import gymnasium as gym
-
-    import rover_slip_env  # noqa: F401
-
-    kw = _env_kwargs(backend, info)
-    mode = "vector_entry_point"
-    kw["max_episode_steps"] = episode_steps
-    env = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode=mode, **kw)
-    env.reset(seed=0)
-    rng = np.random.default_rng(0)
-    actions = [rng.uniform(-1, 1, env.action_space.shape).astype(np.float32) for _ in range(8)]
-    ends = [0, 0]
-
-    def run(n):
-        for i in range(n):
-            _, _, term, trunc, _ = env.step(actions[i % 8])
-            ends[0] += int(np.count_nonzero(term | trunc))
-            ends[1] += 1
-
-    run(episode_steps + 10)
-    ends[:] = [0, 0]
-    rate = n_envs * _median_rate(run, steps, repeats)
-    env.close()
+    rate, ends = _vector_rate(env_id, n_envs, steps, repeats, backend, info, episode_steps)
     return {
         "n_envs": n_envs,
         "episode_steps": episode_steps,
         "env_steps_per_s": rate,
-        "episode_ends_per_step": ends[0] / max(ends[1], 1),
+        "episode_ends_per_step": ends,
     }
 
 
