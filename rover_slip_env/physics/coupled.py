@@ -410,15 +410,18 @@ def _lm(ctx, q, r, J, out, active, todo, iters, free=_ALL, rsel=_ALL):
         sp = np.maximum(np.linalg.norm(dq[:, :2], axis=-1), np.abs(dq[:, 2]) * sub.L)
         dq = dq * np.minimum(1.0, vmax[rows] / np.maximum(sp, 1e-300))[:, None] * alpha[rows, None]
         qt = q[rows] + dq
-        rt, Jt, outt = _evaluate(sub, qt, active[rows])
+        rt, _, _ = _evaluate(sub, qt, active[rows], jac=False)  # the Jacobian only where a step is taken
         mt = np.sum(rt[:, rsl] ** 2, -1)
         ok = np.isfinite(mt) & (mt < merit[rows])
         tiny = ok & (mt > merit[rows] * (1.0 - 1e-6))  # accepted, but no real progress
         iters[rows] += 1
         acc = rows[ok]
-        q[acc], r[acc], J[acc], merit[acc] = qt[ok], rt[ok], Jt[ok], mt[ok]
-        for k in out:
-            out[k] = _set_rows(out[k], acc, outt[k], ok)
+        if len(acc):
+            _, Jt, outt = _evaluate(sub if len(acc) == len(rows) else sub.take(ok), qt[ok], active[acc])
+            q[acc], r[acc], J[acc], merit[acc] = qt[ok], rt[ok], Jt, mt[ok]
+            every = np.ones(len(acc), dtype=bool)
+            for k in out:
+                out[k] = _set_rows(out[k], acc, outt[k], every)
         # accepted: a fuller Newton step next; rejected: backtrack (halve) and damp more
         mu[rows] = np.where(ok, np.maximum(mu[rows] / 4.0, 1e-12), mu[rows] * 2.0)
         alpha[rows] = np.where(ok, np.minimum(alpha[rows] * 2.0, 1.0), alpha[rows] * 0.5)
@@ -537,10 +540,10 @@ def solve_coupled(
         A = JtJ + (1e-14 * diag + 1e-300)[..., None] * np.eye(12)
         dq = -np.linalg.solve(A, np.einsum("nij,ni->nj", Jp, rp)[..., None])[..., 0]
         qt = q[pol] + dq
-        rt, Jt, outt = _evaluate(sub, qt, active[pol])
+        rt, _, outt = _evaluate(sub, qt, active[pol], jac=False)  # (nothing reads its Jacobian)
         ok = np.max(np.abs(rt), -1) <= res[pol]
         rows = pol[ok]
-        q[rows], r[rows], J[rows] = qt[ok], rt[ok], Jt[ok]
+        q[rows], r[rows] = qt[ok], rt[ok]
         out = {k: _set_rows(_copy(out[k]), rows, outt[k], ok) for k in out}
         res = np.max(np.abs(r), -1)
     converged = res <= NEWTON_TOL

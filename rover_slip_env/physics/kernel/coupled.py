@@ -118,6 +118,7 @@ ITER_DTYPE = np.dtype(
         ("vt", "f8", (6,)),  # m/s, contact-point velocity along t
         ("vl", "f8", (6,)),  # m/s, along l
         ("F", "f8", (3,)),  # N, net force minus the weight (world frame)
+        ("LP", "f8", (6, 6)),  # the wheels' load parts (Fn+, z, R_r, R_b, F_m, l_c): wheel_forward.load_part
     ]
 )
 
@@ -244,22 +245,16 @@ def _rows(c, f0, f1, f2, m0, m1, m2, out, col):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _evaluate(c, soils, it, active, wk, dF):
-    """Residual, Jacobian and per-wheel results at ``it.q`` (:func:`..coupled._evaluate`
-    with ``jac=True``), written into the iterate record ``it``. ``wk`` (5, NW_FORCES) and
-    ``dF`` (3, 5, 6) are scratch (the forward-difference stack and the derivatives of Ft, Fl,
-    torque in (Fn, v_t, v_l, R omega))."""
+def _residual(c, soils, it, active, wk):
+    """Residual and per-wheel results at ``it.q`` (:func:`..coupled._evaluate` with
+    ``jac=False``), written into the iterate record ``it`` (with the wheels' load parts,
+    ``it.LP``, which :func:`_jacobian` reads). ``wk`` (5, NW_FORCES) is scratch."""
     q = it.q
     x0, x1, x2 = q[0], q[1], q[2]
     lam0, lam1, lam2 = q[3], q[4], q[5]
     R, v_eps, kappa, g = c.R, c.v_eps, c.kappa, c.g
     F0 = F1 = F2 = 0.0
     M0 = M1 = M2 = 0.0
-    J = it.J
-    for i in range(12):
-        for j in range(12):
-            J[i, j] = 0.0
-    steps = (0.0, c.hF, _FD_V, _FD_V, _FD_V)
     for w in range(6):
         vt = c.Kt[w, 0] * x0 + c.Kt[w, 1] * x1 + c.Kt[w, 2] * x2
         vl = c.Kl[w, 0] * x0 + c.Kl[w, 1] * x1 + c.Kl[w, 2] * x2
@@ -269,25 +264,15 @@ def _evaluate(c, soils, it, active, wk, dF):
         rim = R * (0.0 if held else q[6 + w])
         soil = soils[c.sidx[w]]
         Fs0 = Fn if active[w] else 0.0
-        Fs1 = Fn + c.hF if active[w] else 0.0
-        dig = c.dig[w]
-        Fp, z, Rr, Rb, Fm, lc = load_part(Fs0, soil, R, c.b, g, dig, kappa)
+        Fp, z, Rr, Rb, Fm, lc = load_part(Fs0, soil, R, c.b, g, c.dig[w], kappa)
+        it.LP[0, w], it.LP[1, w], it.LP[2, w] = Fp, z, Rr
+        it.LP[3, w], it.LP[4, w], it.LP[5, w] = Rb, Fm, lc
         kinematic_part(Fp, z, Rr, Rb, Fm, lc, soil, R, vt, vl, rim, v_eps, wk[0])
-        # the finite differences read Ft, Fl and the torque only
-        Fp1, _, Rr1, Rb1, Fm1, lc1 = load_part(Fs1, soil, R, c.b, g, dig, kappa)
-        kinematic_forces(Fp1, Rr1, Rb1, Fm1, lc1, soil, R, vt, vl, rim, v_eps, wk[1])
-        kinematic_forces(Fp, Rr, Rb, Fm, lc, soil, R, vt + _FD_V, vl, rim, v_eps, wk[2])
-        kinematic_forces(Fp, Rr, Rb, Fm, lc, soil, R, vt, vl + _FD_V, rim, v_eps, wk[3])
-        kinematic_forces(Fp, Rr, Rb, Fm, lc, soil, R, vt, vl, rim + _FD_V, v_eps, wk[4])
         for k in range(NW_FORCES):
             it.W[k, w] = wk[0, k]
         it.Fn[w] = Fn
         it.vt[w] = vt
         it.vl[w] = vl
-        for k in range(1, 5):
-            dF[0, k, w] = (wk[k, W_FT] - wk[0, W_FT]) / steps[k]
-            dF[1, k, w] = (wk[k, W_FL] - wk[0, W_FL]) / steps[k]
-            dF[2, k, w] = (wk[k, W_TAU] - wk[0, W_TAU]) / steps[k]
         Ft, Fl = wk[0, W_FT], wk[0, W_FL]
         n, t, l = c.fr[w, 0], c.fr[w, 1], c.fr[w, 2]
         f0 = Fn * n[0] + Ft * t[0] + Fl * l[0]
@@ -312,6 +297,64 @@ def _evaluate(c, soils, it, active, wk, dF):
     r[3] = (F0 * nz[0] + F1 * nz[1] + F2 * nz[2]) / mg
     r[4] = (M0 * bx[0] + M1 * bx[1] + M2 * bx[2]) / mgL
     r[5] = (M0 * by[0] + M1 * by[1] + M2 * by[2]) / mgL
+    # motor rows (smoothed Fischer-Burmeister; a wheel commanded to 0 is held at rest)
+    for w in range(6):
+        om = q[6 + w]
+        if c.cmd[w] == 0:
+            r[6 + w] = om / c.w_ref
+        else:
+            a, m, _, _, rho = _motor_terms(c, w, om, it.W[W_TAU, w])
+            s = a + m
+            if s > 0:
+                r[6 + w] = (2 * a * m - FB_EPS**2) / (s + rho)
+            else:
+                r[6 + w] = s - rho
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def _motor_terms(c, w, om, tau):
+    """Wheel ``w``'s Fischer-Burmeister terms at rate ``om`` and torque ``tau``: ``(a, m,
+    m_raw, dtlim, rho)`` (:func:`..coupled._evaluate`'s motor rows)."""
+    sc = c.sc[w]
+    tlim, dtlim = motor_torque_limit(om, c.stall, c.noload, c.power)
+    a = (abs(c.cmd[w]) - sc * om) / c.w_ref
+    m_raw = (tlim - sc * tau) / c.tau_ref
+    m = 1e3 if np.isnan(m_raw) else min(m_raw, 1e3)
+    rho = math.sqrt(a * a + m * m + FB_EPS**2)
+    return a, m, m_raw, dtlim, rho
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _jacobian(c, soils, it, active, wk, dF):
+    """The Jacobian ``it.J`` at the iterate ``it`` that :func:`_residual` evaluated (its load
+    parts, per-wheel results and velocities): forward differences of the wheel law in its
+    four per-wheel inputs (Fn, v_t, v_l, R omega), analytic in the rest
+    (:func:`..coupled._evaluate` with ``jac=True``). ``wk`` (5, NW_FORCES) and ``dF`` (3, 5,
+    6) are scratch (the difference stack and the derivatives of Ft, Fl, torque)."""
+    q = it.q
+    R, v_eps, kappa, g = c.R, c.v_eps, c.kappa, c.g
+    J = it.J
+    for i in range(12):
+        for j in range(12):
+            J[i, j] = 0.0
+    steps = (0.0, c.hF, _FD_V, _FD_V, _FD_V)
+    for w in range(6):
+        vt, vl, Fn = it.vt[w], it.vl[w], it.Fn[w]
+        held = c.cmd[w] == 0
+        rim = R * (0.0 if held else q[6 + w])
+        soil = soils[c.sidx[w]]
+        Fs1 = Fn + c.hF if active[w] else 0.0
+        Fp, Rr, Rb, Fm, lc = it.LP[0, w], it.LP[2, w], it.LP[3, w], it.LP[4, w], it.LP[5, w]
+        # the finite differences read Ft, Fl and the torque only
+        Fp1, _, Rr1, Rb1, Fm1, lc1 = load_part(Fs1, soil, R, c.b, g, c.dig[w], kappa)
+        kinematic_forces(Fp1, Rr1, Rb1, Fm1, lc1, soil, R, vt, vl, rim, v_eps, wk[1])
+        kinematic_forces(Fp, Rr, Rb, Fm, lc, soil, R, vt + _FD_V, vl, rim, v_eps, wk[2])
+        kinematic_forces(Fp, Rr, Rb, Fm, lc, soil, R, vt, vl + _FD_V, rim, v_eps, wk[3])
+        kinematic_forces(Fp, Rr, Rb, Fm, lc, soil, R, vt, vl, rim + _FD_V, v_eps, wk[4])
+        for k in range(1, 5):
+            dF[0, k, w] = (wk[k, W_FT] - it.W[W_FT, w]) / steps[k]
+            dF[1, k, w] = (wk[k, W_FL] - it.W[W_FL, w]) / steps[k]
+            dF[2, k, w] = (wk[k, W_TAU] - it.W[W_TAU, w]) / steps[k]
     # Jacobian of the equilibrium rows
     for k in range(3):  # twist columns
         s0 = s1 = s2 = 0.0
@@ -355,24 +398,13 @@ def _evaluate(c, soils, it, active, wk, dF):
         d2 = (t[2] * dF[0, 4, w] + l[2] * dF[1, 4, w]) * R
         m0, m1, m2 = _cross(c.p[w, 0], c.p[w, 1], c.p[w, 2], d0, d1, d2)
         _rows(c, d0, d1, d2, m0, m1, m2, J, 6 + w)
-    # motor rows (smoothed Fischer-Burmeister; a wheel commanded to 0 is held at rest)
+    # motor rows
     wr, tr = c.w_ref, c.tau_ref
     for w in range(6):
         om = q[6 + w]
         held = c.cmd[w] == 0
         sc = c.sc[w]
-        tau = it.W[W_TAU, w]
-        tlim, dtlim = motor_torque_limit(om, c.stall, c.noload, c.power)
-        a = (abs(c.cmd[w]) - sc * om) / wr
-        m_raw = (tlim - sc * tau) / tr
-        m = 1e3 if np.isnan(m_raw) else min(m_raw, 1e3)
-        rho = math.sqrt(a * a + m * m + FB_EPS**2)
-        s = a + m
-        if s > 0:
-            fb = (2 * a * m - FB_EPS**2) / (s + rho)
-        else:
-            fb = s - rho
-        r[6 + w] = om / wr if held else fb
+        a, m, m_raw, dtlim, rho = _motor_terms(c, w, om, it.W[W_TAU, w])
         da = 1.0 - a / rho
         dm = 1.0 - m / rho if m_raw < 1e3 else 0.0
         coef = 0.0 if held else dm * (-sc) / tr
@@ -394,6 +426,14 @@ def _evaluate(c, soils, it, active, wk, dF):
 
 
 @nb.njit(cache=True, error_model="numpy")
+def _evaluate(c, soils, it, active, wk, dF):
+    """Residual, Jacobian and per-wheel results at ``it.q`` (:func:`..coupled._evaluate`
+    with ``jac=True``): :func:`_residual`, then :func:`_jacobian`."""
+    _residual(c, soils, it, active, wk)
+    _jacobian(c, soils, it, active, wk, dF)
+
+
+@nb.njit(cache=True, error_model="numpy")
 def _copy_iter(src, dst):
     for i in range(12):
         dst.q[i] = src.q[i]
@@ -409,6 +449,9 @@ def _copy_iter(src, dst):
         dst.vl[w] = src.vl[w]
     for x in range(3):
         dst.F[x] = src.F[x]
+    for k in range(6):
+        for w in range(6):
+            dst.LP[k, w] = src.LP[k, w]
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -472,12 +515,13 @@ def _lm(c, soils, cur, trial, active, iters, k0, wk, dF, A, gv, dx):
         fac = min(1.0, vmax / max(sp, 1e-300))
         for i in range(12):
             dq[i] = cur.q[i] + dq[i] * fac * alpha
-        _evaluate(c, soils, trial, active, wk, dF)
+        _residual(c, soils, trial, active, wk)  # the Jacobian only where the step is taken
         mt = _sumsq(trial.r, k0)
         ok = np.isfinite(mt) and mt < merit
         tiny = ok and mt > merit * (1.0 - 1e-6)
         iters += 1
         if ok:
+            _jacobian(c, soils, trial, active, wk, dF)
             _copy_iter(trial, cur)
             merit = mt
             mu = max(mu / 4.0, 1e-12)
@@ -626,7 +670,7 @@ def coupled_eval_row(rover, opts, soils, pl, state, omega, ed, out, ctx, its):
         _solve(A, gv, 12, dx)
         for i in range(12):
             aux.q[i] = cur.q[i] - dx[i]
-        _evaluate(c, soils, aux, act, wk, dF)
+        _residual(c, soils, aux, act, wk)  # (nothing reads the polished iterate's Jacobian)
         if _maxabs(aux.r, 0) <= res:
             _copy_iter(aux, cur)
         res = _maxabs(cur.r, 0)
