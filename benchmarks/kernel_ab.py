@@ -26,7 +26,9 @@ flat       level dry sand, 256 rovers turning (the EDRES sub-step reuse applies)
 flat_soils the same with four soils over the rows (one override per rover)
 slope      a 5 deg plane (planar fast path; every sub-step placed and evaluated)
 mixed      the shipped mixed_soil DEM (the general contact search, a soil map)
-flat_coupled, slope_coupled  the coupled model (``-v1``), 64 rovers
+flat_coupled, slope_coupled  the coupled model (``-v1``), 64 rovers, the command held
+new_command the coupled model on level ground, a new random command at the timed step
+           (in -100..100 %: what an RL policy's random actions give the solver)
 ========== =====================================================================
 
 The first run with a new base compiles its kernels (a few minutes; cached in the work folder).
@@ -49,7 +51,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-CASES = ("flat", "flat_soils", "slope", "mixed", "flat_coupled", "slope_coupled")
+CASES = ("flat", "flat_soils", "slope", "mixed", "flat_coupled", "slope_coupled", "new_command")
 SOILS4 = ("dry_sand", "dlr_mars_simulant", "wong_snow_us", "wong_lete_sand")
 BASE_NAME = "rover_slip_env_base"
 
@@ -90,7 +92,7 @@ def workload(pkg: str, case: str):
     L = import_module(f"{pkg}.physics.kernel.layout")
     S = import_module(f"{pkg}.physics.kernel.sim")
     rover = ph.load_rover("iares")
-    coupled = case.endswith("_coupled")
+    coupled = case.endswith("_coupled") or case == "new_command"
     n = 64 if coupled else 256
     rng = np.random.default_rng(0)
     soils = None
@@ -111,6 +113,8 @@ def workload(pkg: str, case: str):
     om = rng.uniform(0.2, 1.0, (n, 6)) * rover.max_wheel_rate
     for _ in range(2):
         ip.step(om, 0.5)
+    if case == "new_command":  # the timed step's command differs from the warm start's
+        om = rng.uniform(-1.0, 1.0, (n, 6)) * rover.max_wheel_rate
     saved = ip.saved()
 
     def one():

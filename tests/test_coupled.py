@@ -375,3 +375,32 @@ def test_eval_limits_demo_accept_the_model():
     assert build_parser().parse_args(["--model", "coupled"]).model == "coupled"
     with pytest.raises(SystemExit):
         E.build_parser().parse_args(["--model", "wong"])
+
+
+def test_rest_start_under_a_new_command_keeps_the_solution_and_cuts_the_iterations(monkeypatch):
+    """Under a changed command the solver starts from the warm twist or from rest, whichever
+    leaves the smaller residual (``solve_coupled(rest_start=)``): the equilibria reached are the
+    same as from the warm twist alone (to the solver's tolerance), in fewer iterations under
+    random commands (the warm twist of another command sits across the saturation kinks)."""
+    import rover_slip_env.physics.stepper as stepper
+
+    rng = np.random.default_rng(7)
+    N = 12
+    rates = rng.uniform(-1, 1, (6, N, 6)) * IARES.max_wheel_rate
+
+    def run():
+        sim = RoverSim([IARES] * N, _flat(), model="coupled")
+        st = sim.initial_state(x=np.zeros(N))
+        poses, iters = [], 0
+        for k in range(len(rates)):
+            st, info = sim.step(st, rates[k], 0.5)
+            poses.append(st.pose.copy())
+            iters += int(info.newton_iterations.sum())
+        return np.array(poses), iters
+
+    with_rest, it_rest = run()
+    warm_only_solver = lambda *a, **k: solve_coupled(*a, **{**k, "rest_start": None})  # noqa: E731
+    monkeypatch.setattr(stepper, "solve_coupled", warm_only_solver)
+    warm_only, it_warm = run()
+    np.testing.assert_allclose(with_rest, warm_only, rtol=0, atol=1e-9)
+    assert it_rest < 0.8 * it_warm, (it_rest, it_warm)

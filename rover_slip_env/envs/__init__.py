@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import gymnasium
 
+from .. import _numba_cache  # noqa: F401  (first: its import installs the cache locators)
 from .base import RoverSlipEnv
 from .config import (
     TASK_NAMES,

@@ -11,6 +11,7 @@ and the soil fit :func:`fit_soil` (:mod:`.fit`). Rover models: ``RoverSim(model=
 per-wheel law :func:`wheel_forces`; ``docs/coupled-model.md``).
 """
 
+from .. import _numba_cache  # noqa: F401  (first: its import installs the cache locators)
 from . import terrain
 from .coupled import CoupledSolution, MotorLimits, energy_terms, motor_torque_limit, solve_coupled
 from .fit import FitResult, check_wheel_table, fit_soil

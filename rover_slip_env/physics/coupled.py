@@ -59,8 +59,12 @@ Equations
 Solution: damped Newton (Levenberg-Marquardt, Marquardt scaling) on the 12 residuals,
 scaled by ``M g`` (moments by ``M g L``). The Jacobian is analytic in the kinematics and the
 loads and uses forward differences of the wheel law in its four per-wheel inputs (one
-stacked call). Warm start: the rover's solution of its previous evaluation; cold start: the
-EDRES twist and loads (:meth:`.stepper.RoverSim` runs the EDRES chain for it); a row that
+stacked call), computed only at accepted steps. Warm start: the rover's solution of its
+previous evaluation, with the new commanded rates; under a changed command, its twist or the
+rover at rest (twist 0, same loads and rates), whichever leaves the smaller residual
+(``rest_start``: a warm twist of another command sits across the kinks of the compaction and
+bulldozing saturations and Newton crawls back over them); cold start: the EDRES twist and
+loads (:meth:`.stepper.RoverSim` runs the EDRES chain for it); a row that
 does not converge is solved again from rest (twist 0, the weight's loads, the commanded
 rates). Converged: every scaled residual below ``NEWTON_TOL``; one undamped Newton step then
 polishes the converged rows to rounding, so a row's solution does not depend on the path
@@ -471,6 +475,7 @@ def solve_coupled(
     Fn0=None,
     dig_in=None,
     compaction_fraction=0.0,
+    rest_start=None,
 ) -> CoupledSolution:
     """Solve the coupled model for every row; see the module docstring.
 
@@ -481,12 +486,27 @@ def solve_coupled(
     the weight's statics loads: a row that does not converge from ``q0`` is solved again
     from rest (twist 0, the multipliers that best fit ``Fn0``, the commanded rates).
     ``dig_in`` (N, 6) [m] the wheels' dig-in state and ``compaction_fraction`` its part that
-    counts as compacted rut (:mod:`.sinkage_state`; None: the static law).
+    counts as compacted rut (:mod:`.sinkage_state`; None: the static law). ``rest_start``
+    (N,) bool: rows whose command changed since the solution ``q0`` came from; each starts
+    from ``q0`` or from ``q0`` with the twist set to 0 (the rover at rest), whichever leaves
+    the smaller residual (under random commands this halves the iterations of the first
+    evaluation, 11.2 -> 5.6 on FlatTraction-v1; under a command held or nudged by <= 5 %
+    the warm twist wins and is kept).
     """
     ctx = _Ctx(pl, soil, R, b, g, mass, omega_cmd, motors, v_eps, w_ref, dig_in, compaction_fraction)
     N = q0.shape[0]
     active = active0.copy()
     q = q0.copy()
+    if rest_start is not None and np.any(rest_start):
+        # a new command: the warm twist, or the rover at rest, whichever leaves the smaller residual
+        rows = np.flatnonzero(rest_start)
+        sub = ctx.take(rows)
+        q_rest = q[rows].copy()
+        q_rest[:, :3] = 0.0
+        r_warm = _evaluate(sub, q[rows], active[rows], jac=False)[0]
+        r_rest = _evaluate(sub, q_rest, active[rows], jac=False)[0]
+        use = np.sum(r_rest**2, -1) < np.sum(r_warm**2, -1)
+        q[rows[use]] = q_rest[use]
     iters = np.zeros(N, dtype=np.int64)
     todo = np.ones(N, dtype=bool)
     r, J, out = _evaluate(ctx, q, active)

@@ -755,6 +755,7 @@ class RoverSim:
             Fn0=cf0.forces[..., 0],
             dig_in=dig,
             compaction_fraction=self.dig_in.compaction_fraction,
+            rest_start=warm & np.any(self._warm_cmd[idx] != omega, -1),
         )
         self._warm_q[idx] = sol.q
         self._warm_ok[idx] = True

@@ -606,10 +606,22 @@ def coupled_eval_row(rover, opts, soils, pl, state, omega, ed, out, ctx, its):
             Fe[w] = ed.forces[w, 0]
         fit_multipliers(c.G, Fe, act0, lam)
         q[3], q[4], q[5] = lam[0], lam[1], lam[2]
+    changed = False
     for w in range(6):  # keep a motor-limited rate only under the same command
         keep = state.warm_ok and state.warm_mlim[w] != 0 and state.warm_cmd[w] == omega[w]
         if not keep:
             q[6 + w] = omega[w]
+        changed = changed or state.warm_cmd[w] != omega[w]
+    if state.warm_ok and changed:
+        # a new command: the warm twist, or the rover at rest, whichever leaves the smaller
+        # residual (:func:`..coupled.rest_start`)
+        for i in range(12):
+            trial.q[i] = q[i]
+        trial.q[0] = trial.q[1] = trial.q[2] = 0.0
+        _residual(c, soils, cur, act0, wk)
+        _residual(c, soils, trial, act0, wk)
+        if _sumsq(trial.r, 0) < _sumsq(cur.r, 0):
+            q[0] = q[1] = q[2] = 0.0
     # --- solve_coupled -----------------------------------------------------------------
     act = np.empty(6, np.bool_)
     for w in range(6):
