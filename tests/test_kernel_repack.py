@@ -6,6 +6,7 @@ re-packs its rows only, O(rows) instead of O(N)), and the soil table's shape fac
   sim field for field, the sim's soil batch equals a full stack, and a step after the changes
   equals the step of a sim built with them from the start (bit for bit);
 * ``SoilBatch.replaced`` widens the ``law`` strings rather than truncating them;
+* an env's reset calls those setters only for what its new episode changes;
 * the ``shape_factor`` field equals the Bekker shape factor computed with scipy's Gamma, and
   the sinkage that reads it equals the sinkage that computes it, bit for bit.
 """
@@ -125,3 +126,47 @@ def test_packed_shape_factor_is_the_bekker_shape_factor_and_gives_the_same_sinka
         z = both(table, F, R, b)
         np.testing.assert_array_equal(z[0], z[1])
         assert (z[0][:, 2:] > 0).all() and (np.diff(z[0][:, 2:], axis=1) > 0).all()
+
+
+def test_a_reset_sets_soil_terrain_and_gravity_only_where_they_change(monkeypatch):
+    """An env's reset leaves the sim's soils, terrain index and gravity alone where the new
+    episode keeps them (each change re-packs the rows' compiled records): none on a fixed-soil
+    task, the soil on a randomised one; the episode then runs as from a fresh env."""
+    import gymnasium as gym
+
+    import rover_slip_env  # noqa: F401  (registers the ids)
+    from rover_slip_env.physics import RoverSim
+
+    calls = []
+
+    def counted(name):
+        orig = getattr(RoverSim, name)
+
+        def call(self, *a, **k):
+            calls.append(name)
+            return orig(self, *a, **k)
+
+        return call
+
+    for name in ("set_soils", "set_terrain_index", "set_gravity"):
+        monkeypatch.setattr(RoverSim, name, counted(name))
+
+    env = gym.make("RoverSlip/FlatTraction-v0")
+    env.reset(seed=0)
+    calls.clear()
+    obs, _ = env.reset(seed=1)
+    assert calls == []
+    fresh = gym.make("RoverSlip/FlatTraction-v0")
+    obs1, _ = fresh.reset(seed=1)
+    a = np.full(env.action_space.shape, 0.7, dtype=np.float32)
+    for _ in range(3):
+        o, *_ = env.step(a)
+        o1, *_ = fresh.step(a)
+        assert np.array_equal(o, o1)
+    assert np.array_equal(obs, obs1)
+
+    rnd = gym.make("RoverSlip/SoilRandomized-v0")
+    rnd.reset(seed=0)
+    calls.clear()
+    rnd.reset(seed=1)
+    assert "set_soils" in calls

@@ -343,8 +343,17 @@ class RoverSlipCore:
         rows = np.asarray(rows, dtype=np.int64)
         ep = self._ep
         eps: list[Episode] = [self.task.sample(rng, self.soil, dict(options or {})) for rng in rngs]
-        self.sim.set_terrain_index(rows, [e.terrain_index for e in eps])
-        self.sim.set_soils([e.soil for e in eps], rows)
+        # terrain, soil and gravity set only where they change (each change re-packs the rows'
+        # compiled records; a row that starts over is cleared by _set_state_rows below either way)
+        sim = self.sim
+        k = np.array([e.terrain_index for e in eps], dtype=np.int64)
+        moved = k != sim.terrain_index[rows]
+        if moved.any():
+            sim.set_terrain_index(rows[moved], k[moved])
+        now = sim.soil_overrides(rows)
+        resoil = [j for j, e in enumerate(eps) if e.soil is not now[j]]
+        if resoil:
+            sim.set_soils([eps[j].soil for j in resoil], rows[resoil])
         pose = np.empty((len(rows), 3))
         g = np.empty(len(rows))
         for j, (r, e) in enumerate(zip(rows, eps, strict=True)):
@@ -353,7 +362,10 @@ class RoverSlipCore:
             terrain = self.terrains[e.terrain_index]
             g[j] = e.soil.g if e.soil is not None else terrain.soils[0].g
             ep.soil_names[r] = e.soil.name if e.soil is not None else "+".join(s.name for s in terrain.soils)
-        self.sim.set_gravity(g if self.g_fixed is None else self.g_fixed, rows)
+        g = np.broadcast_to(np.asarray(g if self.g_fixed is None else self.g_fixed, dtype=float), g.shape)
+        regrav = g != sim.g[rows]
+        if regrav.any():
+            sim.set_gravity(g[regrav], rows[regrav])
         # a new episode starts at static sinkage (no dig-in)
         self._set_state_rows(rows, pose, np.zeros(len(rows)), None)
         ep.put(rows, steps=0, stall=0.0, waypoint=0, wheel_rates=0.0, v_body=0.0, validity_warned=False)

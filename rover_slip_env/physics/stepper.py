@@ -455,6 +455,12 @@ class RoverSim:
         """All soils that ``Placement.soil_index`` refers to: the terrains', then the overrides."""
         return self.world.soils + tuple(self._override_soils)
 
+    def soil_overrides(self, rovers=None) -> list[Soil | None]:
+        """Each rover's soil override (the object given to :meth:`set_soils`), None where the
+        rover runs on its terrain's soil map."""
+        idx = range(self.n) if rovers is None else np.atleast_1d(np.asarray(rovers, dtype=np.int64))
+        return [self._override_soils[i] if self._override[i] else None for i in idx]
+
     def set_soils(self, soils, rovers=None) -> None:
         """Override the soil map with one soil per rover (None: back to the terrain's map)."""
         idx = np.arange(self.n) if rovers is None else np.atleast_1d(np.asarray(rovers))
