@@ -2,7 +2,8 @@
 
 :func:`coupled_eval_row` is one row of :meth:`..stepper.RoverSim._evaluate_coupled`: the
 weight-only statics (the initial lift-off set and the rest start's loads), the warm start from
-``STATE_DTYPE.warm_*`` or the cold start from the EDRES evaluation, the motor-limit keep rule,
+``STATE_DTYPE.warm_*`` (under a changed command its twist or rest, whichever leaves the smaller
+residual) or the cold start from the EDRES evaluation, the motor-limit keep rule,
 :func:`..coupled.solve_coupled` (Levenberg-Marquardt passes over the lift-off active set, the
 restart from rest, the undamped Newton polish, the slide-back rule, ``traction_limited``,
 ``motor_limited``, residual and iteration count), the drive fields and the dig-in law, the hub
