@@ -28,7 +28,9 @@ nothing, and numba's own per-file stamps apply.
 
 from __future__ import annotations
 
+import functools
 import hashlib
+import os
 from pathlib import Path
 
 __all__ = ["install", "sources_digest"]
@@ -53,11 +55,17 @@ def sources_digest() -> str:
     return _state["digest"]
 
 
-def _inside(py_file) -> bool:
+@functools.cache
+def _dir_inside(directory: str) -> bool:
     try:
-        return Path(py_file).resolve().is_relative_to(_ROOT)
+        return Path(directory).resolve().is_relative_to(_ROOT)
     except (OSError, ValueError):
         return False
+
+
+def _inside(py_file) -> bool:
+    """Whether ``py_file`` lies in this package (resolved once per directory)."""
+    return _dir_inside(os.path.dirname(os.path.abspath(py_file)))
 
 
 class _PackageStamp:
