@@ -116,9 +116,11 @@ def workload(pkg: str, case: str):
     if case == "new_command":  # the timed step's command differs from the warm start's
         om = rng.uniform(-1.0, 1.0, (n, 6)) * rover.max_wheel_rate
     saved = ip.saved()
+    saved_pl = ip.pl.copy()  # (the step writes the placement records in place)
 
     def one():
         ip.restore(saved)
+        np.copyto(ip.pl, saved_pl)
         ip.cache_ok[:] = True
         t = time.perf_counter()
         ip.step(om, 0.5)

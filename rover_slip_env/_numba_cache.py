@@ -43,13 +43,18 @@ _state: dict = {"installed": False, "digest": None}
 
 def sources_digest() -> str:
     """SHA-256 (hex) of the paths and contents of every ``.py`` file under :data:`SOURCE_DIRS`
-    (computed once per process, when numba first reads or writes a cached function)."""
+    (computed once per process, when numba builds the first cached function's cache: at the
+    decoration, during the import). A file that cannot be read (an editor's lock link, a file
+    removed by a checkout meanwhile) enters by its path alone: the digest never fails."""
     if _state["digest"] is None:
         h = hashlib.sha256()
         for p in sorted(f for d in SOURCE_DIRS for f in (_ROOT / d).rglob("*.py")):
             h.update(p.relative_to(_ROOT).as_posix().encode())
             h.update(b"\0")
-            h.update(p.read_bytes())
+            try:
+                h.update(p.read_bytes())
+            except OSError:
+                h.update(b"unreadable")
             h.update(b"\0")
         _state["digest"] = h.hexdigest()
     return _state["digest"]

@@ -166,7 +166,7 @@ def _equilibrium_residual(pl, out, mg):
     return np.maximum(np.abs(F).max(-1), np.abs(M).max(-1)) / mg
 
 
-def test_cold_and_warm_rows_agree_with_numpy(case):
+def test_cold_and_warm_rows_agree_with_numpy(case, monkeypatch):
     sim, st, om = case
     pl = sim.place(st)
     recs = L.state_records(st, sim)
@@ -204,6 +204,27 @@ def test_cold_and_warm_rows_agree_with_numpy(case):
     slid2 = ev2.contacts.residual > 1e-6 * sim.rover.mass * sim.g
     _compare(sim, outs2, ev2, slid2)
     np.testing.assert_allclose(recs2["warm_q"], sim._warm_q, rtol=1e-9, atol=1e-12)
+
+    # every command reversed from those warm starts: numpy starts some rows from rest (the
+    # smaller residual); the kernel must choose alike (_compare holds the iteration counts equal)
+    import rover_slip_env.physics.stepper as stepper
+
+    solved = []
+    orig = stepper.solve_coupled
+
+    def spy(*a, **k):
+        solved.append(orig(*a, **k))
+        return solved[-1]
+
+    monkeypatch.setattr(stepper, "solve_coupled", spy)
+    om3 = -om2
+    recs3 = L.state_records(st2, sim)
+    outs3, codes3, _ = _kernel(sim, st2, om3, recs3, pl2)
+    ev3 = sim.evaluate(st2, om3)
+    assert np.all(codes3 == OK)
+    rested = solved[-1].rest_started
+    assert rested.any() and not rested.all(), rested
+    _compare(sim, outs3, ev3, ev3.contacts.residual > 1e-6 * sim.rover.mass * sim.g)
 
 
 def test_batch_rows_are_independent(case):

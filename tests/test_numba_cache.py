@@ -64,13 +64,29 @@ def test_a_change_to_a_called_function_in_another_module_recompiles_the_caller(t
 
 
 def test_the_package_kernels_are_stamped_with_the_sources_digest():
+    from rover_slip_env.envs.step_kernel import post_step
     from rover_slip_env.physics.kernel.step import step_serial
 
-    locator = step_serial._cache._impl._locator
-    assert type(locator).__module__ == "rover_slip_env._numba_cache", type(locator)
-    stamp = locator.get_source_stamp()
-    assert stamp[1] == _numba_cache.sources_digest()
+    for kernel in (step_serial, post_step):  # one under physics/, one under envs/
+        locator = kernel._cache._impl._locator
+        assert type(locator).__module__ == "rover_slip_env._numba_cache", type(locator)
+        stamp = locator.get_source_stamp()
+        assert stamp[1] == _numba_cache.sources_digest()
     root = Path(rover_slip_env.__file__).parent
     dirs = [root / d for d in _numba_cache.SOURCE_DIRS]
     files = {p.relative_to(root).as_posix() for d in dirs for p in d.rglob("*.py")}
     assert "physics/kernel/coupled.py" in files and "envs/rewards.py" in files
+
+
+def test_an_unreadable_source_enters_the_digest_by_its_path(tmp_path, monkeypatch):
+    """An editor's lock link (``.#name.py`` -> a missing target) or a file removed meanwhile
+    must not break the import: the digest takes its path alone."""
+    pkg = tmp_path / "pkg"
+    (pkg / "physics").mkdir(parents=True)
+    (pkg / "physics" / "a.py").write_text("x = 1\n")
+    monkeypatch.setattr(_numba_cache, "_ROOT", pkg)
+    monkeypatch.setitem(_numba_cache._state, "digest", None)
+    clean = _numba_cache.sources_digest()
+    (pkg / "physics" / ".#a.py").symlink_to(pkg / "physics" / "missing")
+    monkeypatch.setitem(_numba_cache._state, "digest", None)
+    assert _numba_cache.sources_digest() != clean  # computed, and the link counted

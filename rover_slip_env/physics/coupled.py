@@ -175,6 +175,7 @@ class CoupledSolution:
     traction_limited: np.ndarray  # (N,) bool, no equilibrium (slide-back rule applied) or stalled
     iterations: np.ndarray  # (N,) int, Newton (LM) iterations, all passes together
     motor_limited: np.ndarray  # (N, 6) bool, wheel slower than its command (by > 1e-9 rel)
+    rest_started: np.ndarray  # (N,) bool, started from rest under a changed command (rest_start)
 
 
 class _Ctx:
@@ -499,6 +500,7 @@ def solve_coupled(
     N = q0.shape[0]
     active = active0.copy()
     q = q0.copy()
+    rested = np.zeros(N, dtype=bool)
     if rest_start is not None and np.any(rest_start):
         # a new command: the warm twist, or the rover at rest, whichever leaves the smaller residual
         rows = np.flatnonzero(rest_start)
@@ -507,8 +509,9 @@ def solve_coupled(
         q_rest[:, :3] = 0.0
         r_warm = _evaluate(sub, q[rows], active[rows], jac=False)[0]
         r_rest = _evaluate(sub, q_rest, active[rows], jac=False)[0]
-        use = np.sum(r_rest**2, -1) < np.sum(r_warm**2, -1)
+        use = ~(np.sum(r_warm**2, -1) <= np.sum(r_rest**2, -1))  # (a non-finite warm residual: rest)
         q[rows[use]] = q_rest[use]
+        rested[rows[use]] = True
     iters = np.zeros(N, dtype=np.int64)
     todo = np.ones(N, dtype=bool)
     r, J, out = _evaluate(ctx, q, active)
@@ -632,6 +635,7 @@ def solve_coupled(
         traction_limited=limited,
         iterations=iters,
         motor_limited=mlim & ~(ctx.cmd == 0),
+        rest_started=rested,
     )
 
 

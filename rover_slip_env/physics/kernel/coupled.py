@@ -19,11 +19,12 @@ the callee breaks when the caller is a cached function: numba 0.68 then reads ou
 
 Agreement with the numpy reference: the two differ only in rounding (summation order, the
 12 x 12 solves: Gaussian elimination with partial pivoting here, LAPACK there), so converged
-rows agree to the solver's tolerance (~1e-12 relative in twist, loads and rates); rows that end
-on a least-squares point (``traction_limited`` by the slide-back rule) may take another
-accept/reject path at the rounding level of the merit and so report a different iteration count
-and best residual (their slide-back twist and loads are solved from rest and agree).
-``tests/test_kernel_coupled.py`` states the tolerances.
+rows agree to rounding after the polish step (the solver stops at 1e-10 of M g, the polish
+takes converged rows to ~1e-15; ``tests/test_kernel_coupled.py`` compares twist, loads and
+rates to 1e-9); rows that end on a least-squares point (``traction_limited`` by the
+slide-back rule) may take another accept/reject path at the rounding level of the merit and so
+report a different iteration count and best residual (their slide-back twist and loads are
+solved from rest and agree). ``tests/test_kernel_coupled.py`` states the tolerances.
 """
 
 from __future__ import annotations
@@ -621,7 +622,7 @@ def coupled_eval_row(rover, opts, soils, pl, state, omega, ed, out, ctx, its):
         trial.q[0] = trial.q[1] = trial.q[2] = 0.0
         _residual(c, soils, cur, act0, wk)
         _residual(c, soils, trial, act0, wk)
-        if _sumsq(trial.r, 0) < _sumsq(cur.r, 0):
+        if not (_sumsq(cur.r, 0) <= _sumsq(trial.r, 0)):  # (a non-finite warm residual: rest)
             q[0] = q[1] = q[2] = 0.0
     # --- solve_coupled -----------------------------------------------------------------
     act = np.empty(6, np.bool_)
