@@ -614,23 +614,27 @@ def coupled_eval_row(rover, opts, soils, pl, state, omega, ed, out, ctx, its):
         if not keep:
             q[6 + w] = omega[w]
         changed = changed or state.warm_cmd[w] != omega[w]
-    if state.warm_ok and changed:
+    chosen = state.warm_ok and changed
+    if chosen:
         # a new command: the warm twist, or the rover at rest, whichever leaves the smaller
-        # residual (:func:`..coupled.rest_start`)
+        # residual (``rest_start`` of :func:`..coupled.solve_coupled`)
         for i in range(12):
             trial.q[i] = q[i]
         trial.q[0] = trial.q[1] = trial.q[2] = 0.0
         _residual(c, soils, cur, act0, wk)
         _residual(c, soils, trial, act0, wk)
         if not (_sumsq(cur.r, 0) <= _sumsq(trial.r, 0)):  # (a non-finite warm residual: rest)
-            q[0] = q[1] = q[2] = 0.0
+            _copy_iter(trial, cur)
     # --- solve_coupled -----------------------------------------------------------------
     act = np.empty(6, np.bool_)
     for w in range(6):
         act[w] = act0[w]
     iters = 0
     todo = True
-    _evaluate(c, soils, cur, act, wk, dF)
+    if chosen:  # the start's residual is computed: its Jacobian only
+        _jacobian(c, soils, cur, act, wk, dF)
+    else:
+        _evaluate(c, soils, cur, act, wk, dF)
     for _ in range(7):
         if todo:
             iters = _lm(c, soils, cur, trial, act, iters, 0, wk, dF, A, gv, dx)
