@@ -214,7 +214,7 @@ class RoverSlipCore:
         d["_sim_state"] = dict(
             terrain_index=sim.terrain_index.copy(),
             g=sim.g.copy(),
-            soils=[s if o else None for s, o in zip(sim._override_soils, sim._override, strict=True)],
+            soils=sim.soil_overrides(),
         )
         return d
 
